@@ -1,0 +1,36 @@
+# One-command set-up: every target creates .venv and installs the project when needed.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+OUT ?= out
+
+.PHONY: venv install test demo lint format typecheck campaign perf clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+venv install: $(STAMP)
+
+test: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+
+demo: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python examples/two_link.py --out $(OUT)/two_link
+
+lint: $(STAMP)
+	$(BIN)/ruff format --check pinbarrier tests examples benchmarks
+	$(BIN)/ruff check pinbarrier tests examples benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format pinbarrier tests examples benchmarks
+	$(BIN)/ruff check --fix pinbarrier tests examples benchmarks
+
+typecheck: $(STAMP)
+	$(BIN)/mypy pinbarrier
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .mypy_cache

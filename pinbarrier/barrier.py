@@ -1,0 +1,141 @@
+r"""Barrier transform of one state component onto the whole real line.
+
+The seed (eq. 12) defines, for an interval :math:`(a, A)` with :math:`a < 0 < A`,
+
+.. math::  B(z; a, A) = \ln\Big(\frac{A}{a}\,\frac{a - z}{A - z}\Big),
+
+finite inside the interval, :math:`-\infty` at :math:`a` and :math:`+\infty` at :math:`A`, with
+:math:`B(0) = 0`. (The seed prints :math:`x` for :math:`z` inside the logarithm: erratum.)
+Rewriting the argument, :math:`\frac{A}{a}\frac{a-z}{A-z} = \frac{z-a}{A-z}\big/\frac{-a}{A}`, shows
+that the transform is a shifted logit, which generalises to any interval by choosing the point
+:math:`c \in (a, A)` that maps to zero:
+
+.. math::  B(z) = \ln\frac{z - a}{A - z} - \kappa, \qquad \kappa = \ln\frac{c - a}{A - c}.
+
+With :math:`c = 0` this is exactly eq. (12); an interval that does not contain 0 (Panda joint 4 is
+:math:`[-3.07, -0.07]`) uses its midpoint. With :math:`\sigma` the logistic function and
+:math:`u = y + \kappa`:
+
+.. math::
+   B^{-1}(y) = a + (A - a)\,\sigma(u) \qquad\text{(eq. 13)}
+
+   K(y) \equiv \frac{dB^{-1}}{dy} = (A - a)\,\sigma(u)\,(1 - \sigma(u))
+        = \frac{(z - a)(A - z)}{A - a} \qquad\text{(eq. 14)}
+
+   \rho(y) \equiv \frac{K'(y)}{K(y)} = 1 - 2\sigma(u) = \frac{A + a - 2z}{A - a} \in (-1, 1)
+
+   \frac{dB}{dz} = \frac{1}{K} = \frac{A - a}{(z - a)(A - z)}.
+
+Written with :math:`\sigma` (``scipy.special.expit``) every function is finite for every finite
+:math:`y`: no overflow and no NaN for large :math:`|y|` (in floating point :math:`B^{-1}(y)` rounds
+to an end of the interval for :math:`|y| \gtrsim 37`). Components whose interval is unbounded get
+the identity transform (:math:`B(z) = z`, :math:`K = 1`, :math:`\rho = 0`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import expit
+
+from .errors import BoundsError
+
+FloatArray = NDArray[np.float64]
+
+
+class BarrierTransform:
+    """Elementwise barrier transform for intervals ``(lower[i], upper[i])``.
+
+    Args:
+        lower: lower ends :math:`a`; ``-inf`` (together with ``upper = +inf``) means no barrier.
+        upper: upper ends :math:`A`.
+        center: the point :math:`c` that maps to 0; default 0 where the interval contains it
+            (the seed's form), its midpoint elsewhere.
+    """
+
+    __slots__ = ("_kappa", "_lo", "_up", "_width", "bounded", "center", "lower", "upper")
+
+    def __init__(self, lower: ArrayLike, upper: ArrayLike, center: ArrayLike | None = None) -> None:
+        lo = np.atleast_1d(np.asarray(lower, dtype=float)).copy()
+        up = np.atleast_1d(np.asarray(upper, dtype=float)).copy()
+        if lo.shape != up.shape or lo.ndim != 1:
+            raise BoundsError(f"lower and upper must be 1-D of the same shape, got {lo.shape} and {up.shape}")
+        if np.isnan(lo).any() or np.isnan(up).any():
+            raise BoundsError("barrier bounds contain NaN")
+        bounded = np.isfinite(lo) & np.isfinite(up)
+        bad = bounded & ~(lo < up)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise BoundsError(f"component {i}: lower {lo[i]:g} must be < upper {up[i]:g}")
+        if center is None:
+            c = np.where((lo < 0.0) & (up > 0.0), 0.0, 0.5 * (lo + up))
+        else:
+            c = np.broadcast_to(np.asarray(center, dtype=float), lo.shape).copy()
+        c = np.where(bounded, c, 0.0)
+        outside = bounded & ~((lo < c) & (c < up))
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            raise BoundsError(f"component {i}: center {c[i]:g} must lie inside ({lo[i]:g}, {up[i]:g})")
+        # Unbounded components: placeholders that keep the formulas finite; masked out below.
+        lo_s = np.where(bounded, lo, -1.0)
+        up_s = np.where(bounded, up, 1.0)
+        for value in (lo, up, c, bounded):
+            value.setflags(write=False)
+        self.lower: FloatArray = lo
+        self.upper: FloatArray = up
+        self.center: FloatArray = c
+        self.bounded: NDArray[np.bool_] = bounded
+        self._kappa: FloatArray = np.log((c - lo_s) / (up_s - c)) * bounded
+        self._width: FloatArray = up_s - lo_s
+        self._lo: FloatArray = lo_s
+        self._up: FloatArray = up_s
+
+    def __repr__(self) -> str:
+        return f"BarrierTransform(lower={self.lower.tolist()}, upper={self.upper.tolist()})"
+
+    @property
+    def size(self) -> int:
+        return int(self.lower.shape[0])
+
+    def forward(self, z: ArrayLike) -> FloatArray:
+        """:math:`y = B(z)`; ``±inf`` at the ends, NaN outside the interval."""
+        z = np.asarray(z, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = np.log(z - self._lo) - np.log(self._up - z) - self._kappa
+        return np.where(self.bounded, y, z)
+
+    def inverse(self, y: ArrayLike) -> FloatArray:
+        """:math:`z = B^{-1}(y)`, inside the interval for every finite ``y``."""
+        y = np.asarray(y, dtype=float)
+        return np.where(self.bounded, self._lo + self._width * expit(y + self._kappa), y)
+
+    def dinverse(self, y: ArrayLike) -> FloatArray:
+        """:math:`K(y) = dB^{-1}/dy > 0`, bounded, tending to 0 at both ends."""
+        s = expit(np.asarray(y, dtype=float) + self._kappa)
+        return np.where(self.bounded, self._width * s * (1.0 - s), 1.0)
+
+    def curvature(self, y: ArrayLike) -> FloatArray:
+        """:math:`\\rho(y) = K'(y)/K(y) = 1 - 2\\sigma(u)`, in (-1, 1)."""
+        s = expit(np.asarray(y, dtype=float) + self._kappa)
+        return np.where(self.bounded, 1.0 - 2.0 * s, 0.0)
+
+    def dinverse_at(self, z: ArrayLike) -> FloatArray:
+        """:math:`K` as a function of :math:`z`: :math:`(z-a)(A-z)/(A-a)`, exact up to the ends."""
+        z = np.asarray(z, dtype=float)
+        return np.where(self.bounded, (z - self._lo) * (self._up - z) / self._width, 1.0)
+
+    def curvature_at(self, z: ArrayLike) -> FloatArray:
+        """:math:`\\rho` as a function of :math:`z`: :math:`(A + a - 2z)/(A - a)`."""
+        z = np.asarray(z, dtype=float)
+        return np.where(self.bounded, (self._up + self._lo - 2.0 * z) / self._width, 0.0)
+
+    def dforward(self, z: ArrayLike) -> FloatArray:
+        """:math:`dB/dz = 1/K`, growing without bound at the ends."""
+        z = np.asarray(z, dtype=float)
+        with np.errstate(divide="ignore"):
+            return np.where(self.bounded, self._width / ((z - self._lo) * (self._up - z)), 1.0)
+
+    def contains(self, z: ArrayLike) -> NDArray[np.bool_]:
+        """Elementwise: ``z`` strictly inside its interval (always true where unbounded)."""
+        z = np.asarray(z, dtype=float)
+        return np.where(self.bounded, (z > self.lower) & (z < self.upper), np.isfinite(z))

@@ -1,0 +1,333 @@
+r"""The robot model: URDF → Pinocchio, joint limits, dynamics and the Slotine–Li regressor.
+
+Joint coordinates. Every public function takes joint coordinates :math:`q \in \mathbb{R}^{n_v}`: one
+number per actuated joint (an angle for revolute and continuous joints, a length for prismatic ones).
+Pinocchio stores a continuous joint as :math:`(\cos q, \sin q)`, so its configuration has
+:math:`n_q \ne n_v`; :meth:`Robot.configuration` converts.
+
+Dynamics. :math:`M(q)\ddot q + C(q, \dot q)\dot q + g(q) = \tau` with Pinocchio's Christoffel
+:math:`C`, for which :math:`\dot M - 2C` is skew and :math:`C(q, v)w` is symmetric bilinear in
+:math:`(v, w)`. The inertial parameters :math:`\theta` are 10 per body in Pinocchio's order
+:math:`(m, mc_x, mc_y, mc_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})` (inertia about the
+joint frame's origin).
+
+Slotine–Li regressor. Adaptive laws need :math:`Y` with
+
+.. math::  Y(q, \dot q, \dot q_r, \ddot q_r)\,\theta = M(q)\ddot q_r + C(q, \dot q)\dot q_r + g(q).
+
+Pinocchio's ``computeJointTorqueRegressor(q, v, a)`` gives :math:`R(v, a)` with
+:math:`R(v, a)\theta = M a + C(q, v)v + g`; calling it with :math:`v = \dot q_r` puts :math:`\dot q_r`
+in both Coriolis slots, which is wrong. With :math:`Q(u) = C(q, u)u` quadratic and
+:math:`C(q,v)w` symmetric bilinear, polarisation gives
+:math:`C(q, \dot q)\dot q_r = \tfrac14[Q(\dot q + \dot q_r) - Q(\dot q - \dot q_r)]`, hence two calls,
+the second on a copy of the model without gravity (:math:`R_0`):
+
+.. math::  Y = R\big(\tfrac12(\dot q + \dot q_r),\ \ddot q_r\big) - R_0\big(\tfrac12(\dot q - \dot q_r),\ 0\big).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import JointError, NonFiniteError, ShapeError, URDFError
+
+FloatArray = NDArray[np.float64]
+
+_HUGE = 1e10  # Pinocchio stores "no limit" as ±max float; anything beyond this is unbounded.
+PARAMETER_NAMES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
+
+
+def _as_vector(x: ArrayLike, n: int, what: str) -> FloatArray:
+    """A float vector of length ``n``, or a ShapeError naming ``what``."""
+    v = np.asarray(x, dtype=float)
+    if v.shape != (n,):
+        raise ShapeError(f"{what} must have shape ({n},), got {v.shape}")
+    return v
+
+
+def _validate_urdf(path: Path) -> None:
+    """Readable errors for a missing or malformed file before Pinocchio sees it."""
+    if not path.exists():
+        raise URDFError(f"URDF file not found: {path}")
+    if not path.is_file():
+        raise URDFError(f"URDF path is not a file: {path}")
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise URDFError(f"{path} is not well-formed XML: {exc}; fix the file or export it again") from exc
+    if root.tag != "robot":
+        raise URDFError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
+    try:
+        import yourdfpy
+
+        yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, build_collision_scene_graph=False)
+    except Exception as exc:  # yourdfpy raises many types; all mean "not a valid URDF"
+        raise URDFError(f"{path} is not a valid URDF: {exc}") from exc
+
+
+class Robot:
+    """A serial arm loaded through Pinocchio, with its limits and dynamics in joint coordinates.
+
+    Use :meth:`from_urdf` or :meth:`from_example`; the constructor takes a ready Pinocchio model.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        name: str = "robot",
+        urdf_path: Path | None = None,
+        package_dirs: Sequence[str | Path] = (),
+        locked_joints: Sequence[str] = (),
+    ) -> None:
+        self.model = model
+        self.name = name
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(str(p) for p in package_dirs)
+        self.locked_joints = tuple(locked_joints)
+        self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+        self.nq: int = int(model.nq)
+        self.nv: int = int(model.nv)
+        idx_q, continuous = [], []
+        for j, joint in enumerate(model.joints[1:], start=1):
+            if joint.nv != 1:
+                raise JointError(
+                    f"joint {model.names[j]!r} has {joint.nv} degrees of freedom ({joint.shortname()}); "
+                    "pinbarrier controls serial arms of 1-DoF joints: lock it or fix it in the URDF"
+                )
+            idx_q.append(joint.idx_q)
+            continuous.append(joint.nq == 2)
+        self._idx_q = np.array(idx_q, dtype=int)
+        self.continuous = np.array(continuous, dtype=bool)
+        lower = np.array(model.lowerPositionLimit, dtype=float)[self._idx_q]
+        upper = np.array(model.upperPositionLimit, dtype=float)[self._idx_q]
+        unlimited = self.continuous | (np.abs(lower) > _HUGE) | (np.abs(upper) > _HUGE) | (lower >= upper)
+        self.lower: FloatArray = np.where(unlimited, -np.inf, lower)
+        self.upper: FloatArray = np.where(unlimited, np.inf, upper)
+        vel = np.array(model.velocityLimit, dtype=float)
+        eff = np.array(model.effortLimit, dtype=float)
+        # URDF omits or zeroes a limit it does not specify: treat as unlimited.
+        self.velocity_limit: FloatArray = np.where((vel > 0) & (vel < _HUGE), vel, np.inf)
+        self.effort_limit: FloatArray = np.where((eff > 0) & (eff < _HUGE), eff, np.inf)
+        self.data = model.createData()
+        self._model_nog = model.copy()
+        self._model_nog.gravity.linear[:] = 0.0
+        self._data_nog = self._model_nog.createData()
+        self._zero = np.zeros(self.nv)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        locked_joints: Sequence[str] = (),
+        package_dirs: Sequence[str | Path] | None = None,
+    ) -> Robot:
+        """Load a URDF; ``locked_joints`` are fixed at 0 (or the nearest limit) and removed.
+
+        ``package_dirs`` resolve ``package://`` mesh paths for visualisation; by default the
+        URDF's folder's ancestors and example-robot-data's ``share/`` are searched.
+        """
+        path = Path(path).expanduser().resolve()
+        _validate_urdf(path)
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except Exception as exc:
+            raise URDFError(f"Pinocchio could not build a model from {path}: {exc}") from exc
+        locked = tuple(locked_joints)
+        if locked:
+            names = list(model.names)
+            unknown = [n for n in locked if n not in names]
+            if unknown:
+                raise JointError(f"cannot lock unknown joint(s) {unknown} in {path.name}; joints are {names[1:]}")
+            q_ref = pin.neutral(model)
+            q_ref = np.clip(q_ref, model.lowerPositionLimit, model.upperPositionLimit)
+            model = pin.buildReducedModel(model, [model.getJointId(n) for n in locked], q_ref)
+        if model.nv == 0:
+            raise URDFError(f"{path.name} has no movable joint left to control")
+        dirs: list[str | Path] = list(package_dirs) if package_dirs is not None else _default_package_dirs(path)
+        return cls(model, name=path.stem, urdf_path=path, package_dirs=dirs, locked_joints=locked)
+
+    @classmethod
+    def from_example(cls, name: str) -> Robot:
+        """An arm from example-robot-data by short name (``"panda"``, ``"ur5"``, ...), fingers locked."""
+        from .assets import EXAMPLE_ARMS, example_robot_data_share, example_urdf
+
+        arm = EXAMPLE_ARMS.get(name)
+        if arm is None:
+            from .assets import bundled_urdf
+
+            return cls.from_urdf(bundled_urdf(name))
+        robot = cls.from_urdf(example_urdf(name), arm.locked_joints, [example_robot_data_share()])
+        robot.name = name
+        return robot
+
+    def copy(self) -> Robot:
+        """An independent copy (own Pinocchio model and data)."""
+        return Robot(
+            self.model.copy(),
+            name=self.name,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints=self.locked_joints,
+        )
+
+    def with_parameters(self, theta: ArrayLike) -> Robot:
+        """A copy whose inertial parameters are ``theta`` (10 per body, Pinocchio order)."""
+        theta = _as_vector(theta, self.n_parameters, "theta")
+        if not np.isfinite(theta).all():
+            raise NonFiniteError("theta contains NaN or inf")
+        out = self.copy()
+        for i in range(1, out.model.njoints):
+            out.model.inertias[i] = pin.Inertia.FromDynamicParameters(theta[10 * (i - 1) : 10 * i])
+        out._model_nog = out.model.copy()
+        out._model_nog.gravity.linear[:] = 0.0
+        out.data, out._data_nog = out.model.createData(), out._model_nog.createData()
+        return out
+
+    def with_payload(self, mass: float, com: ArrayLike = (0.0, 0.0, 0.0), joint: str | None = None) -> Robot:
+        """A copy carrying a point mass ``mass`` at ``com`` in the frame of ``joint`` (default: last)."""
+        if not np.isfinite(mass) or mass < 0:
+            raise ValueError(f"payload mass must be finite and >= 0, got {mass}")
+        j = self.model.njoints - 1 if joint is None else self._joint_id(joint)
+        theta = self.theta.copy()
+        extra = pin.Inertia(float(mass), np.asarray(com, dtype=float), np.zeros((3, 3)))
+        theta[10 * (j - 1) : 10 * j] += extra.toDynamicParameters()
+        return self.with_parameters(theta)
+
+    def _joint_id(self, name: str) -> int:
+        if name not in self.joint_names:
+            raise JointError(f"unknown joint {name!r}; joints are {list(self.joint_names)}")
+        return self.joint_names.index(name) + 1
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def n_parameters(self) -> int:
+        """Length of :attr:`theta`: 10 per body."""
+        return 10 * (self.model.njoints - 1)
+
+    @property
+    def theta(self) -> FloatArray:
+        """Nominal inertial parameters, 10 per body, Pinocchio order (see :data:`PARAMETER_NAMES`)."""
+        return np.concatenate([self.model.inertias[i].toDynamicParameters() for i in range(1, self.model.njoints)])
+
+    @property
+    def parameter_names(self) -> list[str]:
+        return [f"{joint}.{p}" for joint in self.joint_names for p in PARAMETER_NAMES]
+
+    # ------------------------------------------------------------------ coordinates
+    def configuration(self, q: ArrayLike) -> FloatArray:
+        """Pinocchio configuration (nq,) of joint coordinates ``q`` (nv,)."""
+        q = np.asarray(q, dtype=float)
+        if self.nq == self.nv:
+            return q
+        qc = np.empty(self.nq)
+        for k, (i, cont) in enumerate(zip(self._idx_q, self.continuous, strict=True)):
+            if cont:
+                qc[i], qc[i + 1] = np.cos(q[k]), np.sin(q[k])
+            else:
+                qc[i] = q[k]
+        return qc
+
+    def joint_coordinates(self, qc: ArrayLike) -> FloatArray:
+        """Joint coordinates (nv,) of a Pinocchio configuration (nq,)."""
+        qc = np.asarray(qc, dtype=float)
+        if self.nq == self.nv:
+            return qc.copy()
+        q = qc[self._idx_q].copy()
+        cont = self._idx_q[self.continuous]
+        q[self.continuous] = np.arctan2(qc[cont + 1], qc[cont])
+        return q
+
+    def neutral(self) -> FloatArray:
+        """Zero joint coordinates moved inside the position range where 0 is outside it."""
+        lo = np.where(np.isfinite(self.lower), self.lower, -1.0)
+        up = np.where(np.isfinite(self.upper), self.upper, 1.0)
+        return np.where((self.lower < 0) & (self.upper > 0), 0.0, 0.5 * (lo + up))
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """:math:`M(q)`, symmetric (nv, nv)."""
+        M = pin.crba(self.model, self.data, self.configuration(_as_vector(q, self.nv, "q")))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def inverse_mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """:math:`M(q)^{-1}`, symmetric (nv, nv)."""
+        Mi = pin.computeMinverse(self.model, self.data, self.configuration(_as_vector(q, self.nv, "q")))
+        return np.triu(Mi) + np.triu(Mi, 1).T
+
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
+        """Christoffel :math:`C(q, \\dot q)` (nv, nv)."""
+        qc = self.configuration(_as_vector(q, self.nv, "q"))
+        return pin.computeCoriolisMatrix(self.model, self.data, qc, _as_vector(dq, self.nv, "dq")).copy()
+
+    def gravity(self, q: ArrayLike) -> FloatArray:
+        """:math:`g(q)` (nv,)."""
+        qc = self.configuration(_as_vector(q, self.nv, "q"))
+        return pin.computeGeneralizedGravity(self.model, self.data, qc).copy()
+
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> FloatArray:
+        """:math:`M\\ddot q + C\\dot q + g` by RNEA."""
+        qc = self.configuration(_as_vector(q, self.nv, "q"))
+        return pin.rnea(
+            self.model, self.data, qc, _as_vector(dq, self.nv, "dq"), _as_vector(ddq, self.nv, "ddq")
+        ).copy()
+
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> FloatArray:
+        """:math:`\\ddot q = M^{-1}(\\tau - C\\dot q - g)` by ABA."""
+        return pin.aba(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(tau, float))
+
+    def regressor(self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike) -> FloatArray:
+        """Slotine–Li regressor: ``Y @ theta == M(q) ddq_r + C(q, dq) dq_r + g(q)`` (exact)."""
+        n = self.nv
+        qc = self.configuration(_as_vector(q, n, "q"))
+        dq, dq_r, ddq_r = _as_vector(dq, n, "dq"), _as_vector(dq_r, n, "dq_r"), _as_vector(ddq_r, n, "ddq_r")
+        Y = pin.computeJointTorqueRegressor(self.model, self.data, qc, 0.5 * (dq + dq_r), ddq_r).copy()
+        Y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, 0.5 * (dq - dq_r), self._zero)
+        return Y
+
+    def regressor_into(
+        self, out: FloatArray, qc: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray
+    ) -> FloatArray:
+        """Allocation-light :meth:`regressor` for the 1 kHz path.
+
+        ``qc`` is the Pinocchio configuration, ``v_plus = (dq + dq_r)/2``, ``v_minus = (dq - dq_r)/2``.
+        """
+        np.subtract(
+            pin.computeJointTorqueRegressor(self.model, self.data, qc, v_plus, ddq_r),
+            pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, v_minus, self._zero),
+            out=out,
+        )
+        return out
+
+    def frame_placement(self, q: ArrayLike, frame: str | None = None) -> FloatArray:
+        """Position (3,) of ``frame`` (default: the last joint's frame) at joint coordinates ``q``."""
+        qc = self.configuration(_as_vector(q, self.nv, "q"))
+        pin.forwardKinematics(self.model, self.data, qc)
+        if frame is None:
+            return self.data.oMi[self.model.njoints - 1].translation.copy()
+        if not self.model.existFrame(frame):
+            raise JointError(f"unknown frame {frame!r}")
+        pin.updateFramePlacements(self.model, self.data)
+        return self.data.oMf[self.model.getFrameId(frame)].translation.copy()
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nv={self.nv}, joints={list(self.joint_names)})"
+
+
+def _default_package_dirs(urdf: Path) -> list[str | Path]:
+    dirs: list[str | Path] = [p for p in list(urdf.parents)[:4]]
+    try:
+        from .assets import example_robot_data_share
+
+        dirs.append(example_robot_data_share())
+    except URDFError:
+        pass
+    return dirs

@@ -1,0 +1,372 @@
+r"""Simulated runs: a controller driving a plant, sampled-data or continuous-time.
+
+* ``mode="sampled"`` is the loop a real robot runs: the controller reads the state every
+  ``control_period`` :math:`T`, its torque is held (zero-order hold) and saturated at the URDF
+  effort limits, and the plant :math:`\ddot q = \mathrm{ABA}(q, \dot q, \tau)` of the *true* robot is
+  integrated with ``substeps`` classical RK4 steps per period. Bounds are checked on every substep.
+* ``mode="continuous"`` is the reference the seed's analysis assumes: the state
+  :math:`(q, \dot q, \hat\theta)` is integrated by ``scipy.integrate.solve_ivp`` with the controller
+  evaluated continuously (no hold), piecewise so that a failure keeps what came before.
+
+A run that goes non-finite (the controller raises :class:`~pinbarrier.errors.NonFiniteError`, or
+the plant state stops being finite) stops cleanly: the result keeps every sample up to then and
+its ``message`` says when and where.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .bounds import JointBounds
+from .controllers import Controller, make_controller
+from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
+from .results import TrackingResult
+from .robot import Robot
+from .trajectories import Desired, SumOfSines
+
+FloatArray = NDArray[np.float64]
+
+
+def sample_desired(desired: Desired, times: FloatArray, nv: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Evaluate ``desired`` on ``times``; checks shapes and finiteness, naming the time."""
+    out = np.empty((3, len(times), nv))
+    for k, t in enumerate(times):
+        try:
+            values = desired(float(t))
+        except PinbarrierError:
+            raise
+        except Exception as exc:
+            raise ConfigError(f"desired trajectory raised at t = {t:.4g} s: {exc!r}") from exc
+        if not isinstance(values, tuple | list) or len(values) != 3:
+            raise ShapeError("desired(t) must return a tuple (q, dq, ddq)")
+        for i, (name, v) in enumerate(zip(("q", "dq", "ddq"), values, strict=True)):
+            a = np.asarray(v, dtype=float)
+            if a.shape != (nv,):
+                raise ShapeError(f"desired {name} at t = {t:.4g} s has shape {a.shape}, expected ({nv},)")
+            if not np.isfinite(a).all():
+                raise NonFiniteError(f"desired {name} at t = {t:.4g} s is not finite: {a}")
+            out[i, k] = a
+    return out[0], out[1], out[2]
+
+
+def check_desired(bounds: JointBounds, q_d: FloatArray, dq_d: FloatArray, times: FloatArray) -> None:
+    """Every sample of the desired trajectory strictly inside the bounds, or an error naming the first one out."""
+    lo = (q_d <= bounds.q_lower) | (q_d >= bounds.q_upper) | (dq_d <= bounds.dq_lower) | (dq_d >= bounds.dq_upper)
+    if lo.any():
+        k = int(np.flatnonzero(lo.any(axis=1))[0])
+        bounds.check(q_d[k], dq_d[k], "desired trajectory", float(times[k]))
+
+
+class _Plant:
+    """RK4 integration of the true robot's forward dynamics in joint coordinates."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+
+    def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+        fd = self.robot.forward_dynamics
+        a1 = fd(q, dq, tau)
+        q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
+        a2 = fd(q2, v2, tau)
+        q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
+        a3 = fd(q3, v3, tau)
+        q4, v4 = q + h * v3, dq + h * a3
+        a4 = fd(q4, v4, tau)
+        return q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4), dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+
+
+def _saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
+    return np.clip(tau, -limit, limit)
+
+
+def simulate(
+    controller: Controller,
+    plant: Robot,
+    desired: Desired,
+    *,
+    duration: float,
+    control_period: float = 1e-3,
+    q0: ArrayLike | None = None,
+    dq0: ArrayLike | None = None,
+    mode: str = "sampled",
+    substeps: int = 2,
+    saturate: bool = True,
+    noise: float = 0.0,
+    seed: int | None = 0,
+    check: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> TrackingResult:
+    """Run ``controller`` on ``plant``; see the module docstring. Inputs are all checked first."""
+    robot, bounds = controller.robot, controller.bounds
+    n = robot.nv
+    if plant.nv != n:
+        raise ShapeError(f"plant has {plant.nv} joints, the controller's robot {n}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration must be finite and > 0, got {duration}")
+    if not (np.isfinite(control_period) and 0 < control_period <= duration):
+        raise ConfigError(f"control_period must be in (0, duration], got {control_period}")
+    if mode not in ("sampled", "continuous"):
+        raise ConfigError(f"mode must be 'sampled' or 'continuous', got {mode!r}")
+    if int(substeps) < 1:
+        raise ConfigError(f"substeps must be >= 1, got {substeps}")
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ConfigError(f"noise must be finite and >= 0, got {noise}")
+    steps = int(round(duration / control_period))
+    times = np.arange(steps) * control_period
+    q_d, dq_d, ddq_d = sample_desired(desired, times, n)
+    if check:
+        check_desired(bounds, q_d, dq_d, times)
+    q = q_d[0].copy() if q0 is None else _vector(q0, n, "q0")
+    dq = dq_d[0].copy() if dq0 is None else _vector(dq0, n, "dq0")
+    if check:
+        bounds.check(q, dq, "start state")
+    limit = plant.effort_limit if saturate else np.full(n, np.inf)
+    log = _Log(steps, n, robot.n_parameters)
+    if mode == "sampled":
+        message = _run_sampled(
+            controller,
+            _Plant(plant),
+            log,
+            q,
+            dq,
+            q_d,
+            dq_d,
+            ddq_d,
+            times,
+            control_period,
+            int(substeps),
+            limit,
+            noise,
+            seed,
+            bounds,
+            progress,
+        )
+    else:
+        message = _run_continuous(
+            controller, plant, log, q, dq, desired, times, control_period, limit, bounds, progress
+        )
+    k = log.k
+    return TrackingResult(
+        t=times[:k],
+        q=log.q[:k],
+        dq=log.dq[:k],
+        q_des=q_d[:k],
+        dq_des=dq_d[:k],
+        ddq_des=ddq_d[:k],
+        tau=log.tau[:k],
+        tau_cmd=log.tau_cmd[:k],
+        theta_hat=log.theta[:k],
+        theta_true=plant.theta,
+        fine_margins=log.fine,
+        bounds=bounds,
+        effort_limit=plant.effort_limit.copy(),
+        controller=controller.name,
+        joint_names=robot.joint_names,
+        robot_name=robot.name,
+        urdf_path=str(robot.urdf_path) if robot.urdf_path else None,
+        mode=mode,
+        control_period=control_period,
+        finite=message == "completed" or "non-finite" not in message,
+        message=message,
+        meta={"substeps": int(substeps), "noise": noise, "saturate": saturate},
+    )
+
+
+class _Log:
+    def __init__(self, steps: int, n: int, p: int) -> None:
+        self.q, self.dq = np.empty((steps, n)), np.empty((steps, n))
+        self.tau, self.tau_cmd = np.empty((steps, n)), np.empty((steps, n))
+        self.theta = np.empty((steps, p))
+        self.fine = np.full((4, n), np.inf)
+        self.k = 0
+
+    def margins(self, bounds: JointBounds, q: FloatArray, dq: FloatArray) -> None:
+        np.minimum(self.fine, np.array(bounds.margins(q, dq)), out=self.fine)
+
+
+def _run_sampled(
+    ctrl: Controller,
+    plant: _Plant,
+    log: _Log,
+    q: FloatArray,
+    dq: FloatArray,
+    q_d: FloatArray,
+    dq_d: FloatArray,
+    ddq_d: FloatArray,
+    times: FloatArray,
+    T: float,
+    substeps: int,
+    limit: FloatArray,
+    noise: float,
+    seed: int | None,
+    bounds: JointBounds,
+    progress: Callable[[float], None] | None,
+) -> str:
+    rng = np.random.default_rng(seed)
+    h = T / substeps
+    every = max(1, len(times) // 100)
+    for k, t in enumerate(times):
+        log.margins(bounds, q, dq)
+        if noise > 0:
+            q_meas, dq_meas = q + noise * rng.standard_normal(q.shape), dq + noise * 10 * rng.standard_normal(dq.shape)
+        else:
+            q_meas, dq_meas = q, dq
+        theta = ctrl.theta_hat.copy()
+        try:
+            tau_cmd = ctrl.step(q_meas, dq_meas, q_d[k], dq_d[k], ddq_d[k], T)
+        except NonFiniteError as exc:
+            return f"stopped at t = {t:.4g} s (sample {k}): non-finite controller output: {exc}"
+        tau = _saturate(tau_cmd, limit)
+        log.q[k], log.dq[k], log.tau[k], log.tau_cmd[k], log.theta[k] = q, dq, tau, tau_cmd, theta
+        log.k = k + 1
+        for _ in range(substeps):
+            q, dq = plant.step(q, dq, tau, h)
+            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+                return f"stopped at t = {t:.4g} s (sample {k}): non-finite plant state"
+            log.margins(bounds, q, dq)
+        if progress is not None and k % every == 0:
+            progress((k + 1) / len(times))
+    return "completed"
+
+
+def _run_continuous(
+    ctrl: Controller,
+    plant: Robot,
+    log: _Log,
+    q: FloatArray,
+    dq: FloatArray,
+    desired: Desired,
+    times: FloatArray,
+    T: float,
+    limit: FloatArray,
+    bounds: JointBounds,
+    progress: Callable[[float], None] | None,
+) -> str:
+    from scipy.integrate import solve_ivp
+
+    n, p = plant.nv, plant.n_parameters
+
+    def rhs(t: float, x: FloatArray) -> FloatArray:
+        qx, dqx, th = x[:n], x[n : 2 * n], x[2 * n :]
+        tau, dth = ctrl.compute(qx, dqx, *desired(t), theta_hat=th)
+        return np.concatenate([dqx, plant.forward_dynamics(qx, dqx, _saturate(tau, limit)), dth])
+
+    x = np.concatenate([q, dq, ctrl.theta_hat])
+    seg = max(1, int(round(0.05 / T)))  # integrate 50 ms pieces so a failure keeps the earlier ones
+    for start in range(0, len(times), seg):
+        ts = times[start : start + seg + 1]
+        t_end = ts[-1] if start + seg < len(times) else times[-1] + T
+        grid = np.append(ts[:seg], t_end) if start + seg < len(times) else np.append(ts, t_end)
+        try:
+            sol = solve_ivp(rhs, (grid[0], grid[-1]), x, t_eval=grid, rtol=1e-7, atol=1e-9, max_step=T)
+        except NonFiniteError as exc:
+            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite controller output: {exc}"
+        if not sol.success or not np.isfinite(sol.y).all():
+            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite state ({sol.message})"
+        for j in range(sol.y.shape[1] - 1):
+            k = start + j
+            xq, xdq, th = sol.y[:n, j], sol.y[n : 2 * n, j], sol.y[2 * n :, j]
+            try:
+                tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
+            except NonFiniteError as exc:
+                return f"stopped at t = {times[k]:.4g} s: non-finite controller output: {exc}"
+            log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
+            log.tau_cmd[k], log.tau[k] = tau_cmd, _saturate(tau_cmd, limit)
+            log.margins(bounds, xq, xdq)
+            log.k = k + 1
+        x = sol.y[:, -1]
+        log.margins(bounds, x[:n], x[n : 2 * n])
+        if progress is not None:
+            progress(min(1.0, (start + seg) / len(times)))
+    ctrl.theta_hat = x[2 * n :].copy()
+    _ = p
+    return "completed"
+
+
+def _vector(x: ArrayLike, n: int, what: str) -> FloatArray:
+    v = np.asarray(x, dtype=float).copy()
+    if v.shape != (n,):
+        raise ShapeError(f"{what} must have shape ({n},), got {v.shape}")
+    if not np.isfinite(v).all():
+        raise NonFiniteError(f"{what} contains NaN or inf: {v}")
+    return v
+
+
+def track(
+    robot: Robot | str | Path,
+    desired: Desired | None = None,
+    *,
+    duration: float,
+    control_period: float = 1e-3,
+    controller: str | Controller = "barrier",
+    q0: ArrayLike | None = None,
+    dq0: ArrayLike | None = None,
+    theta0: ArrayLike | None = None,
+    plant: Robot | None = None,
+    bounds: JointBounds | None = None,
+    gains: dict[str, Any] | None = None,
+    locked_joints: tuple[str, ...] = (),
+    mode: str = "sampled",
+    substeps: int = 2,
+    saturate: bool = True,
+    noise: float = 0.0,
+    seed: int | None = 0,
+    progress: Callable[[float], None] | None = None,
+) -> TrackingResult:
+    """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
+
+    Args:
+        robot: a :class:`Robot` or a URDF path (then ``locked_joints`` are locked).
+        desired: ``t -> (q, dq, ddq)``; default one sinusoid per joint at 80 % of each range.
+        duration: simulated seconds.
+        control_period: controller sample period :math:`T` (zero-order hold).
+        controller: ``"barrier"`` (recommended), ``"paper"`` (seed as printed), ``"slotine_li"``
+            (no barrier), or a ready :class:`~pinbarrier.controllers.Controller`.
+        q0, dq0: start state; default the desired state at t = 0.
+        theta0: the controller's initial estimate; default the nominal URDF parameters.
+        plant: the true robot (e.g. ``robot.with_payload(2.0)``); default the URDF itself.
+        bounds: the bounds to keep; default the URDF limits.
+        gains: keyword arguments of the law (``kd``, ``lam``, ``gamma``, ``box``, ``adapt``).
+        mode: ``"sampled"`` or ``"continuous"``.
+        substeps: RK4 plant steps per control period.
+        saturate: clip torques at the plant's effort limits.
+        noise: standard deviation of encoder noise on q (rad); 10× that on dq.
+    """
+    if not isinstance(robot, Robot):
+        robot = Robot.from_urdf(robot, locked_joints)
+    if isinstance(controller, Controller):
+        if gains or theta0 is not None or bounds is not None:
+            raise ConfigError("pass gains, theta0 and bounds to the Controller you built, not to track()")
+        ctrl = controller
+        robot = ctrl.robot
+    else:
+        if bounds is None:
+            bounds = JointBounds.from_robot(robot)
+        elif bounds.nv != robot.nv:
+            raise ShapeError(f"bounds are for {bounds.nv} joints, {robot.name} has {robot.nv}")
+        bounds = bounds.with_names(robot.joint_names)
+        ctrl = make_controller(controller, robot, bounds, theta0=theta0, **(gains or {}))
+    if desired is None:
+        desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
+    if plant is None:
+        plant = robot.copy()
+    return simulate(
+        ctrl,
+        plant,
+        desired,
+        duration=duration,
+        control_period=control_period,
+        q0=q0,
+        dq0=dq0,
+        mode=mode,
+        substeps=substeps,
+        saturate=saturate,
+        noise=noise,
+        seed=seed,
+        progress=progress,
+    )
