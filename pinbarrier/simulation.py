@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -62,11 +62,27 @@ def check_desired(bounds: JointBounds, q_d: FloatArray, dq_d: FloatArray, times:
         bounds.check(q_d[k], dq_d[k], "desired trajectory", float(times[k]))
 
 
-class _Plant:
-    """RK4 integration of the true robot's forward dynamics in joint coordinates."""
+class Plant(Protocol):
+    """What :func:`simulate` needs of the simulated robot: any plant with this shape can be used
+    (e.g. :class:`RigidBodyPlant`, or a MuJoCo model as an independent check)."""
+
+    nv: int
+    theta: FloatArray
+    effort_limit: FloatArray
+
+    def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+        """State after holding ``tau`` for ``h`` seconds."""
+        ...
+
+
+class RigidBodyPlant:
+    """The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call."""
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
+        self.nv = robot.nv
+        self.theta = robot.theta
+        self.effort_limit = robot.effort_limit
 
     def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
         fd = self.robot.forward_dynamics
@@ -86,7 +102,7 @@ def _saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
 
 def simulate(
     controller: Controller,
-    plant: Robot,
+    plant: Robot | Plant,
     desired: Desired,
     *,
     duration: float,
@@ -101,8 +117,13 @@ def simulate(
     check: bool = True,
     progress: Callable[[float], None] | None = None,
 ) -> TrackingResult:
-    """Run ``controller`` on ``plant``; see the module docstring. Inputs are all checked first."""
+    """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`Plant`); see the module docstring.
+
+    Inputs are all checked first. Continuous mode needs a :class:`Robot` plant.
+    """
     robot, bounds = controller.robot, controller.bounds
+    if mode == "continuous" and not isinstance(plant, Robot):
+        raise ConfigError("continuous mode integrates a Robot's dynamics; pass a Robot as plant")
     n = robot.nv
     if plant.nv != n:
         raise ShapeError(f"plant has {plant.nv} joints, the controller's robot {n}")
@@ -130,7 +151,7 @@ def simulate(
     if mode == "sampled":
         message = _run_sampled(
             controller,
-            _Plant(plant),
+            RigidBodyPlant(plant) if isinstance(plant, Robot) else plant,
             log,
             q,
             dq,
@@ -148,7 +169,17 @@ def simulate(
         )
     else:
         message = _run_continuous(
-            controller, plant, log, q, dq, desired, times, control_period, limit, bounds, progress
+            controller,
+            plant,
+            log,
+            q,
+            dq,
+            desired,
+            times,
+            control_period,
+            limit,
+            bounds,
+            progress,  # type: ignore[arg-type]
         )
     k = log.k
     return TrackingResult(
@@ -191,7 +222,7 @@ class _Log:
 
 def _run_sampled(
     ctrl: Controller,
-    plant: _Plant,
+    plant: Plant,
     log: _Log,
     q: FloatArray,
     dq: FloatArray,
@@ -307,7 +338,7 @@ def track(
     q0: ArrayLike | None = None,
     dq0: ArrayLike | None = None,
     theta0: ArrayLike | None = None,
-    plant: Robot | None = None,
+    plant: Robot | Plant | None = None,
     bounds: JointBounds | None = None,
     gains: dict[str, Any] | None = None,
     locked_joints: tuple[str, ...] = (),

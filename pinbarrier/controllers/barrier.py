@@ -114,7 +114,7 @@ class BarrierLaw(Controller):
         Kv = vel.dinverse_at(_just_inside(vel, dq))
         growth = np.maximum(self._J_c / J, self._Kv_c / Kv) ** 2
         cap = self.kappa / (self.control_period * np.abs(self.robot.inverse_mass_matrix(q)).sum(axis=1))
-        return np.minimum(self.kd * growth, np.maximum(cap, self.kd))
+        return np.minimum(self.kd * growth, cap)
 
     def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
         dq_r, ddq_r = self.reference(q, dq, q_d, dq_d, ddq_d)

@@ -65,7 +65,10 @@ class Controller(abc.ABC):
     Args:
         robot: the controller's model (its nominal parameters are the default estimate).
         bounds: joint bounds; default the URDF limits.
-        kd: feedback gain (scalar or per joint); the seed's :math:`\\beta`.
+        kd: feedback gain (scalar or per joint); the seed's :math:`\\beta`. Default: per joint,
+            ``bandwidth`` times the joint's effective inertia :math:`1/\\sum_i |(M^{-1})_{ji}|` at the
+            middle of the range, so that one number suits a 2-link arm and a Panda's wrist alike.
+        bandwidth: the default ``kd``'s rate, in 1/s.
         lam: :math:`\\Lambda` (scalar or per joint), in 1/s.
         gamma: adaptation gain :math:`\\Gamma` (scalar, per parameter, or diagonal matrix).
         theta0: initial estimate :math:`\\hat\\theta(0)`; default ``robot.theta``.
@@ -80,7 +83,8 @@ class Controller(abc.ABC):
         robot: Robot,
         bounds: JointBounds | None = None,
         *,
-        kd: ArrayLike = 14.0,
+        kd: ArrayLike | None = None,
+        bandwidth: float = 20.0,
         lam: ArrayLike = 2.0,
         gamma: ArrayLike = 0.2,
         theta0: ArrayLike | None = None,
@@ -92,6 +96,10 @@ class Controller(abc.ABC):
         self.bounds = bounds if bounds is not None else JointBounds.from_robot(robot)
         if self.bounds.nv != n:
             raise ShapeError(f"bounds are for {self.bounds.nv} joints, the robot has {n}")
+        if kd is None:
+            if not (np.isfinite(bandwidth) and bandwidth > 0):
+                raise ConfigError(f"bandwidth must be finite and > 0, got {bandwidth}")
+            kd = bandwidth / np.abs(robot.inverse_mass_matrix(robot.neutral())).sum(axis=1)
         self.kd = _gain_vector(kd, n, "kd")
         self.lam = _gain_vector(lam, n, "lam")
         self.gamma = _gain_vector(gamma, p, "gamma")
