@@ -68,7 +68,8 @@ class BarrierTransform:
             i = int(np.flatnonzero(bad)[0])
             raise BoundsError(f"component {i}: lower {lo[i]:g} must be < upper {up[i]:g}")
         if center is None:
-            c = np.where((lo < 0.0) & (up > 0.0), 0.0, 0.5 * (lo + up))
+            with np.errstate(invalid="ignore"):  # -inf + inf of unbounded components, masked below
+                c = np.where((lo < 0.0) & (up > 0.0), 0.0, 0.5 * (lo + up))
         else:
             c = np.broadcast_to(np.asarray(center, dtype=float), lo.shape).copy()
         c = np.where(bounded, c, 0.0)
@@ -107,12 +108,17 @@ class BarrierTransform:
     def inverse(self, y: ArrayLike) -> FloatArray:
         """:math:`z = B^{-1}(y)`, inside the interval for every finite ``y``."""
         y = np.asarray(y, dtype=float)
-        return np.where(self.bounded, self._lo + self._width * expit(y + self._kappa), y)
+        u = y + self._kappa
+        # Measured from the nearer end, so that rounding never lands past an end (a + (A - a)·1.0
+        # can exceed A in floating point).
+        z = np.where(u > 0, self._up - self._width * expit(-u), self._lo + self._width * expit(u))
+        return np.where(self.bounded, z, y)
 
     def dinverse(self, y: ArrayLike) -> FloatArray:
         """:math:`K(y) = dB^{-1}/dy > 0`, bounded, tending to 0 at both ends."""
-        s = expit(np.asarray(y, dtype=float) + self._kappa)
-        return np.where(self.bounded, self._width * s * (1.0 - s), 1.0)
+        u = np.asarray(y, dtype=float) + self._kappa
+        # σ(u)σ(-u) rather than σ(1 - σ): 1 - σ(u) loses all relative precision for u ≳ 20.
+        return np.where(self.bounded, self._width * expit(u) * expit(-u), 1.0)
 
     def curvature(self, y: ArrayLike) -> FloatArray:
         """:math:`\\rho(y) = K'(y)/K(y) = 1 - 2\\sigma(u)`, in (-1, 1)."""

@@ -1,0 +1,78 @@
+"""Shared fixtures: robots are loaded once per session (URDF parsing dominates small tests)."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pinbarrier as pb
+
+# Serial arms of example-robot-data that the library names (pinbarrier.assets.EXAMPLE_ARMS).
+EXAMPLE_ARMS = tuple(pb.assets.EXAMPLE_ARMS)
+
+# More serial arms found in example-robot-data's robots/ folder ("any arm means any"): relative
+# path and joints to lock. Each is a fixed-base chain of 1-DoF joints once loaded by Pinocchio.
+EXTRA_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "so101": ("so_arm_description/urdf/so101.urdf", ()),
+    "ur5_joint_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", ()),
+    "ur3_gripper": ("ur_description/urdf/ur3_gripper.urdf", ()),
+    "double_pendulum_continuous": ("double_pendulum_description/urdf/double_pendulum_continuous.urdf", ()),
+    "double_pendulum_simple": ("double_pendulum_description/urdf/double_pendulum_simple.urdf", ()),
+    "asr_twodof": ("asr_twodof_description/urdf/TwoDofs.urdf", ()),
+    "finger_edu": ("finger_edu_description/robots/finger_edu.urdf", ()),
+    "talos_left_arm": ("talos_data/robots/talos_left_arm.urdf", ()),
+    "panda_collision": (
+        "panda_description/urdf/panda_collision.urdf",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+    ),
+}
+
+
+@functools.cache
+def load_robot(name: str) -> pb.Robot:
+    """A robot by short name: ``two_link`` (bundled), an EXAMPLE_ARMS name, or an EXTRA_ARMS name.
+
+    Cached: tests must not mutate the returned model (use ``robot.copy()`` / ``with_parameters``).
+    """
+    if name == "two_link":
+        return pb.Robot.from_urdf(pb.bundled_urdf("two_link"))
+    if name in EXTRA_ARMS:
+        rel, locked = EXTRA_ARMS[name]
+        return pb.Robot.from_urdf(pb.example_robot_data_dir() / rel, locked)
+    return pb.Robot.from_example(name)
+
+
+def random_state(robot: pb.Robot, rng: np.random.Generator, speed: float = 2.0) -> tuple[np.ndarray, ...]:
+    """A random ``(q, dq, dq_r, ddq_r)`` with q inside the URDF range (±π where unbounded)."""
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    up = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    q = rng.uniform(lo, up)
+    return q, *(speed * rng.standard_normal(robot.nv) for _ in range(3))
+
+
+@pytest.fixture(scope="session")
+def two_link() -> pb.Robot:
+    return load_robot("two_link")
+
+
+@pytest.fixture(scope="session")
+def panda() -> pb.Robot:
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="session")
+def ur5() -> pb.Robot:
+    return load_robot("ur5")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20240607)
+
+
+@pytest.fixture(scope="session")
+def two_link_urdf() -> Path:
+    return pb.bundled_urdf("two_link")
