@@ -171,7 +171,9 @@ class TrackingResult:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in _ARRAYS}
             names = tuple(meta.pop("joint_names"))
-            bounds = JointBounds(*(z[f"bounds_{k}"] for k in ("q_lower", "q_upper", "dq_lower", "dq_upper")), names)
+            bounds = JointBounds(
+                z["bounds_q_lower"], z["bounds_q_upper"], z["bounds_dq_lower"], z["bounds_dq_upper"], names
+            )
             effort = z["effort_limit"]
         return cls(**arrays, bounds=bounds, effort_limit=effort, joint_names=names, **meta)
 

@@ -138,7 +138,7 @@ def simulate(
     if not (np.isfinite(noise) and noise >= 0):
         raise ConfigError(f"noise must be finite and >= 0, got {noise}")
     steps = int(round(duration / control_period))
-    times = np.arange(steps) * control_period
+    times: FloatArray = np.arange(steps, dtype=np.float64) * np.float64(control_period)
     q_d, dq_d, ddq_d = sample_desired(desired, times, n)
     if check:
         check_desired(bounds, q_d, dq_d, times)
@@ -168,6 +168,7 @@ def simulate(
             progress,
         )
     else:
+        assert isinstance(plant, Robot)  # checked above
         message = _run_continuous(
             controller,
             plant,
@@ -179,7 +180,7 @@ def simulate(
             control_period,
             limit,
             bounds,
-            progress,  # type: ignore[arg-type]
+            progress,
         )
     k = log.k
     return TrackingResult(
