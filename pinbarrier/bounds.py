@@ -79,7 +79,8 @@ class JointBounds:
         """
         if not 0.0 <= margin < 1.0:
             raise BoundsError(f"margin must be in [0, 1), got {margin}")
-        mid = 0.5 * (robot.lower + robot.upper)
+        with np.errstate(invalid="ignore"):  # -inf + inf for joints without a range, masked below
+            mid = 0.5 * (robot.lower + robot.upper)
         half = 0.5 * (robot.upper - robot.lower)
         finite = np.isfinite(half)
         mid = np.where(finite, mid, 0.0)
