@@ -161,8 +161,11 @@ class TrackingResult:
         )
         arrays["effort_limit"] = self.effort_limit
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
-        tmp.replace(path)  # nothing half-written under the real name
+        try:
+            np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
+            tmp.replace(path)  # nothing half-written under the real name
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
 
     @classmethod

@@ -64,6 +64,19 @@ def _validate_urdf(path: Path) -> None:
         raise URDFError(f"{path} is not well-formed XML: {exc}; fix the file or export it again") from exc
     if root.tag != "robot":
         raise URDFError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
+    # The mistakes yourdfpy (without a scene graph) and Pinocchio report least readably.
+    if root.get("name") is None:
+        raise URDFError(f"{path}: <robot> has no name attribute")
+    links = {link.get("name") for link in root.findall("link")}
+    for joint in root.findall("joint"):
+        jname = joint.get("name")
+        if jname is None:
+            raise URDFError(f"{path}: a <joint> has no name attribute")
+        for tag in ("parent", "child"):
+            el = joint.find(tag)
+            if el is None or el.get("link") not in links:
+                got = None if el is None else el.get("link")
+                raise URDFError(f"{path}: joint {jname!r} names {tag} link {got!r}, which is not a <link> of the file")
     try:
         import yourdfpy
 

@@ -32,7 +32,9 @@ from .trajectories import Desired, SumOfSines
 FloatArray = NDArray[np.float64]
 
 
-def sample_desired(desired: Desired, times: FloatArray, nv: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+def sample_desired(
+    desired: Desired, times: FloatArray, nv: int, names: tuple[str, ...] | None = None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Evaluate ``desired`` on ``times``; checks shapes and finiteness, naming the time."""
     out = np.empty((3, len(times), nv))
     for k, t in enumerate(times):
@@ -49,7 +51,9 @@ def sample_desired(desired: Desired, times: FloatArray, nv: int) -> tuple[FloatA
             if a.shape != (nv,):
                 raise ShapeError(f"desired {name} at t = {t:.4g} s has shape {a.shape}, expected ({nv},)")
             if not np.isfinite(a).all():
-                raise NonFiniteError(f"desired {name} at t = {t:.4g} s is not finite: {a}")
+                j = int(np.flatnonzero(~np.isfinite(a))[0])
+                joint = names[j] if names is not None else f"index {j}"
+                raise NonFiniteError(f"desired {name} at t = {t:.4g} s is {a[j]} at joint {joint!r}: {a}")
             out[i, k] = a
     return out[0], out[1], out[2]
 
@@ -139,11 +143,11 @@ def simulate(
         raise ConfigError(f"noise must be finite and >= 0, got {noise}")
     steps = int(round(duration / control_period))
     times: FloatArray = np.arange(steps, dtype=np.float64) * np.float64(control_period)
-    q_d, dq_d, ddq_d = sample_desired(desired, times, n)
+    q_d, dq_d, ddq_d = sample_desired(desired, times, n, robot.joint_names)
     if check:
         check_desired(bounds, q_d, dq_d, times)
-    q = q_d[0].copy() if q0 is None else _vector(q0, n, "q0")
-    dq = dq_d[0].copy() if dq0 is None else _vector(dq0, n, "dq0")
+    q = q_d[0].copy() if q0 is None else _vector(q0, n, "q0", robot.joint_names)
+    dq = dq_d[0].copy() if dq0 is None else _vector(dq0, n, "dq0", robot.joint_names)
     if check:
         bounds.check(q, dq, "start state")
     limit = plant.effort_limit if saturate else np.full(n, np.inf)
@@ -320,12 +324,14 @@ def _run_continuous(
     return "completed"
 
 
-def _vector(x: ArrayLike, n: int, what: str) -> FloatArray:
+def _vector(x: ArrayLike, n: int, what: str, names: tuple[str, ...] | None = None) -> FloatArray:
     v = np.asarray(x, dtype=float).copy()
     if v.shape != (n,):
         raise ShapeError(f"{what} must have shape ({n},), got {v.shape}")
     if not np.isfinite(v).all():
-        raise NonFiniteError(f"{what} contains NaN or inf: {v}")
+        i = int(np.flatnonzero(~np.isfinite(v))[0])
+        joint = f" at joint {names[i]!r}" if names is not None else f" at index {i}"
+        raise NonFiniteError(f"{what} is {v[i]}{joint}: {v}")
     return v
 
 

@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import pinbarrier as pb
@@ -32,7 +32,16 @@ def intervals(draw: st.DrawFn, contain_zero: bool | None = None) -> tuple[float,
             a = -draw(st.floats(0.001, 50.0)) - w
         return a, a + w
     a = draw(st.floats(-60.0, 50.0))
+    if a < 0 < a + w:  # centre 0: keep it off the ends (see well_centered)
+        assume(min(-a, a + w) >= 1e-9 * w)
     return a, a + w
+
+
+def well_centered(tr: BarrierTransform) -> bool:
+    """The centre c (0 or the midpoint) not absurdly near an end (hypothesis finds a = -1e-308 < 0 < A):
+    there the offset κ = ln((c - a)/(A - c)) is ~ -700 and B^{-1}(0) = c underflows onto the end."""
+    c, a, A = tr.center[0], tr.lower[0], tr.upper[0]
+    return min(c - a, A - c) >= 1e-9 * (A - a)
 
 
 def scale(a: float, A: float) -> float:
@@ -102,6 +111,7 @@ def test_inverse_of_forward_is_identity_inside(iv: tuple[float, float], u: float
 def test_forward_of_inverse_is_identity_for_moderate_y(iv: tuple[float, float], y: float) -> None:
     a, A = iv
     tr = BarrierTransform([a], [A])
+    assert well_centered(tr)
     z = tr.inverse(np.array([y]))
     assert tr.contains(z).all()
     # error in z (a few ulps of the interval's scale) amplified by dB/dz

@@ -107,7 +107,8 @@ class Controller(abc.ABC):
         if theta0.shape != (p,):
             raise ShapeError(f"theta0 must have shape ({p},), got {theta0.shape}")
         if not np.isfinite(theta0).all():
-            raise NonFiniteError("theta0 contains NaN or inf")
+            i = int(np.flatnonzero(~np.isfinite(theta0))[0])
+            raise NonFiniteError(f"theta0 is {theta0[i]} at parameter {i} ({robot.parameter_names[i]})")
         self.box = box if box is not None else ParameterBox.around(theta0)
         if self.box.lower.shape != (p,):
             raise ShapeError(f"parameter box must have shape ({p},), got {self.box.lower.shape}")
