@@ -1,0 +1,167 @@
+"""The fast per-sample path (pinbarrier.fast) gives the reference Controller.step's torque and estimate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import load_robot
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import pinbarrier as pb
+from pinbarrier.controllers import SlotineLi, make_controller
+from pinbarrier.fast import FastController, fast_controller
+
+ROBOTS = ("two_link", "ur5", "panda")
+LAWS = ("paper", "slotine_li")  # "barrier" joins once its law is settled (issue 6)
+RTOL = 1e-12
+
+
+def _bounds(robot: pb.Robot) -> pb.JointBounds:
+    return pb.JointBounds.from_robot(robot, margin=0.05)
+
+
+def _state(bounds: pb.JointBounds, rng: np.random.Generator, reach: float = 0.98) -> tuple[np.ndarray, ...]:
+    """Random (q, dq, q_d, dq_d, ddq_d) strictly inside the bounds; ``reach`` of each range is used."""
+    lo = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
+    up = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
+    mid, half = 0.5 * (lo + up), 0.5 * reach * (up - lo)
+    vmid, vhalf = 0.5 * (bounds.dq_lower + bounds.dq_upper), 0.5 * reach * (bounds.dq_upper - bounds.dq_lower)
+    n = bounds.nv
+    q, q_d = (mid + half * rng.uniform(-1, 1, n) for _ in range(2))
+    dq, dq_d = (vmid + vhalf * rng.uniform(-1, 1, n) for _ in range(2))
+    return q, dq, q_d, dq_d, 5.0 * rng.standard_normal(n)
+
+
+def _pair(law: str, robot: pb.Robot, **gains: object) -> tuple[pb.Controller, FastController]:
+    """A reference controller and the fast path of an identical, independent one."""
+    bounds = _bounds(robot)
+    ref = make_controller(law, robot, bounds, **gains)
+    fast = fast_controller(make_controller(law, robot, bounds, **gains))
+    assert fast is not None, f"no fast path for {law!r}"
+    return ref, fast
+
+
+def _close(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest error relative to the largest entry of ``a``."""
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("law", LAWS)
+def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
+    robot = load_robot(name)
+    ref, fast = _pair(law, robot, gamma=5.0)  # a large gain, so the estimate moves visibly
+    rng = np.random.default_rng(7)
+    theta0 = ref.theta_hat.copy()
+    for _ in range(40):
+        x = _state(ref.bounds, rng)
+        tau_ref = ref.step(*x, 1e-3)
+        tau_fast = fast.step(*x, 1e-3)
+        assert _close(tau_ref, tau_fast) < RTOL
+        assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+    assert not np.allclose(ref.theta_hat, theta0), "the estimate must have moved for the comparison to mean much"
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), law=st.sampled_from(LAWS), name=st.sampled_from(ROBOTS))
+def test_one_step_equivalence_property(seed: int, law: str, name: str) -> None:
+    """Any state inside the bounds (up to 99.9 % of each range), any robot, any law."""
+    robot = load_robot(name)
+    ref, fast = _pair(law, robot, gamma=2.0)
+    x = _state(ref.bounds, np.random.default_rng(seed), reach=0.999)
+    dt = 10 ** np.random.default_rng(seed + 1).uniform(-4, -2)
+    assert _close(ref.step(*x, dt), fast.step(*x, dt)) < RTOL
+    assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_continuous_joints_use_the_configuration(law: str) -> None:
+    """nq != nv: the fast path converts joint coordinates to Pinocchio's (cos, sin) as the reference does."""
+    robot = load_robot("double_pendulum_continuous")
+    assert robot.nq != robot.nv
+    bounds = pb.JointBounds(
+        np.full(robot.nv, -np.inf), np.full(robot.nv, np.inf), -np.ones(robot.nv), np.ones(robot.nv)
+    )
+    ref = make_controller(law, robot, bounds)
+    fast = fast_controller(make_controller(law, robot, bounds))
+    assert fast is not None
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        x = (
+            rng.uniform(-6, 6, robot.nv),
+            rng.uniform(-0.9, 0.9, robot.nv),
+            rng.uniform(-6, 6, robot.nv),
+            rng.uniform(-0.9, 0.9, robot.nv),
+            rng.standard_normal(robot.nv),
+        )
+        assert _close(ref.step(*x, 1e-3), fast.step(*x, 1e-3)) < RTOL
+        assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_frozen_estimate_and_changing_period(law: str, panda: pb.Robot) -> None:
+    ref, fast = _pair(law, panda, adapt=False)
+    rng = np.random.default_rng(11)
+    for dt in (1e-3, 2e-3, 1e-3, 5e-4):
+        x = _state(ref.bounds, rng)
+        assert _close(ref.step(*x, dt), fast.step(*x, dt)) < RTOL
+    np.testing.assert_array_equal(fast.theta_hat, fast.controller.theta0)
+    ref, fast = _pair(law, panda, gamma=3.0)
+    for dt in (1e-3, 2e-3, 1e-3, 5e-4):  # the cached T·Γ must follow dt
+        x = _state(ref.bounds, rng)
+        ref.step(*x, dt)
+        fast.step(*x, dt)
+        assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+
+
+def test_estimate_is_shared_with_the_wrapped_controller(panda: pb.Robot) -> None:
+    ctrl = make_controller("slotine_li", panda, _bounds(panda), gamma=3.0)
+    fast = fast_controller(ctrl)
+    assert fast is not None
+    x = _state(ctrl.bounds, np.random.default_rng(0))
+    fast.step(*x, 1e-3)
+    assert fast.theta_hat is ctrl.theta_hat
+    assert not np.array_equal(ctrl.theta_hat, ctrl.theta0)
+    fast.reset()
+    np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta0)
+    assert fast.theta_hat is ctrl.theta_hat
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_bad_inputs_raise_the_reference_errors(law: str, two_link: pb.Robot) -> None:
+    ref, fast = _pair(law, two_link)
+    x = list(_state(ref.bounds, np.random.default_rng(5)))
+    theta = fast.theta_hat.copy()
+    nan = list(x)
+    nan[1] = np.array([0.1, np.nan])
+    with pytest.raises(pb.NonFiniteError, match="dq"):
+        fast.step(*nan, 1e-3)
+    wrong = list(x)
+    wrong[0] = np.zeros(1)  # would broadcast silently in numpy
+    with pytest.raises(pb.ShapeError):
+        fast.step(*wrong, 1e-3)
+    np.testing.assert_array_equal(fast.theta_hat, theta)  # untouched by a failed step
+    # A list is fine (the reference path takes any array-like)
+    assert _close(ref.step(*x, 1e-3), fast.step(*[v.tolist() for v in x], 1e-3)) < RTOL
+
+
+def test_paper_outside_its_interval_raises_like_the_reference(two_link: pb.Robot) -> None:
+    ref, fast = _pair("paper", two_link)
+    q, dq, q_d, dq_d, ddq_d = _state(ref.bounds, np.random.default_rng(5))
+    q = q.copy()
+    q[1] = ref.bounds.q_upper[1] + 0.01
+    with pytest.raises(pb.NonFiniteError, match="outside") as fast_err:
+        fast.step(q, dq, q_d, dq_d, ddq_d, 1e-3)
+    with pytest.raises(pb.NonFiniteError) as ref_err:
+        ref.step(q, dq, q_d, dq_d, ddq_d, 1e-3)
+    assert str(fast_err.value) == str(ref_err.value)
+
+
+def test_unknown_subclass_has_no_fast_path(two_link: pb.Robot) -> None:
+    class Custom(SlotineLi):
+        def reference(self, q, dq, q_d, dq_d, ddq_d):  # type: ignore[no-untyped-def]
+            return dq_d, ddq_d
+
+    assert fast_controller(Custom(two_link)) is None
+    assert isinstance(fast_controller(SlotineLi(two_link)), FastController)
