@@ -1,0 +1,218 @@
+"""meshcat views of a run: recorded scene, standalone HTML replay, loopback-only server, real browser."""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from pathlib import Path
+
+import meshcat
+import numpy as np
+import pytest
+import umsgpack
+
+import pinbarrier as pb
+from pinbarrier import plots, seed, viz
+
+IN_CI = bool(os.environ.get("CI"))
+
+
+def need_chromium() -> str:
+    """Chromium's path; in CI a missing browser fails the test (CI installs it), locally it skips."""
+    exe = viz.find_chromium()
+    if exe is None:
+        if IN_CI:
+            pytest.fail("chromium is not installed but CI is set: .ci/run installs Debian's chromium package")
+        pytest.skip("chromium not installed (apt-get install chromium); set CI=1 to make this a failure")
+    return exe
+
+
+@pytest.fixture(scope="module")
+def two_link_run(two_link: pb.Robot) -> pb.TrackingResult:
+    return pb.track(
+        two_link,
+        pb.SeedTrajectory(),
+        duration=2.0,
+        bounds=seed.bounds(two_link.joint_names),
+        gains=seed.GAINS,
+        theta0=0.7 * two_link.theta,
+    )
+
+
+@pytest.fixture(scope="module")
+def panda_run(panda: pb.Robot) -> pb.TrackingResult:
+    return pb.track(panda, duration=0.6)
+
+
+def recorded(result: pb.TrackingResult, robot: pb.Robot, **kw) -> tuple[viz.RecordingWindow, viz.Scene]:
+    window = viz.RecordingWindow()
+    scene = viz.build_scene(meshcat.Visualizer(window=window), result, robot, **kw)
+    return window, scene
+
+
+def animation_of(window: viz.RecordingWindow) -> dict[str, dict]:
+    """The recorded animation's clips by node path."""
+    anim = [umsgpack.unpackb(c) for c in window.packed() if umsgpack.unpackb(c)["type"] == "set_animation"]
+    assert len(anim) == 1
+    return {a["path"]: a["clip"] for a in anim[0]["animations"]}
+
+
+# ---------------------------------------------------------------------------------------------- recording
+def test_recording_window_replaces_repeated_transforms_and_drops_deleted_paths():
+    w = viz.RecordingWindow()
+    vis = meshcat.Visualizer(window=w)
+    vis["a/b"].set_object(meshcat.geometry.Box([1, 1, 1]))
+    for x in range(5):
+        vis["a/b"].set_transform(np.diag([1.0, 1.0, 1.0, 1.0]) + np.eye(4) * x)
+    vis["c"].set_object(meshcat.geometry.Sphere(1.0))
+    assert len([c for c in w.commands if c]) == 3
+    assert w.commands[1]["matrix"][0] == 5.0  # the last transform, in the first one's place
+    vis["a"].delete()
+    kinds = [umsgpack.unpackb(c)["path"] for c in w.packed()]
+    assert kinds == ["/meshcat/c"]
+
+
+def test_geometry_of_a_locked_panda_matches_its_reduced_model(panda: pb.Robot):
+    geo = viz.robot_geometry(panda)
+    assert list(geo.model.names) == list(panda.model.names)
+    assert geo.visual.ngeoms >= 10 and geo.collision.ngeoms >= 10
+    # the fingers' meshes hang on the last arm joint once their joints are locked
+    assert max(g.parentJoint for g in geo.visual.geometryObjects) == panda.model.njoints - 1
+    assert all(g.meshPath.endswith(".dae") for g in geo.visual.geometryObjects if g.meshPath)
+
+
+def test_end_effector_is_the_farthest_frame_on_the_last_joint(panda: pb.Robot, two_link: pb.Robot):
+    assert panda.model.frames[viz.end_effector_frame(panda.model)].name == "panda_hand_tcp"
+    assert two_link.model.frames[viz.end_effector_frame(two_link.model)].name == "tool"
+
+
+def test_scene_animates_robot_ghost_and_gauges(two_link: pb.Robot, two_link_run: pb.TrackingResult):
+    window, scene = recorded(two_link_run, two_link, fps=20)
+    geo = viz.robot_geometry(two_link)
+    assert len(scene.robot_nodes) == geo.visual.ngeoms == len(scene.ghost_nodes)
+    assert len(scene.gauge_nodes) == 2 * two_link.nv
+    span = two_link_run.t[-1] - two_link_run.t[0]
+    assert scene.n_frames == int(np.floor(span * 20)) + 1
+    clips = animation_of(window)
+    for node in scene.robot_nodes + scene.ghost_nodes:
+        clip = clips["/meshcat/pinbarrier/" + node]
+        names = {t["name"] for t in clip["tracks"]}
+        assert {".position", ".quaternion"} <= names
+        assert all(len(t["keys"]) == scene.n_frames for t in clip["tracks"])
+    # the ghost follows q_des and the robot q: they differ where tracking is imperfect (theta0 = 0.7 theta)
+    last = scene.robot_nodes[-1]
+    p_robot = np.array([k["value"] for k in clips["/meshcat/pinbarrier/" + last]["tracks"][0]["keys"]])
+    p_ghost = np.array([k["value"] for k in clips["/meshcat/pinbarrier/" + scene.ghost_nodes[-1]]["tracks"][0]["keys"]])
+    assert np.abs(p_robot - p_ghost).max() > 1e-4
+
+
+def test_gauge_colours_follow_the_margins(two_link: pb.Robot, two_link_run: pb.TrackingResult):
+    window, scene = recorded(two_link_run, two_link, fps=20)
+    clips = animation_of(window)
+    mq, _ = plots.result_margins(two_link_run)
+    idx = np.clip(
+        np.searchsorted(two_link_run.t, two_link_run.t[0] + np.arange(scene.n_frames) / scene.fps - 1e-12), 0, None
+    )
+    for i in range(two_link.nv):
+        clip = clips[f"/meshcat/pinbarrier/gauges/position/{i:02d}/marker/<object>"]
+        (track,) = clip["tracks"]
+        assert track["name"] == ".material.color" and track["type"] == "color"
+        colors = np.array([k["value"] for k in track["keys"]])
+        np.testing.assert_allclose(colors, plots.margin_color(mq[idx, i]), atol=1e-12)
+    # the seed run takes joint 1 close to its lower bound: some frame is red, some green
+    colors = np.array(
+        [k["value"] for k in clips["/meshcat/pinbarrier/gauges/position/00/marker/<object>"]["tracks"][0]["keys"]]
+    )
+    assert (colors[:, 0] > 0.8).any() and (colors[:, 1] - colors[:, 0] > 0.3).any()
+
+
+def test_standalone_html_needs_no_server(two_link: pb.Robot, two_link_run: pb.TrackingResult, tmp_path: Path):
+    path, _scene = viz.export_html(two_link_run, tmp_path / "run.html", two_link)
+    text = path.read_text()
+    assert text.startswith("<!DOCTYPE html>")
+    assert "MeshCat.Viewer" in text and "handle_command_bytearray" in text
+    assert "viewer.connect(" not in text and "WebSocket(" not in text.split("pinbarrierCommands")[1]
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_scene_rejects_a_result_of_another_robot(panda: pb.Robot, two_link_run: pb.TrackingResult):
+    with pytest.raises(viz.VizError, match="differ"):
+        viz.build_scene(meshcat.Visualizer(window=viz.RecordingWindow()), two_link_run, panda)
+
+
+def test_robot_is_found_again_from_a_saved_result(panda_run: pb.TrackingResult, tmp_path: Path):
+    back = pb.TrackingResult.load(panda_run.save(tmp_path / "r.npz"))
+    robot = viz.robot_for_result(back)
+    assert robot.joint_names == panda_run.joint_names
+
+
+# ---------------------------------------------------------------------------------------------- loopback
+def test_is_loopback_rejects_wildcards():
+    assert viz.is_loopback("127.0.0.1") and viz.is_loopback("::1")
+    assert not viz.is_loopback("0.0.0.0") and not viz.is_loopback("::") and not viz.is_loopback("192.168.1.2")
+
+
+def _interface_addresses() -> list[str]:
+    import psutil
+
+    return [
+        a.address
+        for addrs in psutil.net_if_addrs().values()
+        for a in addrs
+        if a.family == socket.AF_INET and not viz.is_loopback(a.address)
+    ]
+
+
+def test_meshcat_server_listens_on_loopback_only():
+    with viz.start_server() as server:
+        listening = viz.listening_addresses(server.pid)
+        ports = {p for _, p in listening}
+        assert len(ports) >= 2, listening  # the ZMQ socket and the web server
+        assert all(viz.is_loopback(a) for a, _ in listening), listening
+        web_port = int(server.web_url.rsplit(":", 1)[1].split("/")[0])
+        assert web_port in ports
+        # the web server answers on 127.0.0.1 ...
+        with socket.create_connection(("127.0.0.1", web_port), timeout=5):
+            pass
+        # ... and refuses this machine's own non-loopback addresses (traffic stays on this host)
+        for addr in _interface_addresses():
+            for port in ports:
+                with pytest.raises(OSError), socket.create_connection((addr, port), timeout=2):
+                    pass
+    deadline = time.monotonic() + 5
+    while server.process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server.process.poll() is not None
+
+
+# ---------------------------------------------------------------------------------------------- real browser
+def _pixels(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"), dtype=int)
+
+
+@pytest.mark.browser
+def test_html_replay_of_a_panda_run_draws_the_robot(panda: pb.Robot, panda_run: pb.TrackingResult, tmp_path: Path):
+    need_chromium()
+    window, _scene = recorded(panda_run, panda)
+    full = tmp_path / "panda.html"
+    full.write_text(viz.standalone_html(window.packed()))
+    # the same scene, camera and gauges without the robot and its ghost: the empty scene
+    vis = meshcat.Visualizer(window=window)
+    vis["pinbarrier/robot"].delete()
+    vis["pinbarrier/ghost"].delete()
+    empty = tmp_path / "empty.html"
+    empty.write_text(viz.standalone_html(window.packed()))
+    size = (900, 600)
+    a = _pixels(viz.screenshot(full, tmp_path / "panda.png", time=0.3, size=size))
+    b = _pixels(viz.screenshot(empty, tmp_path / "empty.png", time=0.3, size=size))
+    assert a.shape == b.shape == (size[1], size[0], 3)
+    assert b.std() > 5  # the empty scene rendered (background gradient, grid, gauges), not a blank page
+    diff = np.abs(a - b).sum(axis=2) > 40
+    ys, xs = np.nonzero(diff)
+    # the robot covers a sizeable blob, on the left of the image where it stands (the gauges are right)
+    assert diff.mean() > 0.02, diff.mean()
+    assert np.median(xs) < 0.5 * size[0], np.median(xs)
+    assert 0.1 * size[1] < np.median(ys) < 0.9 * size[1]
