@@ -20,6 +20,7 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python examples/two_link.py --out $(OUT)/two_link
+	MPLBACKEND=Agg $(BIN)/pinbarrier demo two-link --out $(OUT)/two_link_viz --quiet
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check pinbarrier tests examples benchmarks
