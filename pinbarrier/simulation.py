@@ -15,16 +15,19 @@ its ``message`` says when and where.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .bounds import JointBounds
 from .controllers import Controller, make_controller
 from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
+from .fast import fast_controller
 from .results import TrackingResult
 from .robot import Robot
 from .trajectories import Desired, SumOfSines
@@ -35,27 +38,45 @@ FloatArray = NDArray[np.float64]
 def sample_desired(
     desired: Desired, times: FloatArray, nv: int, names: tuple[str, ...] | None = None
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Evaluate ``desired`` on ``times``; checks shapes and finiteness, naming the time."""
+    """Evaluate ``desired`` on ``times``; checks shapes and finiteness, naming the time.
+
+    Errors come in time order (a non-finite sample before a failing one is reported first);
+    finiteness is checked on the whole array at once, which is what makes long runs cheap to set up.
+    """
     out = np.empty((3, len(times), nv))
     for k, t in enumerate(times):
         try:
             values = desired(float(t))
         except PinbarrierError:
+            _raise_nonfinite(out, k, times, names)
             raise
         except Exception as exc:
+            _raise_nonfinite(out, k, times, names)
             raise ConfigError(f"desired trajectory raised at t = {t:.4g} s: {exc!r}") from exc
         if not isinstance(values, tuple | list) or len(values) != 3:
+            _raise_nonfinite(out, k, times, names)
             raise ShapeError("desired(t) must return a tuple (q, dq, ddq)")
         for i, (name, v) in enumerate(zip(("q", "dq", "ddq"), values, strict=True)):
             a = np.asarray(v, dtype=float)
             if a.shape != (nv,):
+                _raise_nonfinite(out, k, times, names)
                 raise ShapeError(f"desired {name} at t = {t:.4g} s has shape {a.shape}, expected ({nv},)")
-            if not np.isfinite(a).all():
-                j = int(np.flatnonzero(~np.isfinite(a))[0])
-                joint = names[j] if names is not None else f"index {j}"
-                raise NonFiniteError(f"desired {name} at t = {t:.4g} s is {a[j]} at joint {joint!r}: {a}")
             out[i, k] = a
+    _raise_nonfinite(out, len(times), times, names)
     return out[0], out[1], out[2]
+
+
+def _raise_nonfinite(out: FloatArray, upto: int, times: FloatArray, names: tuple[str, ...] | None) -> None:
+    """NonFiniteError for the first non-finite value among the first ``upto`` samples, if any."""
+    bad = ~np.isfinite(out[:, :upto])
+    if not bad.any():
+        return
+    k = int(np.flatnonzero(bad.any(axis=(0, 2)))[0])
+    i = int(np.flatnonzero(bad[:, k].any(axis=1))[0])
+    a, j = out[i, k], int(np.flatnonzero(bad[i, k])[0])
+    joint = names[j] if names is not None else f"index {j}"
+    name, t = ("q", "dq", "ddq")[i], times[k]
+    raise NonFiniteError(f"desired {name} at t = {t:.4g} s is {a[j]} at joint {joint!r}: {a}")
 
 
 def check_desired(bounds: JointBounds, q_d: FloatArray, dq_d: FloatArray, times: FloatArray) -> None:
@@ -80,24 +101,51 @@ class Plant(Protocol):
 
 
 class RigidBodyPlant:
-    """The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call."""
+    """The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call.
+
+    The stage states live in buffers reused from call to call (numpy's per-call cost, not the
+    arithmetic, dominates at this size); the operations and their order are those of the textbook
+    formula, so the result is the same to the last bit. The returned arrays are new.
+    """
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.nv = robot.nv
         self.theta = robot.theta
         self.effort_limit = robot.effort_limit
+        self._stage = np.empty((8, robot.nv))  # q2, v2, q3, v3, q4, v4 and two scratch rows
+
+    def _fd(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
+        robot = self.robot
+        if robot.nq == robot.nv:  # else continuous joints need the (cos, sin) configuration
+            return pin.aba(robot.model, robot.data, q, dq, tau)
+        return robot.forward_dynamics(q, dq, tau)
 
     def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-        fd = self.robot.forward_dynamics
+        fd = self._fd
+        q2, v2, q3, v3, q4, v4, w1, w2 = self._stage
+        half = 0.5 * h
         a1 = fd(q, dq, tau)
-        q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
+        np.add(q, np.multiply(half, dq, out=q2), out=q2)  # q2 = q + h/2 dq
+        np.add(dq, np.multiply(half, a1, out=v2), out=v2)  # v2 = dq + h/2 a1
         a2 = fd(q2, v2, tau)
-        q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
+        np.add(q, np.multiply(half, v2, out=q3), out=q3)
+        np.add(dq, np.multiply(half, a2, out=v3), out=v3)
         a3 = fd(q3, v3, tau)
-        q4, v4 = q + h * v3, dq + h * a3
+        np.add(q, np.multiply(h, v3, out=q4), out=q4)
+        np.add(dq, np.multiply(h, a3, out=v4), out=v4)
         a4 = fd(q4, v4, tau)
-        return q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4), dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        sixth = h / 6
+        # q + h/6 (dq + 2 v2 + 2 v3 + v4), summed left to right
+        np.add(dq, np.multiply(2, v2, out=w1), out=w1)
+        np.add(w1, np.multiply(2, v3, out=w2), out=w1)
+        np.add(w1, v4, out=w1)
+        q_next = q + np.multiply(sixth, w1, out=w1)
+        # dq + h/6 (a1 + 2 a2 + 2 a3 + a4)
+        np.add(a1, np.multiply(2, a2, out=w1), out=w1)
+        np.add(w1, np.multiply(2, a3, out=w2), out=w1)
+        np.add(w1, a4, out=w1)
+        return q_next, dq + np.multiply(sixth, w1, out=w1)
 
 
 def _saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
@@ -120,10 +168,13 @@ def simulate(
     seed: int | None = 0,
     check: bool = True,
     progress: Callable[[float], None] | None = None,
+    fast: bool = True,
 ) -> TrackingResult:
     """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`Plant`); see the module docstring.
 
-    Inputs are all checked first. Continuous mode needs a :class:`Robot` plant.
+    Inputs are all checked first. Continuous mode needs a :class:`Robot` plant. ``fast`` lets the
+    sampled loop use the law's fast path (:mod:`pinbarrier.fast`: same torque and estimate to
+    rounding, tested to 1e-12) where one exists; ``fast=False`` runs :meth:`Controller.step`.
     """
     robot, bounds = controller.robot, controller.bounds
     if mode == "continuous" and not isinstance(plant, Robot):
@@ -170,6 +221,7 @@ def simulate(
             seed,
             bounds,
             progress,
+            fast,
         )
     else:
         assert isinstance(plant, Robot)  # checked above
@@ -198,7 +250,7 @@ def simulate(
         tau_cmd=log.tau_cmd[:k],
         theta_hat=log.theta[:k],
         theta_true=plant.theta,
-        fine_margins=log.fine,
+        fine_margins=log.fine(bounds),
         bounds=bounds,
         effort_limit=plant.effort_limit.copy(),
         controller=controller.name,
@@ -218,11 +270,24 @@ class _Log:
         self.q, self.dq = np.empty((steps, n)), np.empty((steps, n))
         self.tau, self.tau_cmd = np.empty((steps, n)), np.empty((steps, n))
         self.theta = np.empty((steps, p))
-        self.fine = np.full((4, n), np.inf)
+        # Extremes of q and dq over every substep: min_t(q_t - lower) == min_t(q_t) - lower exactly
+        # (rounding is monotone), and four min/max calls per substep are cheaper than the margins.
+        self.q_min, self.q_max = np.full(n, np.inf), np.full(n, -np.inf)
+        self.dq_min, self.dq_max = np.full(n, np.inf), np.full(n, -np.inf)
         self.k = 0
 
     def margins(self, bounds: JointBounds, q: FloatArray, dq: FloatArray) -> None:
-        np.minimum(self.fine, np.array(bounds.margins(q, dq)), out=self.fine)
+        """Record a state for :meth:`fine` (``bounds`` is the one :meth:`fine` is asked for)."""
+        np.minimum(self.q_min, q, out=self.q_min)
+        np.maximum(self.q_max, q, out=self.q_max)
+        np.minimum(self.dq_min, dq, out=self.dq_min)
+        np.maximum(self.dq_max, dq, out=self.dq_max)
+
+    def fine(self, bounds: JointBounds) -> FloatArray:
+        """Worst margins (4, nv) over the recorded states, in the order of :meth:`JointBounds.margins`."""
+        m = [self.q_min - bounds.q_lower, bounds.q_upper - self.q_max]
+        m += [self.dq_min - bounds.dq_lower, bounds.dq_upper - self.dq_max]
+        return np.array(m)  # +inf where nothing was recorded or a bound is infinite
 
 
 def _run_sampled(
@@ -242,27 +307,32 @@ def _run_sampled(
     seed: int | None,
     bounds: JointBounds,
     progress: Callable[[float], None] | None,
+    fast: bool = True,
 ) -> str:
     rng = np.random.default_rng(seed)
     h = T / substeps
     every = max(1, len(times) // 100)
+    # The fast path (pinbarrier.fast) computes the same torque and estimate with fewer numpy calls.
+    law = (fast_controller(ctrl) if fast else None) or ctrl
+    neg_limit = -limit
+    zero = np.zeros_like(q)  # x @ 0 is 0 for finite x and NaN otherwise: one cheap finiteness test
+    log.margins(bounds, q, dq)
     for k, t in enumerate(times):
-        log.margins(bounds, q, dq)
         if noise > 0:
             q_meas, dq_meas = q + noise * rng.standard_normal(q.shape), dq + noise * 10 * rng.standard_normal(dq.shape)
         else:
             q_meas, dq_meas = q, dq
-        theta = ctrl.theta_hat.copy()
+        log.theta[k] = ctrl.theta_hat  # the estimate the torque is computed with
         try:
-            tau_cmd = ctrl.step(q_meas, dq_meas, q_d[k], dq_d[k], ddq_d[k], T)
+            tau_cmd = law.step(q_meas, dq_meas, q_d[k], dq_d[k], ddq_d[k], T)
         except NonFiniteError as exc:
             return f"stopped at t = {t:.4g} s (sample {k}): non-finite controller output: {exc}"
-        tau = _saturate(tau_cmd, limit)
-        log.q[k], log.dq[k], log.tau[k], log.tau_cmd[k], log.theta[k] = q, dq, tau, tau_cmd, theta
+        tau = np.minimum(np.maximum(tau_cmd, neg_limit), limit)  # saturation (tau_cmd is finite)
+        log.q[k], log.dq[k], log.tau[k], log.tau_cmd[k] = q, dq, tau, tau_cmd
         log.k = k + 1
         for _ in range(substeps):
             q, dq = plant.step(q, dq, tau, h)
-            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+            if not math.isfinite(q @ zero + dq @ zero):
                 return f"stopped at t = {t:.4g} s (sample {k}): non-finite plant state"
             log.margins(bounds, q, dq)
         if progress is not None and k % every == 0:
@@ -355,6 +425,7 @@ def track(
     noise: float = 0.0,
     seed: int | None = 0,
     progress: Callable[[float], None] | None = None,
+    fast: bool = True,
 ) -> TrackingResult:
     """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -374,6 +445,7 @@ def track(
         substeps: RK4 plant steps per control period.
         saturate: clip torques at the plant's effort limits.
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
+        fast: use the law's fast per-sample path (:mod:`pinbarrier.fast`) where one exists.
     """
     if not isinstance(robot, Robot):
         robot = Robot.from_urdf(robot, locked_joints)
@@ -407,4 +479,5 @@ def track(
         noise=noise,
         seed=seed,
         progress=progress,
+        fast=fast,
     )

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 import pinbarrier as pb
 from pinbarrier.controllers import SlotineLi, make_controller
 from pinbarrier.fast import FastController, fast_controller
+from pinbarrier.simulation import RigidBodyPlant
 
 ROBOTS = ("two_link", "ur5", "panda")
 LAWS = ("paper", "slotine_li")  # "barrier" joins once its law is settled (issue 6)
@@ -165,3 +166,57 @@ def test_unknown_subclass_has_no_fast_path(two_link: pb.Robot) -> None:
 
     assert fast_controller(Custom(two_link)) is None
     assert isinstance(fast_controller(SlotineLi(two_link)), FastController)
+
+
+def _textbook_rk4(robot: pb.Robot, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, h: float) -> tuple:
+    fd = robot.forward_dynamics
+    a1 = fd(q, dq, tau)
+    q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
+    a2 = fd(q2, v2, tau)
+    q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
+    a3 = fd(q3, v3, tau)
+    q4, v4 = q + h * v3, dq + h * a3
+    a4 = fd(q4, v4, tau)
+    return q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4), dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+
+
+@pytest.mark.parametrize("name", [*ROBOTS, "double_pendulum_continuous"])
+def test_buffered_rk4_plant_is_the_textbook_formula_to_the_bit(name: str) -> None:
+    robot = load_robot(name)
+    plant = RigidBodyPlant(robot.copy())
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q, dq, tau = rng.uniform(-1, 1, robot.nv), rng.uniform(-1, 1, robot.nv), rng.uniform(-5, 5, robot.nv)
+        q_next, dq_next = plant.step(q, dq, tau, 5e-4)
+        q_ref, dq_ref = _textbook_rk4(robot, q, dq, tau, 5e-4)
+        np.testing.assert_array_equal(q_next, q_ref)
+        np.testing.assert_array_equal(dq_next, dq_ref)
+        again = plant.step(q, dq, tau, 5e-4)  # buffers reused: earlier results must not change
+        np.testing.assert_array_equal(q_next, again[0])
+        np.testing.assert_array_equal(dq_next, again[1])
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_simulate_with_and_without_the_fast_path(law: str, two_link: pb.Robot) -> None:
+    """The same run (to rounding; here bit for bit) whether the loop uses the fast path or Controller.step."""
+    bounds = _bounds(two_link)
+    desired = pb.SumOfSines.within(bounds, 0.7)
+    plant = two_link.with_payload(0.5)
+    runs = [
+        pb.simulate(make_controller(law, two_link, bounds, gamma=2.0), plant, desired, duration=0.3, fast=f)
+        for f in (True, False)
+    ]
+    for key in ("q", "dq", "tau", "tau_cmd", "theta_hat", "fine_margins"):
+        np.testing.assert_allclose(getattr(runs[0], key), getattr(runs[1], key), rtol=1e-10, atol=1e-12)
+    assert runs[0].message == runs[1].message
+
+
+def test_fine_margins_are_the_worst_over_every_substep(two_link: pb.Robot) -> None:
+    """The loop keeps extremes of q and dq instead of margins; the result is the margins' minimum."""
+    bounds = _bounds(two_link)
+    run = pb.simulate(
+        SlotineLi(two_link, bounds), two_link, pb.SumOfSines.within(bounds, 0.7), duration=0.2, substeps=1
+    )
+    sampled = np.array(bounds.margins(run.q, run.dq)).min(axis=1)
+    assert (run.fine_margins <= sampled + 1e-15).all()
+    assert np.all(sampled - run.fine_margins < 0.05)  # substeps add one sample each: close to the samples
