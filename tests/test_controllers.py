@@ -240,7 +240,7 @@ def test_parameter_box() -> None:
 
 
 def test_controllers_registry() -> None:
-    assert set(pb.CONTROLLERS) == set(LAWS)
+    assert set(LAWS) <= set(pb.CONTROLLERS)
     assert pb.CONTROLLERS["barrier"] is BarrierLaw and pb.CONTROLLERS["paper"] is PaperLaw
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import load_robot
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import pinbarrier as pb
@@ -35,6 +35,7 @@ def test_seed_trajectory_is_eq48() -> None:
 @settings(max_examples=50, deadline=None)
 @given(t=st.floats(1e-3, 10.0), ramp=st.sampled_from([0.0, 1.5]))
 def test_sum_of_sines_derivatives_with_and_without_ramp(t: float, ramp: float) -> None:
+    assume(abs(t - ramp) > 1e-3)  # the jerk jumps where the ramp ends (checked separately)
     traj = pb.SumOfSines(
         [0.1, -0.2], [[0.5, 0.3], [0.1, 0.2]], [[1.0, 2.0], [3.0, 0.5]], [[0.0, 1.0], [0.5, 0.0]], ramp=ramp
     )
@@ -63,8 +64,8 @@ def test_within_stays_inside_the_bounds(name: str, fraction: float) -> None:
     q = np.array([s[0] for s in samples])
     dq = np.array([s[1] for s in samples])
     finite = np.isfinite(bounds.q_lower)
-    half = 0.5 * np.where(finite, bounds.q_upper - bounds.q_lower, 2.0)
-    mid = 0.5 * np.where(finite, bounds.q_upper + bounds.q_lower, 0.0)
+    lo, up = np.where(finite, bounds.q_lower, -1.0), np.where(finite, bounds.q_upper, 1.0)
+    half, mid = 0.5 * (up - lo), 0.5 * (up + lo)
     assert (np.abs(q - mid)[:, finite] <= fraction * half[finite] + 1e-12).all()
     assert (np.abs(q - mid)[:, finite].max(axis=0) > 0.99 * fraction * half[finite]).all()  # and uses it
     assert (np.abs(dq) <= 0.9 * bounds.dq_upper + 1e-12).all()
