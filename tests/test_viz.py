@@ -216,3 +216,82 @@ def test_html_replay_of_a_panda_run_draws_the_robot(panda: pb.Robot, panda_run: 
     assert diff.mean() > 0.02, diff.mean()
     assert np.median(xs) < 0.5 * size[0], np.median(xs)
     assert 0.1 * size[1] < np.median(ys) < 0.9 * size[1]
+
+
+def _cdp_evaluate(ws_url: str, expressions: dict[str, str], until: str, timeout: float) -> dict[str, object]:
+    """Evaluate JavaScript in a live page over the DevTools protocol, polling in real time until ``until`` holds."""
+    import json
+
+    from tornado.ioloop import IOLoop
+    from tornado.websocket import websocket_connect
+
+    async def session() -> dict[str, object]:
+        conn = await websocket_connect(ws_url)
+        counter = 0
+
+        async def evaluate(expr: str) -> object:
+            nonlocal counter
+            counter += 1
+            conn.write_message(json.dumps({"id": counter, "method": "Runtime.evaluate",
+                                           "params": {"expression": expr, "returnByValue": True}}))  # fmt: skip
+            while True:
+                msg = json.loads(await conn.read_message())
+                if msg.get("id") == counter:
+                    return msg["result"]["result"].get("value")
+
+        deadline = time.monotonic() + timeout
+        while not await evaluate(until):
+            if time.monotonic() > deadline:
+                break
+            await __import__("asyncio").sleep(0.25)  # real time: the scene arrives over the websocket
+        out = {k: await evaluate(v) for k, v in expressions.items()}
+        conn.close()
+        return out
+
+    return IOLoop.current().run_sync(session, timeout=timeout + 30)
+
+
+@pytest.mark.browser
+def test_live_view_serves_the_scene_to_a_real_browser(
+    two_link: pb.Robot, two_link_run: pb.TrackingResult, tmp_path: Path
+):
+    import json
+    import subprocess
+    import urllib.request
+
+    exe = need_chromium()
+    live = viz.show(two_link_run, two_link)
+    profile = tmp_path / "profile"
+    browser = subprocess.Popen(
+        [exe, *viz.CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-address=127.0.0.1",
+         "--remote-debugging-port=0", "--window-size=800,600", live.url],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        port_file = profile / "DevToolsActivePort"
+        deadline = time.monotonic() + 30
+        while not port_file.is_file() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        port = int(port_file.read_text().split()[0])
+        pages = json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10).read())
+        page = next(p for p in pages if p.get("type") == "page")
+        robot_path = '["meshcat", "pinbarrier", "robot", "visuals"]'
+        count = f"Object.keys(viewer.scene_tree.find({robot_path}).children).length"
+        meshes = (
+            f"Object.values(viewer.scene_tree.find({robot_path}).children)"
+            ".filter(n => n.children['<object>'] && n.children['<object>'].object.isMesh).length"
+        )
+        got = _cdp_evaluate(
+            page["webSocketDebuggerUrl"],
+            {"meshes": meshes, "duration": "viewer.animator.duration", "url": "window.location.href"},
+            until=f"typeof viewer !== 'undefined' && {count} >= {len(live.scene.robot_nodes)} && viewer.animator.duration > 0",
+            timeout=30,
+        )
+    finally:
+        browser.terminate()
+        browser.wait(timeout=10)
+        live.close()
+    assert str(got["url"]).startswith("http://127.0.0.1:")
+    assert got["meshes"] == len(live.scene.robot_nodes)
+    span = two_link_run.t[-1] - two_link_run.t[0]
+    assert float(got["duration"]) == pytest.approx(span, rel=0.05)
