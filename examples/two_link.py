@@ -89,10 +89,73 @@ def claims_markdown(claims: dict[str, dict[str, Any]], command: str, choices: di
             f"| {c['rms_velocity_last'][0]:.4f}, {c['rms_velocity_last'][1]:.4f} "
             f"| {', '.join(f'{v:.3g}' for v in c['max_seed_parameter_error'])} |"
         )
+    lines += ["", *verdicts(claims)]
     stopped = [f"- {k}: {c['message']}" for k, c in claims.items() if not c["completed"]]
     if stopped:
         lines += ["", "Runs that stopped:", *stopped]
     return "\n".join(lines)
+
+
+def verdicts(claims: dict[str, dict[str, Any]]) -> list[str]:
+    """Each Section-5 claim, the seed's words, and whether the measured numbers support it, per mode."""
+    modes = sorted({k.split("/")[0] for k in claims})
+
+    def inside(c: dict[str, Any]) -> bool:
+        return bool(c["completed"] and c["worst_position_margin"] > 0 and c["worst_velocity_margin"] > 0)
+
+    def fmt(c: dict[str, Any]) -> str:
+        end = "" if c["completed"] else f", stopped at t = {c['t_end']:.3g} s"
+        return f"worst margins {c['worst_position_margin']:+.3f} rad / {c['worst_velocity_margin']:+.3f} rad/s{end}"
+
+    out = [
+        '**C1.** "when the adaptive law with BF is used, the estimated trajectories are blocked from crossing '
+        'over the boundaries" (Fig. 2).',
+        "",
+    ]
+    for m in modes:
+        for law in ("paper", "barrier"):
+            c = claims.get(f"{m}/{law}")
+            if c:
+                out.append(f"- {m}, {law}: {'holds' if inside(c) else '**fails**'} ({fmt(c)})")
+    out.append("")
+    out.append('**C2.** Fig. 2 "with and without BF": without BF the trajectory crosses a bound.')
+    out.append("")
+    for m in modes:
+        c = claims.get(f"{m}/slotine_li")
+        if c:
+            crossed = c["worst_position_margin"] < 0
+            out.append(
+                f"- {m}, slotine_li: {'holds' if crossed else '**fails**'} (worst position margin "
+                f"{c['worst_position_margin']:+.3f} rad, joint 1 lower {c['q_margin_lower'][0]:+.3f})"
+            )
+    out.append("")
+    out.append('**C3.** "the tracking error asymptotically converges to zero" (Figs. 2-3).')
+    out.append("")
+    for m in modes:
+        for law in ("paper", "barrier"):
+            c = claims.get(f"{m}/{law}")
+            if c:
+                rms = max(c["rms_last"])
+                ok = c["completed"] and rms < 0.01
+                out.append(
+                    f"- {m}, {law}: {'holds' if ok else '**fails**'} (RMS position error over "
+                    f"{c['last_window'][0]:.2f}-{c['last_window'][1]:.2f} s: {c['rms_last'][0]:.4f}, "
+                    f"{c['rms_last'][1]:.4f} rad; criterion < 0.01 rad and ran to the end)"
+                )
+    out.append("")
+    out.append('**C4.** "the parameter estimation does not converge but it does remain bounded" (Fig. 4).')
+    out.append("")
+    for m in modes:
+        for law in ("paper", "barrier"):
+            c = claims.get(f"{m}/{law}")
+            if c:
+                mx = ", ".join(f"{v:.3g}" for v in c["max_seed_parameter_error"])
+                fin = ", ".join(f"{v:+.3g}" for v in c["final_seed_parameter_error"])
+                out.append(
+                    f"- {m}, {law}: {'bounded' if c['completed'] else '**ran only to t = ' + format(c['t_end'], '.3g') + ' s**'}"
+                    f" (max abs θ̃1..θ̃5 {mx}; at the end {fin})"
+                )
+    return out
 
 
 def write_between_markers(path: Path, start: str, end: str, body: str) -> None:
