@@ -1,0 +1,426 @@
+"""Performance benchmark of pinbarrier: control step, simulation speed, campaign scale-out.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/perf.py            # prints the table and writes it into docs/benchmarks.md
+    .venv/bin/python benchmarks/perf.py --no-write # prints only
+
+Every figure is a ratio of two timings taken in the same run, interleaved (each repeat times every
+candidate in turn, and the best repeat counts), so a busy machine shifts both sides alike:
+
+1. **Control step** of each law (reference ``Controller.step`` and the fast path of
+   ``pinbarrier.fast``) on the 2-link, UR5 and Panda, divided by one
+   ``pinocchio.computeJointTorqueRegressor`` call on the same robot (the floor of any
+   regressor-based law). Goal for the Panda: ≤ 6×.
+2. **Barrier vs CBF-QP**: the ``"barrier"`` step (the path ``simulate`` uses) divided by a step of
+   a CBF-QP safety filter on Slotine–Li (``pinbarrier.controllers.cbf_qp`` when present, else a
+   minimal OSQP filter defined here). Goal ≤ 0.5×.
+3. **Simulation speed**: simulated seconds per wall second of ``pb.track`` for 10 s of the Panda at
+   1 kHz with 2 RK4 substeps (everything included: sampling the trajectory, checks, logging), one
+   core. Goal ≥ 20×. The "Pinocchio floor" column is the same ratio if only the Pinocchio calls
+   (8 ABA and 2 regressor calls per period) cost time.
+4. **Scale-out**: wall time of a campaign-like batch (Panda trials with seeded random payloads)
+   on 1 and on 2 workers, Dask ``LocalCluster`` and local processes; speed-up goal ≥ 1.8×. Cluster
+   start-up is timed separately. Results are checked to be identical however the batch is split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import functools
+import itertools
+import os
+import platform
+import re
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+import pinbarrier as pb
+from pinbarrier.controllers import make_controller
+from pinbarrier.fast import fast_controller
+from pinbarrier.parallel import map_jobs, trial_seeds
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "benchmarks.md"
+START, END = "<!-- perf:start -->", "<!-- perf:end -->"
+ROBOTS = ("two_link", "ur5", "panda")
+LAWS = ("slotine_li", "paper", "barrier")
+
+
+# ---------------------------------------------------------------------- timing
+def best_times(candidates: dict[str, Callable[[], Any]], calls: int, repeats: int) -> dict[str, float]:
+    """Seconds per call of each candidate: interleaved repeats, best repeat of each."""
+    best = dict.fromkeys(candidates, np.inf)
+    for f in candidates.values():
+        f()  # warm up (first-call allocations, caches)
+    for _ in range(repeats):
+        for name, f in candidates.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                f()
+            best[name] = min(best[name], (time.perf_counter() - t0) / calls)
+    return best
+
+
+def states(bounds: pb.JointBounds, count: int, seed: int, reach: float = 0.8) -> list[tuple[np.ndarray, ...]]:
+    """Random ``(q, dq, q_d, dq_d, ddq_d)`` inside ``reach`` of every range."""
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
+    up = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
+    mid, half = 0.5 * (lo + up), 0.5 * reach * (up - lo)
+    vmid, vhalf = 0.5 * (bounds.dq_lower + bounds.dq_upper), 0.5 * reach * (bounds.dq_upper - bounds.dq_lower)
+    n = bounds.nv
+    out = []
+    for _ in range(count):
+        q, q_d = (mid + half * rng.uniform(-1, 1, n) for _ in range(2))
+        dq, dq_d = (vmid + vhalf * rng.uniform(-1, 1, n) for _ in range(2))
+        out.append((q, dq, q_d, dq_d, rng.standard_normal(n)))
+    return out
+
+
+def cycling_step(law: Any, xs: Sequence[tuple[np.ndarray, ...]], dt: float = 1e-3) -> Callable[[], Any]:
+    """A zero-argument call of ``law.step`` on the next state of ``xs``."""
+    pool = itertools.cycle(xs)
+    return lambda: law.step(*next(pool), dt)
+
+
+# ---------------------------------------------------------------------- CBF-QP baseline
+class MinimalCbfQp:
+    """Slotine–Li behind a CBF-QP filter (OSQP), used only if pinbarrier.controllers.cbf_qp is absent.
+
+    min ||tau - tau0||^2 s.t. a_lo <= M^-1 (tau - h) <= a_up (exponential CBFs of the position and
+    velocity bounds), |tau| <= tau_max; the QP's matrix pattern is fixed, its values updated per step.
+    """
+
+    name = "cbf_qp (minimal, benchmarks/perf.py)"
+
+    def __init__(self, robot: pb.Robot, bounds: pb.JointBounds, alpha: float = 10.0, alpha_v: float = 20.0) -> None:
+        import osqp
+        from scipy import sparse
+
+        self.nominal = make_controller("slotine_li", robot, bounds)
+        self.robot, self.bounds, self.alpha, self.alpha_v = robot, bounds, alpha, alpha_v
+        n = robot.nv
+        self.lim = np.where(np.isfinite(robot.effort_limit), robot.effort_limit, 1e20)
+        A = sparse.vstack([sparse.csc_matrix(np.ones((n, n))), sparse.eye(n)]).tocsc()
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            sparse.eye(n, format="csc"),
+            np.zeros(n),
+            A,
+            np.full(2 * n, -1e20),
+            np.full(2 * n, 1e20),
+            verbose=False,
+            eps_abs=1e-5,
+            eps_rel=1e-5,
+            polish=False,
+        )
+
+    def step(self, q: np.ndarray, dq: np.ndarray, q_d: np.ndarray, dq_d: np.ndarray, ddq_d: np.ndarray, dt: float):
+        tau0 = self.nominal.step(q, dq, q_d, dq_d, ddq_d, dt)
+        r, b, a = self.robot, self.bounds, self.alpha
+        Minv = r.inverse_mass_matrix(q)
+        a0 = -Minv @ r.inverse_dynamics(q, dq, np.zeros(r.nv))
+        with np.errstate(invalid="ignore"):
+            up = np.minimum(-2 * a * dq + a * a * (b.q_upper - q), self.alpha_v * (b.dq_upper - dq))
+            lo = np.maximum(-2 * a * dq - a * a * (q - b.q_lower), -self.alpha_v * (dq - b.dq_lower))
+        # CSC values column by column: M^-1[:, j] then the identity entry
+        Ax = np.concatenate([np.append(Minv[:, j], 1.0) for j in range(r.nv)])
+        self.solver.update(
+            q=-tau0,
+            l=np.concatenate([np.nan_to_num(lo - a0, neginf=-1e20), -self.lim]),
+            u=np.concatenate([np.nan_to_num(up - a0, posinf=1e20), self.lim]),
+            Ax=Ax,
+        )
+        x = self.solver.solve().x
+        return np.clip(x if x is not None and np.isfinite(x).all() else tau0, -self.lim, self.lim)
+
+
+def cbf_qp_controller(robot: pb.Robot, bounds: pb.JointBounds) -> tuple[Any, str]:
+    """The library's CBF-QP law if it exists, else the minimal one above; and its label."""
+    try:
+        from pinbarrier.controllers.cbf_qp import CbfQpSlotineLi
+    except ImportError:
+        return MinimalCbfQp(robot, bounds), MinimalCbfQp.name
+    return CbfQpSlotineLi(robot, bounds), "pinbarrier.controllers.cbf_qp"
+
+
+# ---------------------------------------------------------------------- sections
+@functools.cache
+def robot(name: str) -> pb.Robot:
+    return pb.Robot.from_example(name)
+
+
+def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[str, Any]]:
+    rows, facts = [], {}
+    for name in ROBOTS:
+        r = robot(name)
+        bounds = pb.JointBounds.from_robot(r, margin=0.05)
+        xs = states(bounds, 64, seed=1)
+        q, dq, _, dq_d, ddq_d = xs[0]
+        cands: dict[str, Callable[[], Any]] = {
+            "floor": lambda r=r, q=q, dq=dq, a=ddq_d: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, a),
+            "regressor": lambda r=r, q=q, dq=dq, v=dq_d, a=ddq_d: r.regressor(q, dq, v, a),
+            "aba": lambda r=r, q=q, dq=dq, a=ddq_d: pin.aba(r.model, r.data, q, dq, a),
+        }
+        for law in LAWS:
+            cands[f"{law}/ref"] = cycling_step(make_controller(law, r, bounds), xs)
+            fast = fast_controller(make_controller(law, r, bounds))
+            if fast is not None:
+                cands[f"{law}/fast"] = cycling_step(fast, xs)
+        cbf, label = cbf_qp_controller(r, bounds)
+        cands["cbf_qp"] = cycling_step(cbf, xs)
+        t = best_times(cands, calls, repeats)
+        floor = t["floor"]
+        facts[name] = {k: v for k, v in t.items()}
+        facts["cbf_label"] = label
+        row = [name, f"{floor * 1e6:.2f} µs", f"{t['regressor'] / floor:.2f}"]
+        for law in LAWS:
+            ref = t[f"{law}/ref"] / floor
+            fast_t = t.get(f"{law}/fast")
+            row.append(f"{ref:.1f}" if fast_t is None else f"{ref:.1f} → **{fast_t / floor:.1f}**")
+        used = t.get("barrier/fast", t["barrier/ref"])
+        row.append(f"{t['cbf_qp'] / floor:.1f}")
+        row.append(f"**{used / t['cbf_qp']:.2f}**")
+        rows.append(row)
+    return rows, facts
+
+
+def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
+    r = robot("panda")
+    bounds = pb.JointBounds.from_robot(r, margin=0.05)
+    desired = pb.SumOfSines.within(bounds, 0.8)
+    plant = r.with_payload(1.0)
+    duration, T, substeps = 10.0, 1e-3, 2
+    rows, facts = [], {}
+    # Pinocchio floor: the calls a period needs, nothing else
+    x = states(bounds, 1, seed=3)[0]
+    floor_t = best_times(
+        {
+            "aba": lambda: pin.aba(plant.model, plant.data, x[0], x[1], x[4]),
+            "reg": lambda: pin.computeJointTorqueRegressor(r.model, r.data, x[0], x[1], x[4]),
+        },
+        3000,
+        5,
+    )
+    per_period = 4 * substeps * floor_t["aba"] + 2 * floor_t["reg"]
+    facts["floor"] = T / per_period
+    for law in ("slotine_li", "barrier"):
+        walls: dict[str, float] = {}
+        messages = {}
+        for fast in (True, False):
+            best = np.inf
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, plant=plant, fast=fast)
+                best = min(best, time.perf_counter() - t0)
+                messages[fast] = res.message
+            walls["fast" if fast else "ref"] = best
+        has_fast = fast_controller(make_controller(law, r, bounds)) is not None
+        speed = duration / walls["fast"]
+        facts[law] = speed
+        rows.append(
+            [
+                law,
+                f"{duration / walls['ref']:.1f}×",
+                f"**{speed:.1f}×**" if has_fast else f"{speed:.1f}× (no fast path)",
+                f"{facts['floor']:.0f}×",
+                messages[True][:40],
+            ]
+        )
+    return rows, facts
+
+
+_TRIAL_ROBOT: dict[str, Any] = {}
+
+
+def campaign_trial(item: tuple[int, int]) -> tuple[int, float, float, str]:
+    """A campaign-like job: a 1.5 s Panda run of the barrier law with a seeded random payload and offset."""
+    index, seed = item
+    if "panda" not in _TRIAL_ROBOT:  # once per worker process
+        r = pb.Robot.from_example("panda")
+        _TRIAL_ROBOT["panda"] = (r, pb.JointBounds.from_robot(r, margin=0.05))
+    r, bounds = _TRIAL_ROBOT["panda"]
+    rng = np.random.default_rng(seed)
+    plant = r.with_payload(rng.uniform(0.0, 2.0), rng.uniform(-0.05, 0.05, 3))
+    desired = pb.SumOfSines.within(bounds, rng.uniform(0.5, 0.85), phase=rng.uniform(0, 2 * np.pi, r.nv))
+    q0, dq0, _ = desired(0.0)
+    res = pb.track(r, desired, duration=1.5, controller="barrier", bounds=bounds, plant=plant, q0=q0, dq0=dq0)
+    worst = float(np.min(res.fine_margins))
+    rms = float(np.sqrt(np.mean((res.q - res.q_des) ** 2)))
+    return index, worst, rms, res.message
+
+
+def scale_out_table(trials: int) -> tuple[list[list[str]], dict[str, Any]]:
+    from distributed import Client, LocalCluster
+
+    items = list(enumerate(trial_seeds(2024, trials)))
+    rows, facts = [], {}
+    reference = None
+    for backend in ("dask", "processes"):
+        walls = {}
+        for workers in (1, 2):
+            if backend == "dask":
+                t0 = time.perf_counter()
+                with (
+                    LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as c,
+                    Client(c) as client,
+                ):
+                    client.run(campaign_trial, (0, 0))  # warm every worker (imports, robot) like a long campaign
+                    startup = time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                    out = map_jobs(campaign_trial, items, scheduler=client)
+                    walls[workers] = time.perf_counter() - t0
+                facts[f"dask_startup_{workers}"] = startup
+            else:
+                t0 = time.perf_counter()
+                out = map_jobs(campaign_trial, items, workers=workers)
+                walls[workers] = time.perf_counter() - t0
+            if reference is None:
+                reference = out
+            facts.setdefault("identical", True)
+            facts["identical"] &= out == reference
+        speed = walls[1] / walls[2]
+        facts[backend] = speed
+        note = (
+            f"cluster start-up {facts['dask_startup_1']:.1f} s / {facts['dask_startup_2']:.1f} s, not included"
+            if backend == "dask"
+            else "includes process start and imports"
+        )
+        rows.append([backend, f"{walls[1]:.2f} s", f"{walls[2]:.2f} s", f"**{speed:.2f}×**", note])
+    return rows, facts
+
+
+# ---------------------------------------------------------------------- report
+def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"{cpu}, {os.cpu_count()} cores ({pb.parallel.default_workers()} usable), {platform.system()} "
+        f"{platform.release()}; Python {platform.python_version()}, numpy {np.__version__}, "
+        f"Pinocchio {pin.__version__}; 1-min load average at start {load:.2f}"
+    )
+
+
+def goal(value: float, target: float, smaller: bool, unit: str = "×") -> str:
+    ok = value <= target if smaller else value >= target
+    if ok:
+        return f"met ({value:.2f}{unit} vs {'≤' if smaller else '≥'} {target:g}{unit})"
+    by = value / target if smaller else target / value
+    return f"**missed** by a factor {by:.2f} ({value:.2f}{unit} vs {'≤' if smaller else '≥'} {target:g}{unit})"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--no-write", action="store_true", help="print only, do not update docs/benchmarks.md")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke test, noisier figures)")
+    ap.add_argument("--trials", type=int, default=8, help="jobs in the scale-out batch (default 8)")
+    args = ap.parse_args(argv)
+    calls, repeats, sim_repeats = (200, 3, 1) if args.quick else (1000, 7, 2)
+    command = (
+        "python benchmarks/perf.py"
+        + (" --quick" if args.quick else "")
+        + (f" --trials {args.trials}" if args.trials != 8 else "")
+    )
+    started = dt.datetime.now().astimezone()
+    info = machine()
+    print(f"pinbarrier performance, {started:%Y-%m-%d %H:%M %Z}\n{info}\n", flush=True)
+
+    step_rows, step = control_step_table(calls, repeats)
+    step_md = table(
+        [
+            "robot",
+            "1 regressor call",
+            "`robot.regressor` / call",
+            *(f"{law} step / call (reference → fast)" for law in LAWS),
+            "CBF-QP step / call",
+            "barrier step / CBF-QP step",
+        ],
+        step_rows,
+    )
+    print(step_md + "\n", flush=True)
+    sim_rows, sim = simulation_table(sim_repeats)
+    sim_md = table(
+        ["law", "reference path", "fast path (default)", "Pinocchio floor", "run"],
+        sim_rows,
+    )
+    print(sim_md + "\n", flush=True)
+    scale_rows, scale = scale_out_table(args.trials)
+    scale_md = table(["backend", "1 worker", "2 workers", "speed-up", "note"], scale_rows)
+    print(scale_md + "\n", flush=True)
+
+    panda = step["panda"]
+    panda_fast = {law: panda.get(f"{law}/fast", panda[f"{law}/ref"]) / panda["floor"] for law in LAWS}
+    barrier_vs_cbf = panda.get("barrier/fast", panda["barrier/ref"]) / panda["cbf_qp"]
+    goals = [
+        *(f"- Panda {law} step ≤ 6 regressor calls: {goal(panda_fast[law], 6.0, True)}" for law in LAWS),
+        f"- Panda barrier step ≤ 0.5 CBF-QP step: {goal(barrier_vs_cbf, 0.5, True)}",
+        f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
+        f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
+        f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
+        f"processes {goal(scale['processes'], 1.8, False)}",
+        f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
+    ]
+    goals_md = "\n".join(goals)
+    print(goals_md, flush=True)
+
+    body = f"""Command: `{command}` (from the repository root, with the project's `.venv`).
+Run {started:%Y-%m-%d %H:%M %Z} on: {info}.
+Every figure is a ratio of timings taken in the same run, interleaved, best of {repeats} repeats
+(see the script's docstring); absolute times move with the machine's load, ratios much less.
+
+**Control step** per sample, as a multiple of one `pinocchio.computeJointTorqueRegressor` call on the
+same robot (time of that call in the second column). "reference → fast": `Controller.step` and
+the path `simulate()` uses (`pinbarrier.fast`, same torque and estimate to 1e-12). CBF-QP:
+{step["cbf_label"]} (Slotine–Li plus an OSQP safety filter). Random states inside 80 % of the bounds.
+
+{step_md}
+
+**Simulation speed**: simulated seconds per wall second, `pb.track` of the Panda (1 kg payload on
+the plant), 10 s at 1 kHz, 2 RK4 substeps, one core, everything included. "Pinocchio floor": the
+same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.
+
+{sim_md}
+
+**Scale-out**: {args.trials} campaign-like trials (1.5 s Panda run of the barrier law each, seeded
+random payload and trajectory, `pinbarrier.parallel.map_jobs`), on 1 and 2 workers.
+
+{scale_md}
+
+Goals (issue 6):
+
+{goals_md}
+"""
+    if not args.no_write:
+        text = DOC.read_text()
+        if START not in text or END not in text:
+            print(f"markers {START} / {END} not found in {DOC}", file=sys.stderr)
+            return 1
+        pattern = re.compile(re.escape(START) + ".*?" + re.escape(END), re.S)
+        DOC.write_text(pattern.sub(lambda _: f"{START}\n{body}{END}", text, count=1))
+        print(f"\nwritten to {DOC.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
