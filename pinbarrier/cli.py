@@ -70,7 +70,7 @@ _TOP = {
     "gains": dict,
     "joints": dict,
 }
-_GAINS = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
+_GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
 _JOINT_KEYS = ("lower", "upper", "velocity", "velocity_lower", "velocity_upper")
 TRAJECTORIES = ("sine", "seed")
 
@@ -213,7 +213,7 @@ def load_robot(spec: str, lock: Sequence[str] = ()) -> Robot:
         return Robot.from_urdf(path, tuple(lock))
     if name in EXAMPLE_ARMS or (BUNDLED_DIR / f"{name}.urdf").is_file():
         robot = Robot.from_example(name)
-        if lock:
+        if lock and robot.urdf_path is not None:
             robot = Robot.from_urdf(robot.urdf_path, tuple(robot.locked_joints) + tuple(lock), robot.package_dirs)
             robot.name = name
         return robot

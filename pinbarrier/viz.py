@@ -477,14 +477,14 @@ def build_scene(
 
     step = max(1, len(t) // 2000)
     p_act, p_des = ee_positions(result.q[::step]), ee_positions(result.q_des[::step])
-    joints_at = []
+    joints_at: list[FloatArray] = []
     for qk in result.q[idx[:: max(1, n_frames // 20)]]:
         pin.forwardKinematics(geo.model, data, robot.configuration(qk))
         joints_at.extend(data.oMi[j].translation.copy() for j in range(geo.model.njoints))
     cloud = np.vstack([p_act, p_des, np.array(joints_at), np.zeros((1, 3))])
     lo_pt, hi_pt = cloud.min(axis=0), cloud.max(axis=0)
     center = 0.5 * (lo_pt + hi_pt)
-    radius = float(max(0.2, 0.5 * np.linalg.norm(hi_pt - lo_pt)))
+    radius = max(0.2, 0.5 * float(np.linalg.norm(hi_pt - lo_pt)))
     vis["paths/actual"].set_object(
         mg.Line(mg.PointsGeometry(p_act.T.astype(np.float32)), mg.LineBasicMaterial(color=ACTUAL_PATH_COLOR))
     )
