@@ -220,3 +220,15 @@ def test_fine_margins_are_the_worst_over_every_substep(two_link: pb.Robot) -> No
     sampled = np.array(bounds.margins(run.q, run.dq)).min(axis=1)
     assert (run.fine_margins <= sampled + 1e-15).all()
     assert np.all(sampled - run.fine_margins < 0.05)  # substeps add one sample each: close to the samples
+
+
+def test_controller_fast_method(two_link: pb.Robot) -> None:
+    ctrl = make_controller("slotine_li", two_link)
+    fast = ctrl.fast()
+    assert isinstance(fast, FastController) and fast.controller is ctrl
+
+    class Custom(SlotineLi):
+        pass
+
+    custom = Custom(two_link)
+    assert custom.fast() is custom  # no fast path: the law itself, same step signature

@@ -21,7 +21,7 @@ estimate) used by the continuous-time simulation. A non-finite torque is never r
 from __future__ import annotations
 
 import abc
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +30,9 @@ from ..bounds import JointBounds
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..robot import Robot
 from .projection import ParameterBox
+
+if TYPE_CHECKING:
+    from ..fast import FastController
 
 FloatArray = NDArray[np.float64]
 
@@ -121,6 +124,13 @@ class Controller(abc.ABC):
     def reset(self, theta0: ArrayLike | None = None) -> None:
         """Start again from ``theta0`` (default: the constructor's)."""
         self.theta_hat = (self.theta0 if theta0 is None else np.asarray(theta0, dtype=float)).copy()
+
+    def fast(self) -> Controller | FastController:
+        """The allocation-light per-sample path of this law (:mod:`pinbarrier.fast`), sharing its
+        estimate; ``self`` if the law has none. Same ``step`` signature and numbers."""
+        from ..fast import fast_controller  # the fast module builds on this one
+
+        return fast_controller(self) or self
 
     @abc.abstractmethod
     def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
