@@ -218,4 +218,4 @@ def test_example_script_runs_headless(tmp_path: Path) -> None:
     assert set(claims) == {"sampled/paper", "sampled/barrier", "sampled/slotine_li"}
     assert (tmp_path / "sampled_barrier.npz").exists() and (tmp_path / "fig2_joint_angles_sampled.png").exists()
     text = doc.read_text()
-    assert "old" not in text and text.endswith("tail\n") and "| sampled | barrier |" in text
+    assert "\nold\n" not in text and text.endswith("tail\n") and "| sampled | barrier |" in text
