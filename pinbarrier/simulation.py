@@ -103,17 +103,26 @@ class Plant(Protocol):
 class RigidBodyPlant:
     """The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call.
 
-    The stage states live in buffers reused from call to call (numpy's per-call cost, not the
-    arithmetic, dominates at this size); the operations and their order are those of the textbook
-    formula, so the result is the same to the last bit. The returned arrays are new.
+    The stage values live in one buffer reused from call to call (numpy's per-call cost, not the
+    arithmetic, dominates at this size): row :math:`i` holds :math:`(q_i, v_i, a_i)`, so the stage
+    state :math:`x_i = (q_i, v_i)` and the slope :math:`k_i = (v_i, a_i)` are both contiguous views
+    and each update :math:`x_{i+1} = x + c k_i` is one call on :math:`2n` numbers. The operations and
+    their order are those of the textbook formula, so the result is the same to the last bit.
+    The returned arrays are new.
     """
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
-        self.nv = robot.nv
+        self.nv = n = robot.nv
         self.theta = robot.theta
         self.effort_limit = robot.effort_limit
-        self._stage = np.empty((8, robot.nv))  # q2, v2, q3, v3, q4, v4 and two scratch rows
+        self._z = z = np.empty((4, 3 * n))  # rows: stages 1-4, each (q_i, v_i, a_i)
+        self._x = [z[i, : 2 * n] for i in range(4)]  # x_i = (q_i, v_i)
+        self._k = [z[i, n:] for i in range(4)]  # k_i = (v_i, a_i)
+        self._qi = [z[i, :n] for i in range(4)]
+        self._vi = [z[i, n : 2 * n] for i in range(4)]
+        self._ai = [z[i, 2 * n :] for i in range(4)]
+        self._w, self._w2 = np.empty(2 * n), np.empty(2 * n)
 
     def _fd(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         robot = self.robot
@@ -122,30 +131,19 @@ class RigidBodyPlant:
         return robot.forward_dynamics(q, dq, tau)
 
     def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-        fd = self._fd
-        q2, v2, q3, v3, q4, v4, w1, w2 = self._stage
-        half = 0.5 * h
-        a1 = fd(q, dq, tau)
-        np.add(q, np.multiply(half, dq, out=q2), out=q2)  # q2 = q + h/2 dq
-        np.add(dq, np.multiply(half, a1, out=v2), out=v2)  # v2 = dq + h/2 a1
-        a2 = fd(q2, v2, tau)
-        np.add(q, np.multiply(half, v2, out=q3), out=q3)
-        np.add(dq, np.multiply(half, a2, out=v3), out=v3)
-        a3 = fd(q3, v3, tau)
-        np.add(q, np.multiply(h, v3, out=q4), out=q4)
-        np.add(dq, np.multiply(h, a3, out=v4), out=v4)
-        a4 = fd(q4, v4, tau)
-        sixth = h / 6
-        # q + h/6 (dq + 2 v2 + 2 v3 + v4), summed left to right
-        np.add(dq, np.multiply(2, v2, out=w1), out=w1)
-        np.add(w1, np.multiply(2, v3, out=w2), out=w1)
-        np.add(w1, v4, out=w1)
-        q_next = q + np.multiply(sixth, w1, out=w1)
-        # dq + h/6 (a1 + 2 a2 + 2 a3 + a4)
-        np.add(a1, np.multiply(2, a2, out=w1), out=w1)
-        np.add(w1, np.multiply(2, a3, out=w2), out=w1)
-        np.add(w1, a4, out=w1)
-        return q_next, dq + np.multiply(sixth, w1, out=w1)
+        fd, x, k, qi, vi, ai = self._fd, self._x, self._k, self._qi, self._vi, self._ai
+        qi[0][:], vi[0][:] = q, dq
+        ai[0][:] = fd(q, dq, tau)
+        for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
+            np.add(x[0], np.multiply(c, k[i - 1], out=x[i]), out=x[i])  # x_i = x + c k_{i-1}
+            ai[i][:] = fd(qi[i], vi[i], tau)
+        w, w2 = self._w, self._w2  # x + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right
+        np.add(k[0], np.multiply(2, k[1], out=w), out=w)
+        np.add(w, np.multiply(2, k[2], out=w2), out=w)
+        np.add(w, k[3], out=w)
+        x_next = x[0] + np.multiply(h / 6, w, out=w)
+        n = self.nv
+        return x_next[:n], x_next[n:]
 
 
 def _saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
