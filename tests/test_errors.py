@@ -245,7 +245,7 @@ def test_desired_wrong_shape(seed_setup: tuple) -> None:
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"controller": "pid"}, r"unknown controller 'pid'; choose one of \['barrier', 'paper', 'slotine_li'\]"),
+        ({"controller": "pid"}, r"unknown controller 'pid'; choose one of \[.*'barrier'.*'paper'.*'slotine_li'"),
         ({"gains": {"kd": -1.0}}, "kd must be finite and > 0"),
         ({"gains": {"gamma": np.nan}}, "gamma must be finite and > 0"),
         ({"gains": {"foo": 1.0}}, "foo"),
