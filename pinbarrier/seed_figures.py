@@ -78,21 +78,26 @@ def figure_velocities(
 def figure3(
     runs: Mapping[str, TrackingResult], title: str = "Fig. 3: tracking errors with BF (q - q_d, dq - dq_d)"
 ) -> Figure:
-    """Position and velocity tracking errors of the with-barrier runs."""
-    fig = Figure(figsize=(10, 6.5), constrained_layout=True)
-    axes = fig.subplots(2, 1, sharex=True)
+    """Position and velocity tracking errors of the with-barrier runs (and |q - q_d| on a log scale)."""
+    fig = Figure(figsize=(10, 8.5), constrained_layout=True)
+    axes = fig.subplots(3, 1, sharex=True)
     for name in WITH_BARRIER:
         if name not in runs:
             continue
         r = runs[name]
         for j, ls in ((0, "-"), (1, "--")):
             lab = f"{name}, joint {j + 1}{_end_note(r)}"
-            axes[0].plot(r.t, r.q[:, j] - r.q_des[:, j], ls=ls, color=_STYLE[name]["color"], lw=1.2, label=lab)
-            axes[1].plot(r.t, r.dq[:, j] - r.dq_des[:, j], ls=ls, color=_STYLE[name]["color"], lw=1.2, label=lab)
+            kw = {"ls": ls, "color": _STYLE[name]["color"], "lw": 1.2, "label": lab}
+            e = r.q[:, j] - r.q_des[:, j]
+            axes[0].plot(r.t, e, **kw)
+            axes[1].plot(r.t, r.dq[:, j] - r.dq_des[:, j], **kw)
+            axes[2].semilogy(r.t, np.maximum(np.abs(e), 1e-8), **kw)
     axes[0].set_ylabel("position error [rad]")
     axes[1].set_ylabel("velocity error [rad/s]")
-    for ax in axes:
+    axes[2].set_ylabel("|position error| [rad]")
+    for ax in axes[:2]:
         ax.axhline(0.0, color="k", lw=0.6)
+    for ax in axes:
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title)
