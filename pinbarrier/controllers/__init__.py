@@ -9,11 +9,15 @@ from ..errors import ConfigError
 from ..robot import Robot
 from .barrier import BarrierLaw
 from .base import Controller, LawTerms
+from .cbf_qp import CbfQpSlotineLi
+from .clamped import ClampedSlotineLi
 from .paper import PaperLaw
 from .projection import ParameterBox
 from .slotine_li import SlotineLi
 
-CONTROLLERS: dict[str, type[Controller]] = {c.name: c for c in (BarrierLaw, PaperLaw, SlotineLi)}
+CONTROLLERS: dict[str, type[Controller]] = {
+    c.name: c for c in (BarrierLaw, PaperLaw, SlotineLi, ClampedSlotineLi, CbfQpSlotineLi)
+}
 """Laws by the name ``track(controller=...)`` accepts."""
 
 

@@ -1,49 +1,67 @@
-r"""The project's recommended law: Slotine–Li whose reference lives in barrier coordinates.
+r"""The project's recommended law: Slotine–Li on a barrier-coordinate reference, made viable for a
+sampled loop with effort limits (derivation and measurements: ``docs/theory.md``, section
+"The barrier law"; campaign: ``docs/benchmarks.md``).
 
-Position. With :math:`\phi = B(q)` and :math:`J = dB^{-1}/d\phi = (q-a)(A-q)/(A-a)` (diagonal),
-the reference velocity is built in :math:`\phi`-coordinates and mapped back,
+1. **Position reference in barrier coordinates.** With :math:`\phi = B(q)` and
+   :math:`J = dB^{-1}/d\phi = (q-a)(A-q)/(A-a)` (diagonal),
 
-.. math::
-   \dot\phi_d = \dot q_d / J_d,\quad \ddot\phi_d = \ddot q_d/J_d - \rho_d\dot\phi_d^2,\quad
-   e = \phi - \phi_d,\quad \dot\phi_r = \dot\phi_d - \Lambda e,\quad u = J\dot\phi_r,
+   .. math::
+      \dot\phi_d = \dot q_d / J_d,\quad \ddot\phi_d = \ddot q_d/J_d - \rho_d\dot\phi_d^2,\quad
+      e = \phi - \phi_d,\quad \dot\phi_r = \dot\phi_d - \Lambda e,\quad u = J\dot\phi_r,
 
-   \dot u = \rho\,\dot q\,\dot\phi_r + J\ddot\phi_d - \Lambda(\dot q - J\dot\phi_d),
+      \dot u = \rho\,\dot q\,\dot\phi_r + J\ddot\phi_d - \Lambda(\dot q - J\dot\phi_d),
 
-where :math:`\rho = dJ/dq = (A + a - 2q)/(A - a) \in (-1, 1)`. Every factor is bounded for
-:math:`q_d` strictly inside; nothing multiplies by :math:`B' = 1/J` (the seed's law does, which is
-what blows up at 1 kHz). As :math:`q \to A`, :math:`u \to 0^-` like :math:`(A - q)\ln(A - q)`:
-the reference velocity toward a bound vanishes at the bound.
+   :math:`\rho = dJ/dq = (A + a - 2q)/(A - a)`. If :math:`\dot q = u` then :math:`\dot e = -\Lambda e`:
+   the barrier coordinate error decays and :math:`q` can never reach a bound (:math:`e` finite).
 
-Velocity. The reference is passed through a velocity barrier :math:`\dot q_r = \sigma(u)` that
-is the identity on :math:`[\nu\delta_2, \nu\Delta_2]` (``nu``, default 0.9) and, beyond, the
-barrier inverse of the outer band with unit slope where it joins,
-:math:`\sigma(u) = c + w\tanh((u - c)/w)` with :math:`c = \nu\Delta_2`, :math:`w = (1-\nu)\Delta_2`
-(:math:`\tanh` is :math:`B^{-1}` of a symmetric interval), and likewise below. So
-:math:`\delta_2 < \dot q_r < \Delta_2` always, :math:`\sigma` is :math:`C^1`, and
-:math:`\ddot q_r = \sigma'(u)\dot u`.
+2. **Viable velocity band** :math:`(\ell(q), h(q))`, the velocity interval from which the joint can
+   still stop inside its range with a deceleration :math:`a_b` the effort limits allow:
 
-Tracking. :math:`s = \dot q - \dot q_r`,
+   .. math::
+      h = \min\big((1-m_v)\Delta_2,\ \sqrt{2a_b\,(A_m - q)^+}\big),\quad
+      \ell = \max\big((1-m_v)\delta_2,\ -\sqrt{2a_b\,(q - a_m)^+}\big),
 
-.. math::
-   \tau = Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta - K(q, \dot q)\,s, \qquad
-   \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s),
+   with an internal position margin :math:`A_m = A - m_q(A-a)`, :math:`a_m = a + m_q(A-a)` and a
+   velocity margin :math:`m_v` that leaves room for the velocity tracking error of the sampled
+   loop. :math:`a_b = \beta_b\,\min_q(\tau_{\max} - 1.5|\hat g(q)|)/\max_q \hat M_{jj}(q)` (over
+   a fixed sample of configurations): the braking deceleration the effort limit leaves after
+   gravity, with a 50 % allowance for the unknown parameters, times ``brake`` :math:`\beta_b`.
 
-   K_j = \min\Big(k_D \max\big(\tfrac{J_c}{J}, \tfrac{K_{v,c}}{K_v(\dot q)}\big)^2,\
-        \frac{\kappa}{T\sum_i |(\hat M^{-1})_{ji}|}\Big)
-   \quad\text{(diagonal)},
+3. **Velocity barrier.** :math:`\dot q_r = \sigma(u; \ell, h)`: identity on :math:`[\nu\ell, \nu h]`
+   and beyond, toward :math:`h`, :math:`\sigma = h\,(\nu + (1-\nu)\tanh z)`,
+   :math:`z = (u - \nu h)/((1-\nu)h)` (:math:`\tanh` is :math:`B^{-1}` of a symmetric interval;
+   likewise below). :math:`\sigma` is :math:`C^1`, sign-preserving, and
+   :math:`\ell < \dot q_r < h`. Its derivative
 
-with :math:`J_c = (A - a)/4` and :math:`K_{v,c}` the largest values of :math:`J` and of the velocity
-barrier's :math:`K_v`. This is Slotine–Li written in barrier coordinates: with
-:math:`s_\phi = J^{-1}s` and :math:`K_\phi = k_D J_c^2`, the uncapped damping is
-:math:`J^{-1}K_\phi J^{-1}`, and :math:`V = \tfrac12 s^T M s + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta`
-gives :math:`\dot V = -s_\phi^T K_\phi s_\phi`, so :math:`s_\phi \in L_2` and, from
-:math:`\dot e = -\Lambda e + s_\phi` (unsaturated :math:`\sigma`), :math:`e = \phi - \phi_d` is bounded:
-:math:`q` never reaches a bound in continuous time, for any parameter error. The damping grows
-like :math:`(B')^2` near a bound, which a sampled loop cannot follow, so it is capped (``kappa``,
-default 0.5): by Gershgorin the eigenvalues of :math:`TK\hat M^{-1}` (real, as it is similar to a
-symmetric positive matrix) are then at most :math:`\kappa`, and the sampled damping loop
-:math:`s_{k+1} \approx (I - TM^{-1}K)s_k` stays stable and unoscillating for :math:`\kappa < 1`. Where the cap is active the guarantee becomes
-the practical one measured by the safety campaign (``docs/benchmarks.md``).
+   .. math::
+      \ddot q_r = \sigma_u\dot u + \sigma_h\dot h + \sigma_\ell\dot\ell,\qquad
+      \dot h = -a_b\,\mathrm{clip}(\dot q/h, -1, 1)\ \text{(where the stopping curve is active)},
+
+   is exact while :math:`|\dot q| \le h`; the clip (and a final clip of :math:`\ddot q_r` to
+   :math:`\pm a_{\max} = \pm a_b/\beta_b`) keeps the reference acceleration within what the motors
+   can give.
+
+4. **Tracking.** :math:`s = \dot q - \dot q_r`,
+
+   .. math::
+      \tau = Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta + \hat d - c\,k\,\hat M(q)\,s,\qquad
+      \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s),\quad \dot{\hat d} = \mathrm{proj}(-\Gamma_d\, s),
+
+      k = \min\Big(\frac{\kappa}{T},\ \max_j \omega_j \max\big(\tfrac{J_{c,j}}{J_j},
+          \tfrac{K_{v,c,j}}{K_{v,j}}\big)^2\Big).
+
+   :math:`\hat d` is a constant-torque column appended to the regressor (a disturbance estimate,
+   :math:`\Gamma_d = \omega_d^2\,m_j`): with
+   :math:`V = \tfrac12 s^TMs + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta + \tfrac12\tilde d^T\Gamma_d^{-1}\tilde d`,
+   :math:`\dot V = -c\,k\,s^T\hat M s \le 0`. The damping is a scalar times :math:`\hat M`, so the
+   sampled damping loop :math:`s_{k+1}\approx(I - cTk M^{-1}\hat M)s_k` has every eigenvalue at
+   :math:`1 - ckT\,(\approx 1 - \kappa)` whatever the coupling between joints; the schedule
+   :math:`\max(\cdot)^2` (growing like :math:`(B')^2` near a bound, :math:`\omega_j` = ``kd`` over the
+   joint's effective inertia :math:`m_j`) is what gives :math:`s_\phi = J^{-1}s \in L_2` in
+   continuous time. :math:`c \in [c_{\min}, 1]` is the largest scale for which the command stays
+   within the effort limits (direction-preserving, so :math:`\dot V \le 0` still holds); while
+   :math:`c < 1` the estimates are frozen (anti-windup). :meth:`compute` (continuous time) uses
+   the current :math:`\hat d` without updating it; :meth:`step` updates both estimates.
 """
 
 from __future__ import annotations
@@ -51,38 +69,119 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..barrier import BarrierTransform
 from ..errors import ConfigError
 from .base import Controller, FloatArray, LawTerms
 
+_UNLIMITED_ACCEL = 50.0  # rad/s², braking deceleration assumed for a joint without effort limit
+
 
 class BarrierLaw(Controller):
-    """Slotine–Li on barrier-coordinate references (position and velocity barriers)."""
+    """Slotine–Li on a barrier-coordinate reference inside an effort-aware viable velocity band.
+
+    Args (besides :class:`~pinbarrier.controllers.base.Controller`'s; ``bandwidth`` defaults to 100/s here):
+        nu: knee of the velocity barrier, fraction of the band where it leaves the identity.
+        velocity_margin: :math:`m_v`, fraction of each velocity bound the reference never enters.
+        position_margin: :math:`m_q`, fraction of each range kept clear by the stopping curve.
+        brake: :math:`\\beta_b`, fraction of the available deceleration the stopping curve uses.
+        kappa: damping cap, :math:`kT \\le \\kappa`.
+        control_period: the sample period :math:`T` the cap is computed for.
+        observer: :math:`\\omega_d` in 1/s of the disturbance estimate (0 disables it).
+        disturbance_box: :math:`|\\hat d_j|` is kept below this fraction of the effort limit.
+        min_scale: :math:`c_{\\min}`.
+    """
 
     name = "barrier"
 
     def __init__(
-        self, *args: Any, nu: float = 0.9, kappa: float = 0.5, control_period: float = 1e-3, **kwargs: Any
+        self,
+        *args: Any,
+        nu: float = 0.9,
+        velocity_margin: float = 0.05,
+        position_margin: float = 0.002,
+        brake: float = 0.5,
+        kappa: float = 0.5,
+        control_period: float = 1e-3,
+        observer: float = 100.0,
+        disturbance_box: float = 0.5,
+        min_scale: float = 0.1,
+        **kwargs: Any,
     ) -> None:
+        kwargs.setdefault("bandwidth", 100.0)
         super().__init__(*args, **kwargs)
-        if not 0.0 < nu < 1.0:
-            raise ConfigError(
-                f"nu (fraction of the velocity bound where the velocity barrier starts) must be in (0, 1), got {nu}"
-            )
-        if not 0.0 < kappa < 2.0:
-            raise ConfigError(f"kappa (damping cap, as a fraction of M/T) must be in (0, 2), got {kappa}")
-        if not control_period > 0:
-            raise ConfigError(f"control_period must be > 0, got {control_period}")
+        for what, value, lo, hi in (
+            ("nu (knee of the velocity barrier)", nu, 0.0, 1.0),
+            ("velocity_margin", velocity_margin, 0.0, 1.0),
+            ("position_margin", position_margin, 0.0, 0.5),
+            ("brake", brake, 0.0, 1.0),
+            ("kappa (damping cap, as a fraction of 1/T)", kappa, 0.0, 2.0),
+            ("disturbance_box", disturbance_box, 0.0, 10.0),
+            ("min_scale", min_scale, 0.0, 1.0),
+        ):
+            if not lo < value < hi and not (what == "brake" and value == 1.0):
+                raise ConfigError(f"{what} must be in ({lo}, {hi}), got {value}")
+        if not (np.isfinite(control_period) and control_period > 0):
+            raise ConfigError(f"control_period must be finite and > 0, got {control_period}")
+        if not (np.isfinite(observer) and observer >= 0):
+            raise ConfigError(f"observer must be finite and >= 0, got {observer}")
         self.nu, self.kappa, self.control_period = float(nu), float(kappa), float(control_period)
-        pos, vel = self.bounds.position, self.bounds.velocity
+        self.velocity_margin, self.position_margin = float(velocity_margin), float(position_margin)
+        self.brake, self.min_scale = float(brake), float(min_scale)
+        self.observer, self.disturbance_box = float(observer), float(disturbance_box)
+        robot, pos, vel = self.robot, self.bounds.position, self.bounds.velocity
+        n = robot.nv
         self._J_c = np.where(pos.bounded, 0.25 * (pos.upper - pos.lower), 1.0)
         self._Kv_c = np.where(vel.bounded, 0.25 * (vel.upper - vel.lower), 1.0)
+        self._m = 1.0 / np.abs(robot.inverse_mass_matrix(robot.neutral())).sum(axis=1)
+        self._rate = self.kd / self._m  # ω_j, 1/s
+        width = np.where(pos.bounded, pos.upper - pos.lower, 0.0)
+        self._q_hi = np.where(pos.bounded, pos.upper - self.position_margin * width, np.inf)
+        self._q_lo = np.where(pos.bounded, pos.lower + self.position_margin * width, -np.inf)
+        self._v_hi = (1.0 - self.velocity_margin) * vel.upper
+        self._v_lo = (1.0 - self.velocity_margin) * vel.lower
+        self.effort = robot.effort_limit.copy()
+        a_avail = self._available_deceleration()
+        self.a_brake = self.brake * a_avail
+        self.a_max = a_avail
+        self._gamma_d = self.observer**2 * self._m
+        box = np.where(np.isfinite(self.effort), self.disturbance_box * self.effort, np.inf)
+        self._d_box = box
+        self.d_hat = np.zeros(n)
+        self.scale = 1.0
+        """The torque scale :math:`c` of the last evaluation."""
 
+    # ------------------------------------------------------------------ set-up
+    def _available_deceleration(self) -> FloatArray:
+        """Per joint: :math:`\\min_q(\\tau_{\\max} - 1.5|\\hat g|)/\\max_q \\hat M_{jj}` over a fixed sample of q."""
+        robot, pos = self.robot, self.bounds.position
+        rng = np.random.default_rng(0)  # fixed: the law must not depend on a global seed
+        lo = np.where(pos.bounded, pos.lower, -np.pi)
+        up = np.where(pos.bounded, pos.upper, np.pi)
+        samples = lo + (up - lo) * rng.random((64, robot.nv))
+        g_max = np.zeros(robot.nv)
+        m_max = np.zeros(robot.nv)
+        for q in samples:
+            g_max = np.maximum(g_max, np.abs(robot.gravity(q)))
+            m_max = np.maximum(m_max, np.diag(robot.mass_matrix(q)))
+        eff = self.effort
+        room = np.where(np.isfinite(eff), eff - 1.5 * g_max, np.inf)
+        # Never below 20 % of the bare effort limit's deceleration: a joint whose gravity nearly
+        # uses its whole limit still gets a (slow) stopping curve rather than none.
+        room = np.maximum(room, 0.2 * eff)
+        return np.where(np.isfinite(room), room / m_max, _UNLIMITED_ACCEL)
+
+    def reset(self, theta0: ArrayLike | None = None) -> None:
+        super().reset(theta0)
+        self.d_hat = np.zeros(self.robot.nv)
+        self.scale = 1.0
+
+    # ------------------------------------------------------------------ reference
     def reference(
         self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """:math:`(\\dot q_r, \\ddot q_r)` of the barrier reference."""
+        """:math:`(\\dot q_r, \\ddot q_r)` of the barrier reference in the viable band."""
         pos = self.bounds.position
         qb = _just_inside(pos, q)
         J, J_d = pos.dinverse_at(qb), pos.dinverse_at(q_d)
@@ -92,34 +191,105 @@ class BarrierLaw(Controller):
         dphi_r = dphi_d - self.lam * (pos.forward(qb) - pos.forward(q_d))
         u = J * dphi_r
         du = rho * dq * dphi_r + J * ddphi_d - self.lam * (dq - J * dphi_d)
-        dq_r, slope = self._velocity_barrier(u)
-        return dq_r, slope * du
+        hi, dhi = self._band_edge(self._q_hi - q, self._v_hi, dq)
+        lo, dlo = self._band_edge(q - self._q_lo, -self._v_lo, -dq)
+        # upper side on u, lower side on -u (mirror)
+        up_v, up_u, up_h = _soft_cap(u, hi, self.nu)
+        lo_v, lo_u, lo_h = _soft_cap(-u, lo, self.nu)
+        upper = u > 0
+        dq_r = np.where(upper, up_v, -lo_v)
+        ddq_r = np.where(upper, up_u * du + up_h * dhi, lo_u * du - lo_h * dlo)
+        return dq_r, np.clip(ddq_r, -self.a_max, self.a_max)
 
-    def _velocity_barrier(self, u: FloatArray) -> tuple[FloatArray, FloatArray]:
-        r""":math:`(\sigma(u), \sigma'(u))`."""
-        vel = self.bounds.velocity
-        lo, up = self.nu * vel.lower, self.nu * vel.upper
-        w_up, w_lo = (1.0 - self.nu) * vel.upper, (1.0 - self.nu) * -vel.lower
-        above, below = u > up, u < lo
-        t_up = np.tanh((u - up) / w_up) if above.any() else 0.0
-        t_lo = np.tanh((u - lo) / w_lo) if below.any() else 0.0
-        out = np.where(above, up + w_up * t_up, np.where(below, lo + w_lo * t_lo, u))
-        slope = np.where(above, 1.0 - t_up**2, np.where(below, 1.0 - t_lo**2, 1.0))
-        return out, slope
+    def _band_edge(self, dist: FloatArray, v_cap: FloatArray, toward: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One edge :math:`h` of the viable band (toward a bound at ``dist``) and :math:`\\dot h`."""
+        stop = np.sqrt(2.0 * self.a_brake * np.maximum(dist, 0.0))
+        active = stop < v_cap
+        h = np.where(active, stop, v_cap)
+        ratio = np.clip(toward / np.maximum(h, 1e-12), -1.0, 1.0)
+        return h, np.where(active, -self.a_brake * ratio, 0.0)
 
-    def damping(self, q: FloatArray, dq: FloatArray) -> FloatArray:
-        """Diagonal of :math:`K(q, \\dot q)`: barrier-scheduled, capped for the sample period."""
+    # ------------------------------------------------------------------ damping and torque
+    def damping_rate(self, q: FloatArray, dq: FloatArray) -> float:
+        """Scalar :math:`k` of :math:`K = k\\hat M`: barrier-scheduled, capped for the sample period."""
         pos, vel = self.bounds.position, self.bounds.velocity
         J = pos.dinverse_at(_just_inside(pos, q))
         Kv = vel.dinverse_at(_just_inside(vel, dq))
         growth = np.maximum(self._J_c / J, self._Kv_c / Kv) ** 2
-        cap = self.kappa / (self.control_period * np.abs(self.robot.inverse_mass_matrix(q)).sum(axis=1))
-        return np.minimum(self.kd * growth, cap)
+        return float(min(self.kappa / self.control_period, float(np.max(self._rate * growth))))
 
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
+    def _terms(
+        self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray, theta: FloatArray
+    ) -> tuple[LawTerms, FloatArray, float]:
         dq_r, ddq_r = self.reference(q, dq, q_d, dq_d, ddq_d)
         s = dq - dq_r
-        return LawTerms(self.robot.regressor(q, dq, dq_r, ddq_r), -self.damping(q, dq) * s, s)
+        Y = self.robot.regressor(q, dq, dq_r, ddq_r)
+        tau_ff = Y @ theta + self.d_hat
+        tau_fb = -self.damping_rate(q, dq) * (self.robot.mass_matrix(q) @ s)
+        c = _torque_scale(tau_ff, tau_fb, self.effort, self.min_scale)
+        return LawTerms(Y, self.d_hat + c * tau_fb, s), tau_ff + c * tau_fb, c
+
+    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
+        """Regressor, feedback (:math:`\\hat d - ck\\hat Ms`, scale from the current estimate) and :math:`s`."""
+        return self._terms(q, dq, q_d, dq_d, ddq_d, self.theta_hat)[0]
+
+    def compute(
+        self,
+        q: ArrayLike,
+        dq: ArrayLike,
+        q_d: ArrayLike,
+        dq_d: ArrayLike,
+        ddq_d: ArrayLike,
+        theta_hat: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        th = self.theta_hat if theta_hat is None else np.asarray(theta_hat, dtype=float)
+        terms, tau, c = self._terms(*self._inputs(q, dq, q_d, dq_d, ddq_d), th)
+        self._check_torque(tau, q, dq)
+        self.scale = c
+        if not self.adapt or c < 1.0:
+            return tau, np.zeros_like(th)
+        rate = -self.gamma * (terms.Y.T @ terms.adapt_signal)
+        return tau, self.box.project_rate(th, rate)
+
+    def step(
+        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
+    ) -> FloatArray:
+        terms, tau, c = self._terms(*self._inputs(q, dq, q_d, dq_d, ddq_d), self.theta_hat)
+        self._check_torque(tau, q, dq)
+        self.scale = c
+        if self.adapt and c >= 1.0:  # anti-windup: no learning while the command is being scaled down
+            self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
+            self.box.clip(self.theta_hat)
+            if self.observer > 0:
+                self.d_hat = np.clip(self.d_hat - dt * self._gamma_d * terms.adapt_signal, -self._d_box, self._d_box)
+        return tau
+
+
+def _soft_cap(u: FloatArray, h: FloatArray, nu: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r""":math:`(\sigma, \partial\sigma/\partial u, \partial\sigma/\partial h)` of the upper side: identity up to
+    :math:`\nu h`, then :math:`h(\nu + (1-\nu)\tanh z)`; :math:`\sigma \to 0` as :math:`h \to 0`."""
+    hs = np.maximum(h, 1e-12)
+    w = (1.0 - nu) * hs
+    above = u > nu * hs
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = np.where(above, (u - nu * hs) / w, 0.0)
+        t = np.tanh(z)
+        sig = np.where(above, hs * (nu + (1.0 - nu) * t), u)
+        d_u = np.where(above, 1.0 - t * t, 1.0)
+        d_h = np.where(above, nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs, 0.0)
+    d_h = np.where(np.isfinite(h), d_h, 0.0)
+    return sig, d_u, d_h
+
+
+def _torque_scale(tau_ff: FloatArray, tau_fb: FloatArray, limit: FloatArray, c_min: float) -> float:
+    """Largest :math:`c \\le 1` with :math:`|\\tau_{ff} + c\\,\\tau_{fb}| \\le \\tau_{\\max}` on every joint whose
+    feedforward fits (at least ``c_min``)."""
+    fits = np.abs(tau_ff) < limit
+    push = fits & (np.abs(tau_fb) > 0) & (np.abs(tau_ff + tau_fb) > limit)
+    if not push.any():
+        return 1.0
+    room = (limit[push] - np.sign(tau_fb[push]) * tau_ff[push]) / np.abs(tau_fb[push])
+    return float(np.clip(room.min(), c_min, 1.0))
 
 
 def _just_inside(tr: BarrierTransform, x: FloatArray) -> FloatArray:

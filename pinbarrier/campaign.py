@@ -1,0 +1,460 @@
+r"""Randomized safety campaign: seeded trials, one trial run, and the per-law table.
+
+A trial is drawn from ``numpy.random.default_rng((seed, robot_id, index))``, so trial ``i`` of a
+robot is the same however the campaign is split over workers or machines.
+
+Desired trajectory (per joint, :class:`WarpedSine`): :math:`q_d = c + sA\sin(\omega\tau(t) + \varphi)` with a
+time warp :math:`\tau` whose rate :math:`\dot\tau` rises from 0 to 1 by a quintic smooth step over
+the first ``ramp`` seconds, so the desired starts at rest and never exceeds its peak speed
+:math:`A\omega`. Per joint of range :math:`R`: the side :math:`s = \pm1` it approaches, its closest
+approach :math:`\varepsilon = (1-f)R/2` to that bound with :math:`f \sim U(0.90, 0.98)` (so it reaches
+90–98 % of the range), :math:`A \sim U(0.6, 1)(R/2 - \varepsilon)` (the far extreme stays at least
+:math:`\varepsilon` inside too), peak speed :math:`A\omega = v_f\,\dot q_{\max}` with
+:math:`v_f \sim U(0.6, 0.9)`, and the phase puts the closest approach at a random time inside the
+trial. Start: at rest, :math:`q_0 = q_d(0) + U(-o, o)R` (``offset``), kept 0.5 % of the range inside.
+
+True plant: every link's 10 inertial parameters scaled by :math:`1 + U(-0.3, 0.3)` (a physically
+consistent body), plus a payload :math:`U(0, 3)` kg at a random point up to 0.1 m from the last
+joint's origin; the controller starts from the nominal URDF parameters. Half the trials add
+encoder noise (std :math:`U(0, 10^{-4})` rad on :math:`q`, 10× that on :math:`\dot q`).
+
+Feasibility (judged on the *true* plant, independent of any law): the inverse-dynamics torque
+:math:`M\ddot q_d + C\dot q_d + g` of the desired trajectory must stay within 90 % of every effort
+limit. A trial that fails is *infeasible*: reported separately, never counted as a success.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .bounds import JointBounds
+from .errors import ConfigError
+from .robot import Robot
+
+FloatArray = NDArray[np.float64]
+
+ROBOTS = ("two_link", "ur5", "panda")
+LAWS = ("barrier", "paper", "slotine_li", "clamped", "cbf_qp")
+_ROBOT_ID = {name: i for i, name in enumerate(ROBOTS)}
+
+
+class WarpedSine:
+    r""":math:`q_d = c + sA\sin(\omega\tau(t) + \varphi)` per joint with the start-at-rest time warp :math:`\tau`."""
+
+    def __init__(self, center: FloatArray, amplitude: FloatArray, omega: FloatArray, phase: FloatArray, ramp: float):
+        self.center, self.amplitude = np.asarray(center, float), np.asarray(amplitude, float)
+        self.omega, self.phase = np.asarray(omega, float), np.asarray(phase, float)
+        if ramp <= 0:
+            raise ConfigError(f"ramp must be > 0, got {ramp}")
+        self.ramp = float(ramp)
+        self.nv = self.center.shape[0]
+
+    def warp(self, t: float) -> tuple[float, float, float]:
+        r""":math:`(\tau, \dot\tau, \ddot\tau)`: :math:`\dot\tau` is the quintic smooth step over ``ramp``."""
+        R = self.ramp
+        if t >= R:
+            return t - 0.5 * R, 1.0, 0.0  # ∫_0^R of the smooth step is R/2 (it is antisymmetric about R/2)
+        x = t / R
+        h = 10 * x**3 - 15 * x**4 + 6 * x**5
+        dh = (30 * x**2 - 60 * x**3 + 30 * x**4) / R
+        tau = R * (2.5 * x**4 - 3 * x**5 + x**6)
+        return tau, h, dh
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        tau, dtau, ddtau = self.warp(t)
+        arg = self.omega * tau + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        A, w = self.amplitude, self.omega
+        q = self.center + A * s
+        dq = A * w * c * dtau
+        ddq = -A * w**2 * s * dtau**2 + A * w * c * ddtau
+        return q, dq, ddq
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything that defines one trial (law-independent)."""
+
+    robot: str
+    index: int
+    seed: int
+    duration: float
+    center: list[float]
+    amplitude: list[float]
+    omega: list[float]
+    phase: list[float]
+    ramp: float
+    q0: list[float]
+    link_scale: list[float]
+    payload: float
+    payload_com: list[float]
+    noise: float
+    feasible: bool
+    draws: int = 1
+    infeasible_reason: str = ""
+    peak_desired_torque_ratio: list[float] = field(default_factory=list)
+
+    def desired(self) -> WarpedSine:
+        return WarpedSine(
+            np.array(self.center), np.array(self.amplitude), np.array(self.omega), np.array(self.phase), self.ramp
+        )
+
+
+_ROBOT_CACHE: dict[str, Robot] = {}
+
+
+def load_robot(name: str) -> Robot:
+    """The campaign's robots, cached per process: ``"two_link"`` (bundled), ``"ur5"``, ``"panda"``."""
+    if name not in _ROBOT_CACHE:
+        if name == "two_link":
+            from . import seed
+
+            _ROBOT_CACHE[name] = seed.robot()
+        elif name in ("ur5", "panda"):
+            _ROBOT_CACHE[name] = Robot.from_example(name)
+        else:
+            raise ConfigError(f"unknown campaign robot {name!r}; choose one of {list(ROBOTS)}")
+    return _ROBOT_CACHE[name]
+
+
+def campaign_bounds(name: str, robot: Robot) -> JointBounds:
+    """The bounds a trial keeps: the seed's eq. (49) for the 2-link arm, the URDF limits for the others."""
+    if name == "two_link":
+        from . import seed
+
+        return seed.bounds(robot.joint_names)
+    return JointBounds.from_robot(robot)
+
+
+def true_plant(spec: TrialSpec) -> Robot:
+    """The trial's true robot: scaled links plus payload."""
+    robot = load_robot(spec.robot)
+    theta = robot.theta * np.repeat(np.array(spec.link_scale), 10)
+    return robot.with_parameters(theta).with_payload(spec.payload, spec.payload_com)
+
+
+def make_trial(
+    robot_name: str,
+    index: int,
+    *,
+    seed: int = 0,
+    duration: float = 4.0,
+    offset: float = 0.03,
+    ramp: float = 1.0,
+    max_payload: float = 3.0,
+    link_error: float = 0.3,
+    max_draws: int = 20,
+) -> TrialSpec:
+    """Trial ``index`` of ``robot_name``, drawn from its own seeded generator (see the module docstring)."""
+    if robot_name not in _ROBOT_ID:
+        raise ConfigError(f"unknown campaign robot {robot_name!r}; choose one of {list(ROBOTS)}")
+    if not duration > ramp + 0.5:
+        raise ConfigError(f"duration {duration} must exceed ramp {ramp} by at least 0.5 s")
+    rng = np.random.default_rng((int(seed), _ROBOT_ID[robot_name], int(index)))
+    spec = None
+    for draw in range(1, max_draws + 1):
+        spec = _draw(rng, robot_name, index, seed, duration, offset, ramp, max_payload, link_error, draw)
+        if spec.feasible:
+            break
+    assert spec is not None
+    return spec
+
+
+def _draw(
+    rng: np.random.Generator,
+    robot_name: str,
+    index: int,
+    seed: int,
+    duration: float,
+    offset: float,
+    ramp: float,
+    max_payload: float,
+    link_error: float,
+    draw: int,
+) -> TrialSpec:
+    robot = load_robot(robot_name)
+    b = campaign_bounds(robot_name, robot)
+    n = robot.nv
+    lo, up = b.q_lower, b.q_upper
+    R = up - lo
+    vmax = np.minimum(-b.dq_lower, b.dq_upper)
+    side = rng.choice([-1.0, 1.0], size=n)
+    f = rng.uniform(0.90, 0.98, size=n)
+    eps = (1.0 - f) * R / 2
+    A = rng.uniform(0.6, 1.0, size=n) * (R / 2 - eps)
+    vf = rng.uniform(0.6, 0.9, size=n)
+    omega = vf * vmax / A
+    center = np.where(side > 0, up - eps - A, lo + eps + A)
+    t_peak = rng.uniform(ramp + 0.2, duration - 0.2, size=n)
+    desired_tmp = WarpedSine(center, side * A, omega, np.zeros(n), ramp)
+    tau_peak = np.array([desired_tmp.warp(float(t))[0] for t in t_peak])
+    phase = np.pi / 2 - omega * tau_peak
+    desired = WarpedSine(center, side * A, omega, phase, ramp)
+    q_start = desired(0.0)[0]
+    q0 = np.clip(q_start + rng.uniform(-offset, offset, size=n) * R, lo + 0.005 * R, up - 0.005 * R)
+    scale = 1.0 + rng.uniform(-link_error, link_error, size=n)
+    payload = float(rng.uniform(0.0, max_payload))
+    direction = rng.normal(size=3)
+    com = direction / np.linalg.norm(direction) * rng.uniform(0.0, 0.1)
+    noise = float(rng.uniform(0.0, 1e-4)) if rng.random() < 0.5 else 0.0
+    spec = TrialSpec(
+        robot=robot_name,
+        index=int(index),
+        seed=int(seed),
+        duration=float(duration),
+        center=center.tolist(),
+        amplitude=(side * A).tolist(),
+        omega=omega.tolist(),
+        phase=phase.tolist(),
+        ramp=float(ramp),
+        q0=q0.tolist(),
+        link_scale=scale.tolist(),
+        payload=payload,
+        payload_com=com.tolist(),
+        noise=noise,
+        feasible=True,
+        draws=draw,
+    )
+    feasible, reason, ratio = check_feasible(spec)
+    return replace(spec, feasible=feasible, infeasible_reason=reason, peak_desired_torque_ratio=ratio)
+
+
+def check_feasible(spec: TrialSpec, fraction: float = 0.9, step: float = 0.01) -> tuple[bool, str, list[float]]:
+    """Whether the true plant can follow the desired trajectory within ``fraction`` of its effort limits."""
+    plant = true_plant(spec)
+    desired = spec.desired()
+    limit = plant.effort_limit
+    worst = np.zeros(plant.nv)
+    for t in np.arange(0.0, spec.duration, step):
+        q, dq, ddq = desired(float(t))
+        worst = np.maximum(worst, np.abs(plant.inverse_dynamics(q, dq, ddq)) / limit)
+    bad = worst > fraction
+    if bad.any():
+        j = int(np.argmax(worst))
+        return False, f"desired needs {worst[j]:.2f} of joint {plant.joint_names[j]!r}'s effort limit", worst.tolist()
+    return True, "", worst.tolist()
+
+
+def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
+    """The law with the campaign's (default) gains; every law gets the same Λ, Γ and θ̂(0)."""
+    from .controllers import make_controller
+
+    return make_controller(law, robot, bounds)
+
+
+def run_trial(job: tuple[TrialSpec, str, str]) -> dict[str, Any]:
+    """Run one ``(spec, law, plant_kind)`` job; a metrics row.
+
+    ``plant_kind``: ``"pinocchio"`` or ``"mujoco"``; a ``"/reference"`` suffix runs the law's reference
+    :meth:`~pinbarrier.controllers.Controller.step` instead of its fast path (:mod:`pinbarrier.fast`).
+    """
+    from .simulation import simulate
+
+    spec, law, plant_kind = job
+    reference_step = plant_kind.endswith("/reference")
+    plant_kind_base = plant_kind.split("/")[0]
+    robot = load_robot(spec.robot)
+    bounds = campaign_bounds(spec.robot, robot)
+    plant_robot = true_plant(spec)
+    if plant_kind_base == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        plant: Any = MujocoPlant.from_robot(plant_robot)
+    elif plant_kind_base == "pinocchio":
+        plant = plant_robot
+    else:
+        raise ConfigError(f"plant_kind must be 'pinocchio' or 'mujoco' (optionally + '/reference'), got {plant_kind!r}")
+    ctrl = build_controller(law, robot, bounds)
+    res = simulate(
+        ctrl,
+        plant,
+        spec.desired(),
+        duration=spec.duration,
+        q0=np.array(spec.q0),
+        dq0=np.zeros(robot.nv),
+        noise=spec.noise,
+        seed=spec.index,
+        fast=not reference_step,
+    )
+    step_time = _time_steps(build_controller(law, robot, bounds), res, fast=not reference_step)
+    s = res.summary()
+    pos_v = max(0.0, -s["worst_position_margin"])
+    vel_v = max(0.0, -s["worst_velocity_margin"])
+    rms = float(np.sqrt(np.mean(np.square(s["rms_error"])))) if s["finite"] else math.nan
+    return {
+        "robot": spec.robot,
+        "index": spec.index,
+        "law": law,
+        "plant": plant_kind,
+        "feasible": spec.feasible,
+        "draws": spec.draws,
+        "violated": not s["inside"],
+        "position_violation": pos_v,
+        "velocity_violation": vel_v,
+        "finite": bool(s["finite"]),
+        "completed": bool(s["completed"]),
+        "message": s["message"],
+        "rms": rms,
+        "peak_torque_ratio": float(max(s["peak_torque_ratio"])),
+        "saturated_fraction": float(s["saturated_fraction"]),
+        "step_time": step_time,
+    }
+
+
+def _time_steps(ctrl: Any, res: Any, fast: bool, samples: int = 100) -> float:
+    """Median wall time of one controller step (the path the run used) over ``samples`` recorded states."""
+    from .fast import fast_controller
+
+    law = (fast_controller(ctrl) if fast else None) or ctrl
+    k = len(res.t)
+    if k == 0:
+        return math.nan
+    times = []
+    for i in np.linspace(0, k - 1, min(samples, k)).astype(int):
+        t0 = time.perf_counter()
+        try:
+            law.step(res.q[i], res.dq[i], res.q_des[i], res.dq_des[i], res.ddq_des[i], res.control_period)
+        except Exception:  # a law that raises here (paper outside its domain) still took the time
+            pass
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def jobs(
+    robots: Sequence[str], laws: Sequence[str], trials: dict[str, int], plant_kind: str = "pinocchio", **trial_kw: Any
+) -> list[tuple[TrialSpec, str, str]]:
+    """The job list: for each robot, trials ``0..trials[law]-1`` for each law (so a law on fewer trials
+    runs on the first ones of the same sequence)."""
+    out = []
+    for r in robots:
+        n_max = max(trials[law] for law in laws)
+        specs = [make_trial(r, i, **trial_kw) for i in range(n_max)]
+        for law in laws:
+            out.extend((specs[i], law, plant_kind) for i in range(trials[law]))
+    return out
+
+
+def _pct(x: Sequence[float], p: float) -> float:
+    a = np.asarray([v for v in x if np.isfinite(v)], dtype=float)
+    return float(np.percentile(a, p)) if a.size else math.nan
+
+
+def aggregate(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (plant, robot, law): the campaign table (see :func:`format_table` for columns)."""
+    keys = sorted(
+        {(r["plant"], r["robot"], r["law"]) for r in rows},
+        key=lambda k: (k[0], ROBOTS.index(k[1]), LAWS.index(k[2]) if k[2] in LAWS else 99),
+    )
+    table = []
+    for plant, robot, law in keys:
+        rs = [r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, law)]
+        feas = [r for r in rs if r["feasible"]]
+        table.append(
+            {
+                "plant": plant,
+                "robot": robot,
+                "law": law,
+                "trials": len(rs),
+                "infeasible": len(rs) - len(feas),
+                "redrawn": sum(r["draws"] > 1 for r in rs),
+                "violations": sum(r["violated"] for r in feas),
+                "violations_infeasible": sum(r["violated"] for r in rs if not r["feasible"]),
+                "worst_position_violation": max((r["position_violation"] for r in rs), default=0.0),
+                "worst_velocity_violation": max((r["velocity_violation"] for r in rs), default=0.0),
+                "non_finite": sum(not r["finite"] for r in rs),
+                "rms_median": _pct([r["rms"] for r in feas], 50),
+                "rms_p95": _pct([r["rms"] for r in feas], 95),
+                "peak_torque_p95": _pct([r["peak_torque_ratio"] for r in rs], 95),
+                "peak_torque_max": max((r["peak_torque_ratio"] for r in rs), default=0.0),
+                "saturated_fraction": float(np.mean([r["saturated_fraction"] for r in rs])) if rs else 0.0,
+                "step_time_ms": 1e3 * float(np.mean([r["step_time"] for r in rs])) if rs else 0.0,
+            }
+        )
+    return table
+
+
+def rms_ratio(
+    rows: Sequence[dict[str, Any]], law: str = "barrier", reference: str = "slotine_li"
+) -> list[dict[str, Any]]:
+    """Per (plant, robot): ``law``'s tracking RMS against ``reference``'s on the feasible trials where
+    ``reference`` stayed inside and finite (median of each, and the 95th percentile of per-trial ratios)."""
+    out = []
+    for plant, robot in sorted({(r["plant"], r["robot"]) for r in rows}, key=lambda k: (k[0], ROBOTS.index(k[1]))):
+        ref = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, reference)}
+        mine = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, law)}
+        common = [i for i in ref if i in mine and ref[i]["feasible"] and not ref[i]["violated"] and ref[i]["finite"]]
+        a = [mine[i]["rms"] for i in common]
+        b = [ref[i]["rms"] for i in common]
+        ratios = [x / y for x, y in zip(a, b, strict=True) if y > 0]
+        out.append(
+            {
+                "plant": plant,
+                "robot": robot,
+                "trials": len(common),
+                "rms_law_median": _pct(a, 50),
+                "rms_reference_median": _pct(b, 50),
+                "median_ratio": (_pct(a, 50) / _pct(b, 50)) if common else math.nan,
+                "ratio_p95": _pct(ratios, 95),
+            }
+        )
+    return out
+
+
+def format_table(table: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of :func:`aggregate`'s rows."""
+    head = (
+        "| plant | robot | law | trials | infeasible | trials violating (feasible) | worst q violation [rad] "
+        "| worst dq violation [rad/s] | non-finite | RMS median [rad] | RMS p95 [rad] | peak τ/effort p95 | "
+        "peak τ/effort max | saturated fraction | step time [ms] |"
+    )
+    sep = "|" + "---|" * 15
+    lines = [head, sep]
+    for r in table:
+        lines.append(
+            f"| {r['plant']} | {r['robot']} | {r['law']} | {r['trials']} | {r['infeasible']} | {r['violations']} | "
+            f"{r['worst_position_violation']:.3g} | {r['worst_velocity_violation']:.3g} | {r['non_finite']} | "
+            f"{r['rms_median']:.3g} | {r['rms_p95']:.3g} | {r['peak_torque_p95']:.3g} | {r['peak_torque_max']:.3g} | "
+            f"{r['saturated_fraction']:.3g} | {r['step_time_ms']:.3g} |"
+        )
+    return "\n".join(lines)
+
+
+def format_ratio(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of :func:`rms_ratio`'s rows."""
+    lines = [
+        "| plant | robot | trials (Slotine–Li inside) | barrier RMS median | Slotine–Li RMS median | ratio of medians "
+        "| per-trial ratio p95 |",
+        "|" + "---|" * 7,
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['plant']} | {r['robot']} | {r['trials']} | {r['rms_law_median']:.3g} | "
+            f"{r['rms_reference_median']:.3g} | {r['median_ratio']:.3g} | {r['ratio_p95']:.3g} |"
+        )
+    return "\n".join(lines)
+
+
+__all__ = [
+    "LAWS",
+    "ROBOTS",
+    "TrialSpec",
+    "WarpedSine",
+    "aggregate",
+    "campaign_bounds",
+    "check_feasible",
+    "format_ratio",
+    "format_table",
+    "jobs",
+    "load_robot",
+    "make_trial",
+    "rms_ratio",
+    "run_trial",
+    "true_plant",
+]
