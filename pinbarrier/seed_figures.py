@@ -57,10 +57,37 @@ def _states(runs: Mapping[str, TrackingResult], velocity: bool, title: str) -> F
         ax.set_title(f"joint {j + 1}: bounds ({lo:g}, {up:g}) dashed")
         pad = 0.08 * (up - lo)
         ax.set_ylim(lo - pad, up + pad)
+        if not velocity:
+            _zoom_on_worst(ax, runs, j, lo, up)
     axes[0].legend(loc="upper left", fontsize=8, framealpha=0.9)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title)
     return fig
+
+
+def _zoom_on_worst(ax, runs: Mapping[str, TrackingResult], j: int, lo: float, up: float) -> None:  # type: ignore[no-untyped-def]
+    """Inset around the closest approach to a position bound over all runs (crossings are ~0.05 rad)."""
+    best = None
+    for r in runs.values():
+        if len(r.t) < 2:
+            continue
+        m = np.minimum(r.q[:, j] - lo, up - r.q[:, j])
+        k = int(np.argmin(m))
+        if best is None or m[k] < best[0]:
+            best = (m[k], r.t[k], lo if r.q[k, j] - lo < up - r.q[k, j] else up)
+    if best is None or best[0] > 0.3:
+        return
+    _, tk, bound = best
+    inset = ax.inset_axes((0.38, 0.06 if bound == lo else 0.62, 0.24, 0.32))
+    for name, r in runs.items():
+        inset.plot(r.t, r.q[:, j], color=_STYLE.get(name, {}).get("color", "k"), lw=1.2)
+    longest = max(runs.values(), key=lambda r: len(r.t))
+    inset.plot(longest.t, longest.q_des[:, j], color="k", ls=":", lw=1.0)
+    inset.axhline(bound, color="k", ls="--", lw=1.0)
+    inset.set_xlim(tk - 0.5, tk + 0.5)
+    inset.set_ylim(bound - 0.15, bound + 0.15)
+    inset.set_title(f"zoom: bound {bound:g}", fontsize=7)
+    inset.tick_params(labelsize=7)
 
 
 def figure2(runs: Mapping[str, TrackingResult], title: str = "Fig. 2: joint angles with and without BF") -> Figure:
