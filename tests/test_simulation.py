@@ -210,13 +210,6 @@ def test_track_end_to_end_from_urdf_path(name: str, locked: tuple[str, ...]) -> 
 # the first sample outside and the worst velocity margin. With gamma = 1e-3 or adapt=False every one
 # of these arms stays inside (test below): the uniform adaptation gain destabilises the 1 kHz loop
 # on arms whose distal inertias are tiny (xarm7 M_77 = 1.4e-4 kg m^2), not the barrier itself.
-_CROSSES_WITH_DEFAULT_GAMMA = {
-    "ur3": "velocity bound crossed at t = 0.074 s, worst margin -3.97 rad/s",
-    "ur10": "velocity bound crossed at t = 0.066 s, worst margin -5.16 rad/s",
-    "xarm7": "diverges from t = 0.012 s, worst velocity margin -535 rad/s, 99 % saturated",
-    "z1": "diverges from t = 0.009 s, worst position margin -14.8 rad",
-    "so100": "diverges from t = 0.018 s, worst position margin -120 rad",
-}
 MORE_ARMS = ["kinova", "ur5", "panda", "xarm7", "z1", "so100", "ur3", "ur10"]
 
 
@@ -229,15 +222,7 @@ def _run_more(name: str, gains: dict | None) -> dict:
     return r.summary()
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=f"barrier law, default gamma: {why}"))
-        if (why := _CROSSES_WITH_DEFAULT_GAMMA.get(n))
-        else n
-        for n in MORE_ARMS
-    ],
-)
+@pytest.mark.parametrize("name", MORE_ARMS)
 def test_barrier_law_stays_inside_on_more_arms_default_gains(name: str) -> None:
     s = _run_more(name, None)
     assert s["completed"], s["message"]

@@ -62,6 +62,37 @@ def _gain_vector(value: ArrayLike, n: int, what: str) -> FloatArray:
     return v
 
 
+def normalized_adaptation_gain(robot: Robot, bounds: JointBounds, rate: float = 5.0, samples: int = 24) -> FloatArray:
+    r"""Per-parameter :math:`\Gamma` that gives every identifiable parameter the same share of ``rate``.
+
+    The estimation error enters the closed loop as :math:`M\dot s = \dots + Y\tilde\theta`,
+    :math:`\dot{\tilde\theta} = -\Gamma Y^T s`, an oscillator of squared frequency
+    :math:`\lambda(M^{-1}Y\Gamma Y^T) \approx \sum_k \Gamma_k c_k` with
+    :math:`c_k = \overline{\|M^{-1/2}Y_{:,k}\|^2}` averaged over ``samples`` seeded states inside
+    ``bounds``. :math:`\Gamma_k = \omega_a^2/(p\,c_k)` (over the :math:`p` columns that move the
+    arm) makes that frequency :math:`\approx\omega_a` on any arm; a scalar :math:`\Gamma` instead
+    is far too fast for parameters of 1e-4 and too slow for masses of 10 kg. Columns that never
+    move the arm get the smallest gain (they do not change the torque).
+    """
+    if not (np.isfinite(rate) and rate > 0):
+        raise ConfigError(f"adaptation_rate must be finite and > 0, got {rate}")
+    rng = np.random.default_rng(0)  # fixed: a law must not depend on a global seed
+    pos_lo = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
+    pos_up = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
+    v = np.minimum(np.minimum(-bounds.dq_lower, bounds.dq_upper), 2.0)
+    c = np.zeros(robot.n_parameters)
+    for _ in range(samples):
+        q = rng.uniform(pos_lo, pos_up)
+        Y = robot.regressor(q, 0.5 * rng.uniform(-v, v), 0.5 * rng.uniform(-v, v), rng.uniform(-2.0, 2.0, robot.nv))
+        L = np.linalg.cholesky(robot.inverse_mass_matrix(q))
+        c += ((L.T @ Y) ** 2).sum(axis=0)
+    c /= samples
+    active = c > 1e-12 * c.max()
+    gamma = np.where(active, rate**2 / max(int(active.sum()), 1) / np.where(active, c, 1.0), 0.0)
+    gamma[~active] = gamma[active].min() if active.any() else 1.0
+    return gamma
+
+
 class Controller(abc.ABC):
     """Adaptive tracking law on a :class:`~pinbarrier.robot.Robot` model.
 
@@ -73,7 +104,10 @@ class Controller(abc.ABC):
             middle of the range, so that one number suits a 2-link arm and a Panda's wrist alike.
         bandwidth: the default ``kd``'s rate, in 1/s.
         lam: :math:`\\Lambda` (scalar or per joint), in 1/s.
-        gamma: adaptation gain :math:`\\Gamma` (scalar, per parameter, or diagonal matrix).
+        gamma: adaptation gain :math:`\\Gamma` (scalar, per parameter, or diagonal matrix). Default:
+            :func:`normalized_adaptation_gain` at ``adaptation_rate``, one gain per parameter, so that
+            light wrist links (inertias of 1e-4 kg m²) and heavy shoulders adapt at the same pace.
+        adaptation_rate: :math:`\\omega_a` of the default ``gamma``, in 1/s.
         theta0: initial estimate :math:`\\hat\\theta(0)`; default ``robot.theta``.
         box: projection box; default ``ParameterBox.around(theta0)``.
         adapt: False freezes :math:`\\hat\\theta` (pure computed-torque-like law).
@@ -89,7 +123,8 @@ class Controller(abc.ABC):
         kd: ArrayLike | None = None,
         bandwidth: float = 20.0,
         lam: ArrayLike = 2.0,
-        gamma: ArrayLike = 0.2,
+        gamma: ArrayLike | None = None,
+        adaptation_rate: float = 5.0,
         theta0: ArrayLike | None = None,
         box: ParameterBox | None = None,
         adapt: bool = True,
@@ -105,6 +140,8 @@ class Controller(abc.ABC):
             kd = bandwidth / np.abs(robot.inverse_mass_matrix(robot.neutral())).sum(axis=1)
         self.kd = _gain_vector(kd, n, "kd")
         self.lam = _gain_vector(lam, n, "lam")
+        if gamma is None:
+            gamma = normalized_adaptation_gain(robot, self.bounds, adaptation_rate)
         self.gamma = _gain_vector(gamma, p, "gamma")
         theta0 = robot.theta if theta0 is None else np.asarray(theta0, dtype=float)
         if theta0.shape != (p,):
