@@ -117,6 +117,8 @@ def _ran(c: dict[str, Any]) -> str:
 
 
 def _cell(c: dict[str, Any]) -> str:
+    if not np.isfinite(c["worst_position_margin"]):  # stopped before the first logged sample
+        return f"no sample; {_ran(c)}"
     rms = max(c["rms_last"])
     return f"{c['worst_position_margin']:+.3f} / {c['worst_velocity_margin']:+.3f}; {rms:.3g}; {_ran(c)}"
 
@@ -181,6 +183,9 @@ def markdown(results: list[dict[str, Any]], command: str, wall: float) -> str:
         if r["kind"] != "probe":
             continue
         msg = "" if r["completed"] else r["message"].split(": ", 1)[-1][:110]
+        if not np.isfinite(r["worst_position_margin"]):
+            lines.append(f"| {r['law']} | {r['mode']} | {r['probe']} | {_ran(r)} | no sample | | {msg} |")
+            continue
         lines.append(
             f"| {r['law']} | {r['mode']} | {r['probe']} | {_ran(r)} | {r['worst_position_margin']:+.3f} / "
             f"{r['worst_velocity_margin']:+.3f} | {r['rms_last'][0]:.3g}, {r['rms_last'][1]:.3g} "
