@@ -62,6 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--mujoco", type=int, default=100, help="trials per robot on the MuJoCo plant (barrier, slotine_li)"
     )
+    ap.add_argument(
+        "--reference",
+        type=int,
+        default=50,
+        help="barrier trials per robot re-run with the reference step (no fast path)",
+    )
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=None)
@@ -73,9 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     robots = [r for r in args.robots.split(",") if r]
     others = [law for law in campaign.LAWS if law != "barrier"]
+    first = min(args.others, args.trials)
+    # Stages in order, so that an interrupted campaign has the comparison first: every law on the
+    # first trials, then the MuJoCo plant, then the reference-step spot check, then the rest of
+    # the barrier trials. A later stage skips the runs an earlier one did.
     plan: list[tuple[str, dict[str, int], list[str]]] = [
-        ("pinocchio", {"barrier": args.trials, **dict.fromkeys(others, args.others)}, list(campaign.LAWS)),
+        ("pinocchio", {"barrier": first, **dict.fromkeys(others, args.others)}, list(campaign.LAWS)),
         ("mujoco", {"barrier": args.mujoco, "slotine_li": args.mujoco}, ["barrier", "slotine_li"]),
+        ("pinocchio/reference", {"barrier": args.reference}, ["barrier"]),
+        ("pinocchio", {"barrier": args.trials}, ["barrier"]),
     ]
     args.cache.parent.mkdir(parents=True, exist_ok=True)
     done: dict[tuple[Any, ...], dict[str, Any]] = {}
@@ -85,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                 row = json.loads(line)
                 done[_key(row)] = row
     wanted: list[tuple[Any, ...]] = []
+    seen: set[tuple[Any, ...]] = set()
     t0 = time.time()
     for plant, trials, laws in plan:
         if max(trials.values()) == 0:
@@ -93,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         for job in jobs:
             spec, law, kind = job
             key = (kind, spec.robot, law, spec.index, spec.duration, spec.seed)
+            if key in seen:
+                continue
+            seen.add(key)
             wanted.append(key)
             if key not in done and not args.tables_only:
                 done[key] = {"pending": job}
@@ -123,9 +139,12 @@ def main(argv: list[str] | None = None) -> int:
 def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) -> str:
     table = campaign.aggregate(rows)
     ratio = campaign.rms_ratio(rows)
-    cmd = "python benchmarks/safety_campaign.py " + " ".join(sys.argv[1:])
+    cmd = (
+        f"python benchmarks/safety_campaign.py --trials {args.trials} --others {args.others} --mujoco {args.mujoco} "
+        f"--reference {args.reference} --duration {args.duration:g} --seed {args.seed}"
+    )
     lines = [
-        f"Command: `{cmd.strip()}` (seed {args.seed}, trials of {args.duration:g} s at 1 kHz, zero-order hold, "
+        f"Command: `{cmd}` (rows cached in `out/campaign/rows.jsonl`; `--tables-only` rebuilds this text) (seed {args.seed}, trials of {args.duration:g} s at 1 kHz, zero-order hold, "
         "2 RK4 substeps, URDF effort limits enforced).",
         f"Date: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}. Machine: {_machine()}. "
         f"Wall time of this invocation: {wall:.0f} s (step times are wall-clock per controller step on a shared machine).",

@@ -58,7 +58,11 @@ class WarpedSine:
 
     def warp(self, t: float) -> tuple[float, float, float]:
         r""":math:`(\tau, \dot\tau, \ddot\tau)`: :math:`\dot\tau` is the quintic smooth step over ``ramp``."""
-        R = self.ramp
+        return self.warp_of(t, self.ramp)
+
+    @staticmethod
+    def warp_of(t: float, R: float) -> tuple[float, float, float]:
+        """:meth:`warp` for a ramp of ``R`` seconds."""
         if t >= R:
             return t - 0.5 * R, 1.0, 0.0  # ∫_0^R of the smooth step is R/2 (it is antisymmetric about R/2)
         x = t / R
@@ -188,13 +192,15 @@ def _draw(
     side = rng.choice([-1.0, 1.0], size=n)
     f = rng.uniform(0.90, 0.98, size=n)
     eps = (1.0 - f) * R / 2
-    A = rng.uniform(0.6, 1.0, size=n) * (R / 2 - eps)
     vf = rng.uniform(0.6, 0.9, size=n)
+    t_peak = rng.uniform(min(ramp + 1.0, duration - 0.2), duration - 0.2, size=n)
+    tau_peak = np.array([WarpedSine.warp_of(float(t), ramp)[0] for t in t_peak])
+    # the swing toward the bound starts at full speed after the ramp: a quarter period
+    # pi/(2 omega) = pi A/(2 v) fits between tau = ramp/2 (end of the ramp) and the closest approach
+    A_fit = 2.0 / np.pi * vf * vmax * (tau_peak - 0.5 * ramp)
+    A = np.minimum(rng.uniform(0.6, 1.0, size=n) * (R / 2 - eps), A_fit)
     omega = vf * vmax / A
     center = np.where(side > 0, up - eps - A, lo + eps + A)
-    t_peak = rng.uniform(ramp + 0.2, duration - 0.2, size=n)
-    desired_tmp = WarpedSine(center, side * A, omega, np.zeros(n), ramp)
-    tau_peak = np.array([desired_tmp.warp(float(t))[0] for t in t_peak])
     phase = np.pi / 2 - omega * tau_peak
     desired = WarpedSine(center, side * A, omega, phase, ramp)
     q_start = desired(0.0)[0]
