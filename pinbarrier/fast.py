@@ -42,6 +42,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .controllers.barrier import BarrierLaw
 from .controllers.base import Controller
 from .controllers.paper import PaperLaw
 from .controllers.slotine_li import SlotineLi
@@ -210,7 +211,194 @@ class FastPaper(FastController):
         return True
 
 
-_FAST: dict[type[Controller], type[FastController]] = {SlotineLi: FastSlotineLi, PaperLaw: FastPaper}
+class FastBarrier(FastController):
+    r""":class:`~pinbarrier.controllers.BarrierLaw` with its per-joint reference, band, damping
+    schedule and torque scale as float arithmetic; :math:`\hat M s` from one ``crba``."""
+
+    def __init__(self, controller: BarrierLaw) -> None:
+        super().__init__(controller)
+        self._law = c = controller
+        pos, vel = c.bounds.position, c.bounds.velocity
+
+        def f(x: ArrayLike, j: int) -> float:
+            return float(np.asarray(x)[j])
+
+        eps_q = 1e-9 * np.where(pos.bounded, pos.upper - pos.lower, 1.0)  # as _just_inside
+        eps_v = 1e-9 * np.where(vel.bounded, vel.upper - vel.lower, 1.0)
+        self._joints = [
+            (
+                (
+                    bool(pos.bounded[j]),
+                    f(pos._lo, j),
+                    f(pos._up, j),
+                    f(pos._width, j),
+                    f(pos._kappa, j),
+                    f(pos.lower + eps_q, j),
+                    f(pos.upper - eps_q, j),
+                    bool(vel.bounded[j]),
+                    f(vel._lo, j),
+                    f(vel._up, j),
+                    f(vel._width, j),
+                    f(vel.lower + eps_v, j),
+                    f(vel.upper - eps_v, j),
+                    f(c.lam, j),
+                ),
+                (
+                    f(c._q_hi, j),
+                    f(c._q_lo, j),
+                    f(c._v_hi, j),
+                    f(-c._v_lo, j),
+                    f(c.a_brake, j),
+                    f(c.a_max, j),
+                    f(c._J_c, j),
+                    f(c._Kv_c, j),
+                    f(c._rate, j),
+                    f(c.effort, j),
+                ),
+            )
+            for j in range(self._n)
+        ]
+        self._limits = [f(c.effort, j) for j in range(self._n)]
+        self._nu = c.nu
+        self._k_cap = c.kappa / c.control_period
+        self._dt_d = math.nan
+        self._dt_gamma_d = np.empty(self._n)
+
+    def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
+        log = math.log
+        nu = self._nu
+        v_plus, v_minus, ddq_rs, sig = [], [], [], []
+        k = -math.inf  # damping rate before the cap: max_j rate_j growth_j
+        for (
+            (pb_, plo, pup, pw, pk, pin_lo, pin_up, vb, vlo, vup, vw, vin_lo, vin_up, lam),
+            (q_hi, q_lo, v_hi, v_lo_neg, a_brake, a_max, J_c, Kv_c, rate, _),
+        ), x, v, xd, vd, ad in zip(
+            self._joints, q.tolist(), dq.tolist(), q_d.tolist(), dq_d.tolist(), ddq_d.tolist(), strict=True
+        ):
+            # Position reference in barrier coordinates (q read just inside its interval)
+            if pb_:
+                xb = min(max(x, pin_lo), pin_up)
+                J, J_d = (xb - plo) * (pup - xb) / pw, (xd - plo) * (pup - xd) / pw
+                rho, rho_d = (pup + plo - 2.0 * xb) / pw, (pup + plo - 2.0 * xd) / pw
+                e = (log(xb - plo) - log(pup - xb) - pk) - (log(xd - plo) - log(pup - xd) - pk)
+            else:
+                xb, J, J_d, rho, rho_d, e = x, 1.0, 1.0, 0.0, 0.0, x - xd
+            dphi_d = vd / J_d
+            ddphi_d = ad / J_d - rho_d * (dphi_d * dphi_d)
+            dphi_r = dphi_d - lam * e
+            u = J * dphi_r
+            du = rho * v * dphi_r + J * ddphi_d - lam * (v - J * dphi_d)
+            # Viable band edge and soft cap on the side u points to
+            if u > 0:
+                h, dh = _band_edge(q_hi - x, v_hi, v, a_brake)
+                dq_r, d_u, d_h = _soft_cap(u, h, nu)
+                ddq_r = d_u * du + d_h * dh
+            else:
+                h, dh = _band_edge(x - q_lo, v_lo_neg, -v, a_brake)
+                dq_r, d_u, d_h = _soft_cap(-u, h, nu)
+                dq_r = -dq_r
+                ddq_r = d_u * du - d_h * dh
+            ddq_r = min(max(ddq_r, -a_max), a_max)
+            s = v - dq_r
+            # Damping schedule: rate_j max(J_c/J, K_vc/K_v)^2
+            if vb:
+                vb_ = min(max(v, vin_lo), vin_up)
+                Kv = (vb_ - vlo) * (vup - vb_) / vw
+            else:
+                Kv = 1.0
+            g = max(J_c / J, Kv_c / Kv)
+            k = max(k, rate * (g * g))
+            v_plus.append(0.5 * (v + dq_r))
+            v_minus.append(0.5 * (v - dq_r))
+            ddq_rs.append(ddq_r)
+            sig.append(s)
+        self._v_plus[:], self._v_minus[:], self._ddq_r[:], self._sig[:] = v_plus, v_minus, ddq_rs, sig
+        self._k = min(self._k_cap, k)
+        return True
+
+    def step(
+        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
+    ) -> FloatArray:
+        r"""One sample, as :meth:`BarrierLaw.step`: torque scaled into the effort limits, estimates
+        :math:`\hat\theta`, :math:`\hat d` advanced only while the command is not scaled."""
+        ctrl = self._law
+        shape = self._shape
+        try:
+            ok = (
+                getattr(q, "shape", None) == shape
+                and getattr(dq, "shape", None) == shape
+                and getattr(q_d, "shape", None) == shape
+                and getattr(dq_d, "shape", None) == shape
+                and getattr(ddq_d, "shape", None) == shape
+                and self._terms(q, dq, q_d, dq_d, ddq_d)
+            )
+        except _HAND_OVER:
+            ok = False
+        if not ok:
+            return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
+        qc = q if self._same_q else self.robot.configuration(q)
+        Y = pin.computeJointTorqueRegressor(self._model, self._data, qc, self._v_plus, self._ddq_r)
+        Y -= pin.computeJointTorqueRegressor(self._model0, self._data0, qc, self._v_minus, self._zero)
+        theta, s = ctrl.theta_hat, self._sig
+        tau_ff = Y @ theta
+        tau_ff += ctrl.d_hat
+        tau_fb = pin.crba(self._model, self._data, qc) @ s  # M̂ s (crba returns the symmetric M)
+        tau_fb *= -self._k
+        c = _torque_scale(tau_ff.tolist(), tau_fb.tolist(), self._limits, ctrl.min_scale)
+        tau = tau_ff + c * tau_fb
+        if not math.isfinite(float(tau.sum())):
+            return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
+        ctrl.scale = c
+        if ctrl.adapt and c >= 1.0:  # anti-windup, as the reference
+            if dt != self._dt:
+                np.multiply(dt, ctrl.gamma, out=self._dt_gamma)
+                self._dt = dt
+            rate = np.dot(s, Y, out=self._rate)
+            rate *= self._dt_gamma
+            theta -= rate
+            np.maximum(theta, ctrl.box.lower, out=theta)
+            np.minimum(theta, ctrl.box.upper, out=theta)
+            if ctrl.observer > 0:
+                if dt != self._dt_d:
+                    np.multiply(dt, ctrl._gamma_d, out=self._dt_gamma_d)
+                    self._dt_d = dt
+                d = ctrl.d_hat - self._dt_gamma_d * s
+                ctrl.d_hat = np.minimum(np.maximum(d, -ctrl._d_box, out=d), ctrl._d_box, out=d)
+        return tau
+
+
+def _band_edge(dist: float, v_cap: float, toward: float, a_brake: float) -> tuple[float, float]:
+    """Scalar :meth:`BarrierLaw._band_edge`: the edge h and its rate."""
+    stop = math.sqrt(2.0 * a_brake * max(dist, 0.0))
+    if stop < v_cap:
+        return stop, -a_brake * min(max(toward / max(stop, 1e-12), -1.0), 1.0)
+    return v_cap, 0.0
+
+
+def _soft_cap(u: float, h: float, nu: float) -> tuple[float, float, float]:
+    """Scalar ``barrier._soft_cap``: (sigma, d sigma/du, d sigma/dh)."""
+    hs = max(h, 1e-12)
+    if not u > nu * hs:
+        return u, 1.0, 0.0
+    t = math.tanh((u - nu * hs) / ((1.0 - nu) * hs))
+    d_h = nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs if math.isfinite(h) else 0.0
+    return hs * (nu + (1.0 - nu) * t), 1.0 - t * t, d_h
+
+
+def _torque_scale(tau_ff: list[float], tau_fb: list[float], limits: list[float], c_min: float) -> float:
+    """Scalar ``barrier._torque_scale``: the largest c <= 1 keeping the pushed joints in their limits."""
+    room = math.inf
+    for ff, fb, limit in zip(tau_ff, tau_fb, limits, strict=True):
+        if abs(ff) < limit and abs(fb) > 0 and abs(ff + fb) > limit:
+            room = min(room, (limit - math.copysign(1.0, fb) * ff) / abs(fb))
+    return 1.0 if room == math.inf else min(max(room, c_min), 1.0)
+
+
+_FAST: dict[type[Controller], type[FastController]] = {
+    SlotineLi: FastSlotineLi,
+    PaperLaw: FastPaper,
+    BarrierLaw: FastBarrier,
+}
 
 
 def fast_controller(controller: Controller) -> FastController | None:
@@ -222,4 +410,4 @@ def fast_controller(controller: Controller) -> FastController | None:
     return None if cls is None else cls(controller)  # type: ignore[arg-type]
 
 
-__all__ = ["FastController", "FastPaper", "FastSlotineLi", "fast_controller"]
+__all__ = ["FastBarrier", "FastController", "FastPaper", "FastSlotineLi", "fast_controller"]

@@ -14,7 +14,7 @@ from pinbarrier.fast import FastController, fast_controller
 from pinbarrier.simulation import RigidBodyPlant
 
 ROBOTS = ("two_link", "ur5", "panda")
-LAWS = ("paper", "slotine_li")  # "barrier" joins once its law is settled (issue 6)
+LAWS = ("barrier", "paper", "slotine_li")
 RTOL = 1e-12
 
 
@@ -32,6 +32,16 @@ def _state(bounds: pb.JointBounds, rng: np.random.Generator, reach: float = 0.98
     q, q_d = (mid + half * rng.uniform(-1, 1, n) for _ in range(2))
     dq, dq_d = (vmid + vhalf * rng.uniform(-1, 1, n) for _ in range(2))
     return q, dq, q_d, dq_d, 5.0 * rng.standard_normal(n)
+
+
+def _near_state(bounds: pb.JointBounds, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """A state close to a slow desired one: a tracking regime, where the barrier law's torque fits
+    the effort limits and its estimates adapt (far-off states mostly exercise the torque scaling)."""
+    q, dq, q_d, dq_d, ddq_d = _state(bounds, rng, reach=0.9)
+    dq_d = 0.2 * dq_d
+    q = np.clip(q_d + 0.01 * rng.standard_normal(bounds.nv), bounds.q_lower + 1e-3, bounds.q_upper - 1e-3)
+    dq = dq_d + 0.02 * rng.standard_normal(bounds.nv)
+    return q, dq, q_d, dq_d, 0.2 * ddq_d
 
 
 def _pair(law: str, robot: pb.Robot, **gains: object) -> tuple[pb.Controller, FastController]:
@@ -55,13 +65,20 @@ def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
     ref, fast = _pair(law, robot, gamma=5.0)  # a large gain, so the estimate moves visibly
     rng = np.random.default_rng(7)
     theta0 = ref.theta_hat.copy()
-    for _ in range(40):
-        x = _state(ref.bounds, rng)
+    scales = set()
+    for i in range(60):
+        x = _state(ref.bounds, rng) if i % 3 == 0 else _near_state(ref.bounds, rng)
         tau_ref = ref.step(*x, 1e-3)
         tau_fast = fast.step(*x, 1e-3)
         assert _close(tau_ref, tau_fast) < RTOL
         assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+        for attr in ("d_hat", "scale"):  # the barrier law's extra state
+            if hasattr(ref, attr):
+                assert _close(np.atleast_1d(getattr(ref, attr)), np.atleast_1d(getattr(fast.controller, attr))) < RTOL
+        scales.add(getattr(ref, "scale", 1.0) < 1.0)
     assert not np.allclose(ref.theta_hat, theta0), "the estimate must have moved for the comparison to mean much"
+    if law == "barrier":
+        assert scales == {True, False}, "both the scaled and the unscaled branch must be exercised"
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
