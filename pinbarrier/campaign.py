@@ -6,12 +6,15 @@ robot is the same however the campaign is split over workers or machines.
 Desired trajectory (per joint, :class:`WarpedSine`): :math:`q_d = c + sA\sin(\omega\tau(t) + \varphi)` with a
 time warp :math:`\tau` whose rate :math:`\dot\tau` rises from 0 to 1 by a quintic smooth step over
 the first ``ramp`` seconds, so the desired starts at rest and never exceeds its peak speed
-:math:`A\omega`. Per joint of range :math:`R`: the side :math:`s = \pm1` it approaches, its closest
-approach :math:`\varepsilon = (1-f)R/2` to that bound with :math:`f \sim U(0.90, 0.98)` (so it reaches
-90–98 % of the range), :math:`A \sim U(0.6, 1)(R/2 - \varepsilon)` (the far extreme stays at least
-:math:`\varepsilon` inside too), peak speed :math:`A\omega = v_f\,\dot q_{\max}` with
-:math:`v_f \sim U(0.6, 0.9)`, and the phase puts the closest approach at a random time inside the
-trial. Start: at rest, :math:`q_0 = q_d(0) + U(-o, o)R` (``offset``), kept 0.5 % of the range inside.
+:math:`A\omega`. Per joint of range :math:`R`: the side :math:`s = \pm1` it approaches; its closest
+approach :math:`\varepsilon = (1-f)R/2` to that bound, :math:`f \sim U(0.90, 0.98)` (it reaches
+90–98 % of the range); the time of that approach :math:`t_p \sim U(\text{ramp} + 1, D - 0.2)`;
+the peak speed :math:`A\omega = v_f\,\dot q_{\max}`, :math:`v_f \sim U(0.6, 0.9)`; and
+:math:`A = \min\big(U(0.6, 1)(R/2 - \varepsilon),\ \tfrac{2}{\pi}v_f\dot q_{\max}(\tau(t_p) - \text{ramp}/2)\big)`,
+so that the swing into the bound starts at full speed after the ramp (a quarter period fits) and
+the far extreme also stays :math:`\varepsilon` inside. The phase puts the closest approach at
+:math:`t_p`. Start: at rest, :math:`q_0 = q_d(0) + U(-o, o)R` (``offset``, 3 %), kept 0.5 % of the
+range inside.
 
 True plant: every link's 10 inertial parameters scaled by :math:`1 + U(-0.3, 0.3)` (a physically
 consistent body), plus a payload :math:`U(0, 3)` kg at a random point up to 0.1 m from the last
@@ -20,7 +23,8 @@ encoder noise (std :math:`U(0, 10^{-4})` rad on :math:`q`, 10× that on :math:`\
 
 Feasibility (judged on the *true* plant, independent of any law): the inverse-dynamics torque
 :math:`M\ddot q_d + C\dot q_d + g` of the desired trajectory must stay within 90 % of every effort
-limit. A trial that fails is *infeasible*: reported separately, never counted as a success.
+limit. A draw that fails is redrawn from the same generator (up to ``max_draws`` times; the spec
+records ``draws``); a trial still infeasible is reported as such, never counted as a success.
 """
 
 from __future__ import annotations

@@ -5,19 +5,17 @@ filter predicts :math:`\ddot q = \hat M^{-1}(\tau - \hat h)` with the controller
 (:math:`\hat h = \hat C\dot q + \hat g`, URDF parameters) and solves, every sample, with OSQP,
 
 .. math::
-   \min_{\tau,\ \xi \ge 0}\ \|\tau - \tau_0\|^2 + \rho\|\xi\|^2\quad\text{s.t.}\quad
-   |\tau| \le \tau_{\max},
+   \min_{\tau,\ \xi}\ \|\tau - \tau_0\|^2 + \rho\|\xi\|^2\quad\text{s.t.}\quad
+   |\tau| \le \tau_{\max},\quad \underline a \le \hat M^{-1}(\tau - \hat h) + \xi \le \bar a,
 
-   \text{position (relative degree 2, exponential CBF): }
-   \ \mp\ddot q \mp (\alpha_1 + \alpha_2)\dot q + \alpha_1\alpha_2 h_\pm \ge -\xi,
-   \quad h_+ = A - q,\ h_- = q - a,
-
-   \text{velocity (relative degree 1): }\ \mp\ddot q + \alpha_v(\pm\Delta_\pm \mp \dot q) \ge -\xi,
-
-i.e. :math:`\ddot\psi + (\alpha_1+\alpha_2)\dot\psi + \alpha_1\alpha_2\psi \ge 0` for each
-:math:`\psi = h_\pm` and :math:`\dot\psi + \alpha_v\psi \ge 0` for each velocity margin. The slack
-:math:`\xi` (penalty :math:`\rho`) keeps the QP feasible when the effort limits and the barrier
-constraints conflict; a solve that fails returns the saturated nominal torque. Model error
+where, per joint, :math:`[\underline a, \bar a]` (:meth:`CbfQpSlotineLi.acceleration_box`) is the
+intersection of the exponential-CBF conditions
+:math:`\ddot\psi + 2\alpha_p\dot\psi + \alpha_p^2\psi \ge 0` for the position margins
+:math:`\psi = A - q` and :math:`\psi = q - a` (relative degree 2) and
+:math:`\dot\psi + \alpha_v\psi \ge 0` for the velocity margins :math:`\psi = \Delta_2 - \dot q`,
+:math:`\dot q - \delta_2` (relative degree 1): every condition is on one joint's acceleration. The
+slack :math:`\xi` (penalty :math:`\rho`) keeps the QP feasible when the effort limits and the
+barrier constraints conflict; a solve that fails returns the saturated nominal torque. Model error
 (the true plant is not the nominal one) is not accounted for: the campaign measures its effect.
 """
 
