@@ -36,6 +36,7 @@ The fast controller shares the reference controller's estimate: both read and up
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,7 @@ FloatArray = NDArray[np.float64]
 # Ordinary failures of float and numpy arithmetic on unexpected input; each means "let the
 # reference path decide" (it raises the library's own error or computes the answer).
 _HAND_OVER = (ValueError, TypeError, ZeroDivisionError, OverflowError, IndexError)
+_F64 = np.dtype(np.float64)
 
 
 class FastController:
@@ -86,6 +88,15 @@ class FastController:
     def reset(self, theta0: ArrayLike | None = None) -> None:
         self.controller.reset(theta0)
 
+    def _plain(self, *arrays: Any) -> bool:
+        """Every input a float64 ndarray of shape (nv,): what the buffers and kernels are made for
+        (anything else, a list or an int array, goes to the reference path, which accepts it)."""
+        shape = self._shape
+        for a in arrays:
+            if type(a) is not np.ndarray or a.shape != shape or a.dtype != _F64:
+                return False
+        return True
+
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
         """Fill ``_v_plus``, ``_v_minus``, ``_ddq_r``, ``_fb``, ``_sig``; False hands over to the reference."""
         raise NotImplementedError
@@ -95,16 +106,8 @@ class FastController:
     ) -> FloatArray:
         """One sample, as :meth:`Controller.step`: torque to hold for ``dt``, estimate advanced by ``dt``."""
         ctrl = self.controller
-        shape = self._shape
         try:
-            ok = (
-                getattr(q, "shape", None) == shape
-                and getattr(dq, "shape", None) == shape
-                and getattr(q_d, "shape", None) == shape
-                and getattr(dq_d, "shape", None) == shape
-                and getattr(ddq_d, "shape", None) == shape
-                and self._terms(q, dq, q_d, dq_d, ddq_d)
-            )
+            ok = self._plain(q, dq, q_d, dq_d, ddq_d) and self._terms(q, dq, q_d, dq_d, ddq_d)
         except _HAND_OVER:
             ok = False
         if not ok:
@@ -154,166 +157,214 @@ class FastSlotineLi(FastController):
         return True
 
 
+# ---------------------------------------------------------------------- per-joint kernels
+# Plain Python over float64 arrays, compiled by numba where it is installed (a dependency of
+# pinbarrier; without it they run as they are: same numbers, much slower). Each mirrors the
+# reference law line by line; the test suite checks both the compiled and the plain form.
+try:
+    import numba
+
+    _jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba is a dependency
+
+    def _jit(f: Any) -> Any:
+        return f
+
+    COMPILED = False
+
+
+# Columns of the paper kernel's per-joint parameters.
+_PAPER_COLUMNS: tuple[str, ...] = ("pos_bounded", "pos_lo", "pos_up", "pos_kappa", "pos_width")
+_PAPER_COLUMNS += ("vel_bounded", "vel_lo", "vel_up", "vel_kappa", "vel_width", "lam", "neg_kd")
+
+
+@_jit
+def _paper_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def]
+    """Seed eqs. (37)-(43) per joint into ``out`` = (v_plus, v_minus, ddq_r, fb, sig); False if a
+    state is outside its interval (the reference raises there)."""
+    for j in range(q.shape[0]):
+        x, v, xd, vd, ad = q[j], dq[j], q_d[j], dq_d[j], ddq_d[j]
+        lam, nkd = P[j, 10], P[j, 11]
+        if P[j, 0] > 0.0:
+            lo, up, k, w = P[j, 1], P[j, 2], P[j, 3], P[j, 4]
+            if not (lo < x and x < up):
+                return False
+            phi1 = math.log(x - lo) - math.log(up - x) - k  # B(q), eq. (12)
+            phi1_d = math.log(xd - lo) - math.log(up - xd) - k
+            K1 = w / ((x - lo) * (up - x))  # B'(q)
+        else:
+            phi1, phi1_d, K1 = x, xd, 1.0
+        if P[j, 5] > 0.0:
+            lo, up, k, w = P[j, 6], P[j, 7], P[j, 8], P[j, 9]
+            if not (lo < v and v < up):
+                return False
+            phi2 = math.log(v - lo) - math.log(up - v) - k
+            phi2_d = math.log(vd - lo) - math.log(up - vd) - k
+            K2 = w / ((v - lo) * (up - v))
+            dphi2_d = w / ((vd - lo) * (up - vd)) * ad
+        else:
+            phi2, phi2_d, K2, dphi2_d = v, vd, 1.0, ad
+        e1, e2 = phi1 - phi1_d, phi2 - phi2_d
+        a = dphi2_d - lam * e2  # eqs. (38)-(40)
+        dq_r = (phi2_d - lam * e1) / K1
+        r = e2 + lam * e1
+        out[0, j] = 0.5 * (v + dq_r)
+        out[1, j] = 0.5 * (v - dq_r)
+        out[2, j] = a / K2
+        out[3, j] = nkd * K2 * r
+        out[4, j] = K2 * r
+    return True
+
+
+_BARRIER_COLUMNS: tuple[str, ...] = ("pos_bounded", "pos_lo", "pos_up", "pos_width", "pos_kappa", "q_in_lo", "q_in_up")
+_BARRIER_COLUMNS += ("vel_bounded", "vel_lo", "vel_up", "vel_width", "dq_in_lo", "dq_in_up", "lam")
+_BARRIER_COLUMNS += ("q_hi", "q_lo", "v_hi", "neg_v_lo", "a_brake", "a_max", "J_c", "Kv_c", "rate")
+
+
+@_jit
+def _band_edge(dist, v_cap, toward, a_brake):  # type: ignore[no-untyped-def]
+    """``BarrierLaw._band_edge`` for one joint: the edge h of the viable band and its rate."""
+    stop = math.sqrt(2.0 * a_brake * max(dist, 0.0))
+    if stop < v_cap:
+        return stop, -a_brake * min(max(toward / max(stop, 1e-12), -1.0), 1.0)
+    return v_cap, 0.0
+
+
+@_jit
+def _soft_cap(u, h, nu):  # type: ignore[no-untyped-def]
+    """``barrier._soft_cap`` for one joint: (sigma, d sigma/du, d sigma/dh)."""
+    hs = max(h, 1e-12)
+    if not u > nu * hs:
+        return u, 1.0, 0.0
+    t = math.tanh((u - nu * hs) / ((1.0 - nu) * hs))
+    d_h = nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs if math.isfinite(h) else 0.0
+    return hs * (nu + (1.0 - nu) * t), 1.0 - t * t, d_h
+
+
+@_jit
+def _barrier_terms(q, dq, q_d, dq_d, ddq_d, P, nu, out):  # type: ignore[no-untyped-def]
+    """``BarrierLaw.reference`` and the damping schedule per joint into ``out`` =
+    (v_plus, v_minus, ddq_r, s); returns the uncapped damping rate max_j rate_j growth_j."""
+    k = -math.inf
+    for j in range(q.shape[0]):
+        x, v, xd, vd, ad = q[j], dq[j], q_d[j], dq_d[j], ddq_d[j]
+        lam = P[j, 13]
+        # Position reference in barrier coordinates (q read just inside its interval)
+        if P[j, 0] > 0.0:
+            lo, up, w, kap = P[j, 1], P[j, 2], P[j, 3], P[j, 4]
+            xb = min(max(x, P[j, 5]), P[j, 6])
+            J, J_d = (xb - lo) * (up - xb) / w, (xd - lo) * (up - xd) / w
+            rho, rho_d = (up + lo - 2.0 * xb) / w, (up + lo - 2.0 * xd) / w
+            e = (math.log(xb - lo) - math.log(up - xb) - kap) - (math.log(xd - lo) - math.log(up - xd) - kap)
+        else:
+            J, J_d, rho, rho_d, e = 1.0, 1.0, 0.0, 0.0, x - xd
+        dphi_d = vd / J_d
+        ddphi_d = ad / J_d - rho_d * (dphi_d * dphi_d)
+        dphi_r = dphi_d - lam * e
+        u = J * dphi_r
+        du = rho * v * dphi_r + J * ddphi_d - lam * (v - J * dphi_d)
+        # Viable band edge and soft cap on the side u points to
+        if u > 0:
+            h, dh = _band_edge(P[j, 14] - x, P[j, 16], v, P[j, 18])
+            dq_r, d_u, d_h = _soft_cap(u, h, nu)
+            ddq_r = d_u * du + d_h * dh
+        else:
+            h, dh = _band_edge(x - P[j, 15], P[j, 17], -v, P[j, 18])
+            dq_r, d_u, d_h = _soft_cap(-u, h, nu)
+            dq_r = -dq_r
+            ddq_r = d_u * du - d_h * dh
+        a_max = P[j, 19]
+        ddq_r = min(max(ddq_r, -a_max), a_max)
+        # Damping schedule: rate_j max(J_c/J, K_vc/K_v)^2
+        if P[j, 7] > 0.0:
+            vb = min(max(v, P[j, 11]), P[j, 12])
+            Kv = (vb - P[j, 8]) * (P[j, 9] - vb) / P[j, 10]
+        else:
+            Kv = 1.0
+        g = max(P[j, 20] / J, P[j, 21] / Kv)
+        k = max(k, P[j, 22] * (g * g))
+        out[0, j] = 0.5 * (v + dq_r)
+        out[1, j] = 0.5 * (v - dq_r)
+        out[2, j] = ddq_r
+        out[3, j] = v - dq_r
+    return k
+
+
+@_jit
+def _torque_scale(tau_ff, tau_fb, limit, c_min):  # type: ignore[no-untyped-def]
+    """``barrier._torque_scale``: the largest c <= 1 keeping the pushed joints inside their limits."""
+    room = math.inf
+    for j in range(tau_ff.shape[0]):
+        ff, fb, lim = tau_ff[j], tau_fb[j], limit[j]
+        if abs(ff) < lim and abs(fb) > 0.0 and abs(ff + fb) > lim:
+            room = min(room, (lim - math.copysign(1.0, fb) * ff) / abs(fb))
+    return 1.0 if room == math.inf else min(max(room, c_min), 1.0)
+
+
+def _columns(names: tuple[str, ...], values: dict[str, Any], n: int) -> FloatArray:
+    """The (n, len(names)) float parameter table of a kernel, bounded flags as 0/1."""
+    cols = [np.broadcast_to(np.asarray(values[c], dtype=float), (n,)) for c in names]
+    return np.ascontiguousarray(np.column_stack(cols))
+
+
 class FastPaper(FastController):
-    """:class:`~pinbarrier.controllers.PaperLaw` with the per-joint barrier terms as float arithmetic."""
+    """:class:`~pinbarrier.controllers.PaperLaw` with its per-joint barrier terms in one compiled kernel."""
 
     def __init__(self, controller: PaperLaw) -> None:
         super().__init__(controller)
         pos, vel = controller.bounds.position, controller.bounds.velocity
-        # Per joint: (bounded?, lower, upper, kappa, width) of the position and velocity transforms,
-        # with the transforms' own placeholders on unbounded joints (never used there).
-        self._joints = [
-            (
-                bool(pos.bounded[j]),
-                *(float(x[j]) for x in (pos._lo, pos._up, pos._kappa, pos._width)),
-                bool(vel.bounded[j]),
-                *(float(x[j]) for x in (vel._lo, vel._up, vel._kappa, vel._width)),
-                float(controller.lam[j]),
-                float(-controller.kd[j]),
-            )
-            for j in range(self._n)
-        ]
+        # the transforms' own placeholders on unbounded joints (never used there)
+        values = {
+            "pos_bounded": pos.bounded, "pos_lo": pos._lo, "pos_up": pos._up,
+            "pos_kappa": pos._kappa, "pos_width": pos._width,
+            "vel_bounded": vel.bounded, "vel_lo": vel._lo, "vel_up": vel._up,
+            "vel_kappa": vel._kappa, "vel_width": vel._width,
+            "lam": controller.lam, "neg_kd": -controller.kd,
+        }  # fmt: skip
+        self._P = _columns(_PAPER_COLUMNS, values, self._n)
+        self._out = out = np.zeros((5, self._n))
+        self._v_plus, self._v_minus, self._ddq_r, self._fb, self._sig = out
+        q, z = np.array(pos.center, dtype=float), np.zeros(self._n)  # a state inside every interval
+        _paper_terms(q, z, q, z, z, self._P, np.empty_like(out))  # compile (or load) now, not at the first sample
 
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
-        log = math.log
-        v_plus, v_minus, ddq_r, fb, sig = [], [], [], [], []
-        for (pb_, plo, pup, pk, pw, vb, vlo, vup, vk, vw, lam, nkd), x, v, xd, vd, ad in zip(
-            self._joints, q.tolist(), dq.tolist(), q_d.tolist(), dq_d.tolist(), ddq_d.tolist(), strict=True
-        ):
-            if pb_:
-                if not plo < x < pup:
-                    return False  # outside: the reference names joint and bound
-                phi1 = log(x - plo) - log(pup - x) - pk  # B(q), eq. (12)
-                phi1_d = log(xd - plo) - log(pup - xd) - pk
-                K1 = pw / ((x - plo) * (pup - x))  # B'(q)
-            else:
-                phi1, phi1_d, K1 = x, xd, 1.0
-            if vb:
-                if not vlo < v < vup:
-                    return False
-                phi2 = log(v - vlo) - log(vup - v) - vk
-                phi2_d = log(vd - vlo) - log(vup - vd) - vk
-                K2 = vw / ((v - vlo) * (vup - v))
-                dphi2_d = vw / ((vd - vlo) * (vup - vd)) * ad
-            else:
-                phi2, phi2_d, K2, dphi2_d = v, vd, 1.0, ad
-            e1, e2 = phi1 - phi1_d, phi2 - phi2_d
-            a = dphi2_d - lam * e2  # eqs. (38)-(40)
-            dq_r = (phi2_d - lam * e1) / K1
-            r = e2 + lam * e1
-            v_plus.append(0.5 * (v + dq_r))
-            v_minus.append(0.5 * (v - dq_r))
-            ddq_r.append(a / K2)
-            fb.append(nkd * K2 * r)
-            sig.append(K2 * r)
-        self._v_plus[:], self._v_minus[:], self._ddq_r[:] = v_plus, v_minus, ddq_r
-        self._fb[:], self._sig[:] = fb, sig
-        return True
+        return bool(_paper_terms(q, dq, q_d, dq_d, ddq_d, self._P, self._out))
 
 
 class FastBarrier(FastController):
     r""":class:`~pinbarrier.controllers.BarrierLaw` with its per-joint reference, band, damping
-    schedule and torque scale as float arithmetic; :math:`\hat M s` from one ``crba``."""
+    schedule and torque scale in compiled kernels; :math:`\hat M s` from one ``crba``."""
 
     def __init__(self, controller: BarrierLaw) -> None:
         super().__init__(controller)
         self._law = c = controller
         pos, vel = c.bounds.position, c.bounds.velocity
-
-        def f(x: ArrayLike, j: int) -> float:
-            return float(np.asarray(x)[j])
-
-        eps_q = 1e-9 * np.where(pos.bounded, pos.upper - pos.lower, 1.0)  # as _just_inside
+        eps_q = 1e-9 * np.where(pos.bounded, pos.upper - pos.lower, 1.0)  # as barrier._just_inside
         eps_v = 1e-9 * np.where(vel.bounded, vel.upper - vel.lower, 1.0)
-        self._joints = [
-            (
-                (
-                    bool(pos.bounded[j]),
-                    f(pos._lo, j),
-                    f(pos._up, j),
-                    f(pos._width, j),
-                    f(pos._kappa, j),
-                    f(pos.lower + eps_q, j),
-                    f(pos.upper - eps_q, j),
-                    bool(vel.bounded[j]),
-                    f(vel._lo, j),
-                    f(vel._up, j),
-                    f(vel._width, j),
-                    f(vel.lower + eps_v, j),
-                    f(vel.upper - eps_v, j),
-                    f(c.lam, j),
-                ),
-                (
-                    f(c._q_hi, j),
-                    f(c._q_lo, j),
-                    f(c._v_hi, j),
-                    f(-c._v_lo, j),
-                    f(c.a_brake, j),
-                    f(c.a_max, j),
-                    f(c._J_c, j),
-                    f(c._Kv_c, j),
-                    f(c._rate, j),
-                    f(c.effort, j),
-                ),
-            )
-            for j in range(self._n)
-        ]
-        self._limits = [f(c.effort, j) for j in range(self._n)]
-        self._nu = c.nu
+        values = {
+            "pos_bounded": pos.bounded, "pos_lo": pos._lo, "pos_up": pos._up, "pos_width": pos._width,
+            "pos_kappa": pos._kappa, "q_in_lo": pos.lower + eps_q, "q_in_up": pos.upper - eps_q,
+            "vel_bounded": vel.bounded, "vel_lo": vel._lo, "vel_up": vel._up, "vel_width": vel._width,
+            "dq_in_lo": vel.lower + eps_v, "dq_in_up": vel.upper - eps_v, "lam": c.lam,
+            "q_hi": c._q_hi, "q_lo": c._q_lo, "v_hi": c._v_hi, "neg_v_lo": -c._v_lo,
+            "a_brake": c.a_brake, "a_max": c.a_max, "J_c": c._J_c, "Kv_c": c._Kv_c, "rate": c._rate,
+        }  # fmt: skip
+        self._P = _columns(_BARRIER_COLUMNS, values, self._n)
+        self._out = out = np.zeros((4, self._n))
+        self._v_plus, self._v_minus, self._ddq_r, self._sig = out
+        self._limit = np.ascontiguousarray(c.effort, dtype=float)
+        self._nu = float(c.nu)
         self._k_cap = c.kappa / c.control_period
+        self._k = 0.0
         self._dt_d = math.nan
         self._dt_gamma_d = np.empty(self._n)
+        q, z = np.array(pos.center, dtype=float), np.zeros(self._n)  # a state inside every interval
+        _barrier_terms(q, z, q, z, z, self._P, self._nu, np.empty_like(out))  # compile (or load) now
+        _torque_scale(z, z, self._limit, 0.1)
 
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
-        log = math.log
-        nu = self._nu
-        v_plus, v_minus, ddq_rs, sig = [], [], [], []
-        k = -math.inf  # damping rate before the cap: max_j rate_j growth_j
-        for (
-            (pb_, plo, pup, pw, pk, pin_lo, pin_up, vb, vlo, vup, vw, vin_lo, vin_up, lam),
-            (q_hi, q_lo, v_hi, v_lo_neg, a_brake, a_max, J_c, Kv_c, rate, _),
-        ), x, v, xd, vd, ad in zip(
-            self._joints, q.tolist(), dq.tolist(), q_d.tolist(), dq_d.tolist(), ddq_d.tolist(), strict=True
-        ):
-            # Position reference in barrier coordinates (q read just inside its interval)
-            if pb_:
-                xb = min(max(x, pin_lo), pin_up)
-                J, J_d = (xb - plo) * (pup - xb) / pw, (xd - plo) * (pup - xd) / pw
-                rho, rho_d = (pup + plo - 2.0 * xb) / pw, (pup + plo - 2.0 * xd) / pw
-                e = (log(xb - plo) - log(pup - xb) - pk) - (log(xd - plo) - log(pup - xd) - pk)
-            else:
-                xb, J, J_d, rho, rho_d, e = x, 1.0, 1.0, 0.0, 0.0, x - xd
-            dphi_d = vd / J_d
-            ddphi_d = ad / J_d - rho_d * (dphi_d * dphi_d)
-            dphi_r = dphi_d - lam * e
-            u = J * dphi_r
-            du = rho * v * dphi_r + J * ddphi_d - lam * (v - J * dphi_d)
-            # Viable band edge and soft cap on the side u points to
-            if u > 0:
-                h, dh = _band_edge(q_hi - x, v_hi, v, a_brake)
-                dq_r, d_u, d_h = _soft_cap(u, h, nu)
-                ddq_r = d_u * du + d_h * dh
-            else:
-                h, dh = _band_edge(x - q_lo, v_lo_neg, -v, a_brake)
-                dq_r, d_u, d_h = _soft_cap(-u, h, nu)
-                dq_r = -dq_r
-                ddq_r = d_u * du - d_h * dh
-            ddq_r = min(max(ddq_r, -a_max), a_max)
-            s = v - dq_r
-            # Damping schedule: rate_j max(J_c/J, K_vc/K_v)^2
-            if vb:
-                vb_ = min(max(v, vin_lo), vin_up)
-                Kv = (vb_ - vlo) * (vup - vb_) / vw
-            else:
-                Kv = 1.0
-            g = max(J_c / J, Kv_c / Kv)
-            k = max(k, rate * (g * g))
-            v_plus.append(0.5 * (v + dq_r))
-            v_minus.append(0.5 * (v - dq_r))
-            ddq_rs.append(ddq_r)
-            sig.append(s)
-        self._v_plus[:], self._v_minus[:], self._ddq_r[:], self._sig[:] = v_plus, v_minus, ddq_rs, sig
-        self._k = min(self._k_cap, k)
+        self._k = min(self._k_cap, _barrier_terms(q, dq, q_d, dq_d, ddq_d, self._P, self._nu, self._out))
         return True
 
     def step(
@@ -322,16 +373,8 @@ class FastBarrier(FastController):
         r"""One sample, as :meth:`BarrierLaw.step`: torque scaled into the effort limits, estimates
         :math:`\hat\theta`, :math:`\hat d` advanced only while the command is not scaled."""
         ctrl = self._law
-        shape = self._shape
         try:
-            ok = (
-                getattr(q, "shape", None) == shape
-                and getattr(dq, "shape", None) == shape
-                and getattr(q_d, "shape", None) == shape
-                and getattr(dq_d, "shape", None) == shape
-                and getattr(ddq_d, "shape", None) == shape
-                and self._terms(q, dq, q_d, dq_d, ddq_d)
-            )
+            ok = self._plain(q, dq, q_d, dq_d, ddq_d) and self._terms(q, dq, q_d, dq_d, ddq_d)
         except _HAND_OVER:
             ok = False
         if not ok:
@@ -344,7 +387,7 @@ class FastBarrier(FastController):
         tau_ff += ctrl.d_hat
         tau_fb = pin.crba(self._model, self._data, qc) @ s  # M̂ s (crba returns the symmetric M)
         tau_fb *= -self._k
-        c = _torque_scale(tau_ff.tolist(), tau_fb.tolist(), self._limits, ctrl.min_scale)
+        c = float(_torque_scale(tau_ff, tau_fb, self._limit, ctrl.min_scale))
         tau = tau_ff + c * tau_fb
         if not math.isfinite(float(tau.sum())):
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
@@ -365,33 +408,6 @@ class FastBarrier(FastController):
                 d = ctrl.d_hat - self._dt_gamma_d * s
                 ctrl.d_hat = np.minimum(np.maximum(d, -ctrl._d_box, out=d), ctrl._d_box, out=d)
         return tau
-
-
-def _band_edge(dist: float, v_cap: float, toward: float, a_brake: float) -> tuple[float, float]:
-    """Scalar :meth:`BarrierLaw._band_edge`: the edge h and its rate."""
-    stop = math.sqrt(2.0 * a_brake * max(dist, 0.0))
-    if stop < v_cap:
-        return stop, -a_brake * min(max(toward / max(stop, 1e-12), -1.0), 1.0)
-    return v_cap, 0.0
-
-
-def _soft_cap(u: float, h: float, nu: float) -> tuple[float, float, float]:
-    """Scalar ``barrier._soft_cap``: (sigma, d sigma/du, d sigma/dh)."""
-    hs = max(h, 1e-12)
-    if not u > nu * hs:
-        return u, 1.0, 0.0
-    t = math.tanh((u - nu * hs) / ((1.0 - nu) * hs))
-    d_h = nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs if math.isfinite(h) else 0.0
-    return hs * (nu + (1.0 - nu) * t), 1.0 - t * t, d_h
-
-
-def _torque_scale(tau_ff: list[float], tau_fb: list[float], limits: list[float], c_min: float) -> float:
-    """Scalar ``barrier._torque_scale``: the largest c <= 1 keeping the pushed joints in their limits."""
-    room = math.inf
-    for ff, fb, limit in zip(tau_ff, tau_fb, limits, strict=True):
-        if abs(ff) < limit and abs(fb) > 0 and abs(ff + fb) > limit:
-            room = min(room, (limit - math.copysign(1.0, fb) * ff) / abs(fb))
-    return 1.0 if room == math.inf else min(max(room, c_min), 1.0)
 
 
 _FAST: dict[type[Controller], type[FastController]] = {

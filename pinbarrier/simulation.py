@@ -27,7 +27,6 @@ from numpy.typing import ArrayLike, NDArray
 from .bounds import JointBounds
 from .controllers import Controller, make_controller
 from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
-from .fast import fast_controller
 from .results import TrackingResult
 from .robot import Robot
 from .trajectories import Desired, SumOfSines
@@ -311,6 +310,8 @@ def _run_sampled(
     h = T / substeps
     every = max(1, len(times) // 100)
     # The fast path (pinbarrier.fast) computes the same torque and estimate with fewer numpy calls.
+    from .fast import fast_controller  # imported here: it loads numba, which `import pinbarrier` need not
+
     law = (fast_controller(ctrl) if fast else None) or ctrl
     neg_limit = -limit
     zero = np.zeros_like(q)  # x @ 0 is 0 for finite x and NaN otherwise: one cheap finiteness test

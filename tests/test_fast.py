@@ -9,6 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import pinbarrier as pb
+from pinbarrier import fast as fast_module
 from pinbarrier.controllers import SlotineLi, make_controller
 from pinbarrier.fast import FastController, fast_controller
 from pinbarrier.simulation import RigidBodyPlant
@@ -249,3 +250,31 @@ def test_controller_fast_method(two_link: pb.Robot) -> None:
 
     custom = Custom(two_link)
     assert custom.fast() is custom  # no fast path: the law itself, same step signature
+
+
+@pytest.mark.skipif(not fast_module.COMPILED, reason="numba not installed: the kernels already run as plain Python")
+@pytest.mark.parametrize("law", ["barrier", "paper"])
+def test_plain_python_kernels_give_the_same_step(law: str, monkeypatch: pytest.MonkeyPatch, panda: pb.Robot) -> None:
+    """The kernels' uncompiled form (what runs without numba) is the same law: same torque as the reference."""
+    for name in ("_paper_terms", "_barrier_terms", "_torque_scale"):
+        monkeypatch.setattr(fast_module, name, getattr(fast_module, name).py_func)
+    ref, fast = _pair(law, panda, gamma=2.0)
+    rng = np.random.default_rng(21)
+    for i in range(20):
+        x = _state(ref.bounds, rng) if i % 2 else _near_state(ref.bounds, rng)
+        assert _close(ref.step(*x, 1e-3), fast.step(*x, 1e-3)) < RTOL
+        assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+
+
+def test_int_and_strided_inputs(panda: pb.Robot) -> None:
+    """The kernels are compiled for float64 arrays: an int array goes to the reference path (no compile
+    of an int version mid-loop); a strided float view is computed by the kernels. Same numbers either way."""
+    ref, fast = _pair("barrier", panda)
+    q, dq, q_d, dq_d, ddq_d = _state(ref.bounds, np.random.default_rng(4))
+    q_int = np.zeros(panda.nv, dtype=int)  # inside every Panda range except joint 4's
+    q_int[3] = -1
+    assert not fast._plain(q_int, dq, q_d, dq_d, ddq_d)
+    wide = np.repeat(dq, 2)[::2]  # a strided view
+    assert fast._plain(q, wide, q_d, dq_d, ddq_d)
+    for x in ((q_int, dq, q_d, dq_d, ddq_d), (q, wide, q_d, dq_d, ddq_d)):
+        assert _close(ref.step(*x, 1e-3), fast.step(*x, 1e-3)) < RTOL
