@@ -157,6 +157,16 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "(for `paper` this includes leaving the barrier's domain); RMS = root mean square over joints of the "
         "whole-run position tracking error, over finite runs; peak τ/effort is of the commanded torque.",
         "",
+        "Every law runs with its defaults (Λ = 2, Γ = 0.2, θ̂(0) = nominal URDF parameters) on the same trials; "
+        "`slotine_li`, `clamped` and `cbf_qp` share the Slotine–Li damping K_D = 20/s × effective inertia, while "
+        "`barrier` uses k·M̂(q) with k between 100/s and κ/T = 500/s (docs/theory.md, barrier law, item 4): part of "
+        "its better tracking is that higher, sample-period-limited damping, which Slotine–Li's diagonal gain "
+        "cannot use safely on a coupled arm. `clamped` = Slotine–Li with the reference clamped to the limits "
+        "(ros2_control joint_limits style, `pinbarrier/controllers/clamped.py`); `cbf_qp` = Slotine–Li behind an "
+        "OSQP CBF filter on the nominal model (`pinbarrier/controllers/cbf_qp.py`); `pinocchio/reference` rows "
+        "re-run barrier trials through the reference `step` instead of the fast path; `mujoco` rows simulate the "
+        "true plant with MuJoCo (`pinbarrier/mujoco_plant.py`) instead of Pinocchio.",
+        "",
         campaign.format_table(table),
         "",
         "Tracking against unconstrained Slotine–Li on the same feasible trials where Slotine–Li stays inside "
@@ -176,6 +186,20 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         + ", ".join(f"{k}: {v[0]} of {v[1]}" for k, v in redrawn.items())
         + "."
     )
+    lines += ["", "Goal check (computed from the rows above):", ""]
+    lines += goal_check(table, ratio, args.trials)
+    ref = {(r["robot"], r["index"]): r for r in rows if r["plant"] == "pinocchio/reference"}
+    fast = {(r["robot"], r["index"]): r for r in rows if r["plant"] == "pinocchio" and r["law"] == "barrier"}
+    both = [k for k in ref if k in fast]
+    if both:
+        drms = max(abs(ref[k]["rms"] - fast[k]["rms"]) for k in both)
+        same = sum(ref[k]["violated"] == fast[k]["violated"] and ref[k]["finite"] == fast[k]["finite"] for k in both)
+        lines += [
+            "",
+            f"Fast path check: {len(both)} barrier trials re-run with the reference `BarrierLaw.step` "
+            f"(`pinocchio/reference` rows) instead of the fast path the campaign uses (`pinbarrier/fast.py`): "
+            f"same outcome in {same} of {len(both)}, largest tracking-RMS difference {drms:.2g} rad.",
+        ]
     bad = [r for r in rows if r["law"] == "barrier" and (r["violated"] or not r["finite"])]
     lines.append("")
     if bad:
@@ -189,6 +213,32 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
     else:
         lines.append("No barrier trial violated a bound or went non-finite.")
     return "\n".join(lines)
+
+
+def goal_check(table: list[dict[str, Any]], ratio: list[dict[str, Any]], wanted: int) -> list[str]:
+    """One line per robot and plant: does "barrier" meet the issue's goal in this table?"""
+    out = []
+    ratios = {(r["plant"], r["robot"]): r for r in ratio}
+    for t in table:
+        if t["law"] != "barrier":
+            continue
+        plant, robot = t["plant"], t["robot"]
+        feasible = t["trials"] - t["infeasible"]
+        parts = [
+            f"{feasible} feasible trials"
+            + ("" if plant != "pinocchio" or feasible >= wanted else f" (< {wanted}: NOT MET)"),
+            f"{t['violations']} violating" + ("" if t["violations"] == 0 else " (NOT MET)"),
+            f"{t['non_finite']} non-finite" + ("" if t["non_finite"] == 0 else " (NOT MET)"),
+        ]
+        r = ratios.get((plant, robot))
+        if r and r["trials"]:
+            ok = r["median_ratio"] <= 1.5
+            parts.append(
+                f"RMS {r['median_ratio']:.2f}× Slotine–Li's (median, {r['trials']} trials)"
+                + ("" if ok else " (NOT MET)")
+            )
+        out.append(f"- {plant} / {robot}: " + ", ".join(parts) + ".")
+    return out
 
 
 if __name__ == "__main__":

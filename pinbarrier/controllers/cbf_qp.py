@@ -80,6 +80,11 @@ class CbfQpSlotineLi(SlotineLi):
         Minv = self.robot.inverse_mass_matrix(q)
         a0 = -Minv @ self.robot.inverse_dynamics(q, dq, np.zeros(n))  # acceleration with tau = 0
         a_lo, a_up = self.acceleration_box(q, dq)
+        # Conflicting conditions on one joint (lower above upper): ask, softly, for their midpoint.
+        clash = a_lo > a_up
+        if clash.any():
+            mid = 0.5 * (a_lo + a_up)
+            a_lo, a_up = np.where(clash, mid, a_lo), np.where(clash, mid, a_up)
         lim = np.where(np.isfinite(self.effort), self.effort, 1e20)
         big = 1e20
         # x = [tau (n), xi (n)]: a_lo <= a0 + Minv tau + xi <= a_up (xi penalised), -lim <= tau <= lim
@@ -87,6 +92,10 @@ class CbfQpSlotineLi(SlotineLi):
         upper = np.concatenate([np.clip(a_up - a0, -big, big), lim])
         qvec = np.concatenate([-tau0, np.zeros(n)])
         data = _csc_data(Minv, n)
+        if not (np.all(lower <= upper) and np.isfinite(data).all() and np.isfinite(qvec).all()):
+            # OSQP would reject the update and silently solve the previous sample's problem
+            self.last_status = "invalid data"
+            return np.clip(tau0, -lim, lim)
         if self._solver is None:
             P = sparse.diags(np.concatenate([np.ones(n), np.full(n, self.slack_penalty)])).tocsc()
             pattern = np.block([[np.ones((n, n)), np.eye(n)], [np.eye(n), np.zeros((n, n))]])
@@ -98,7 +107,7 @@ class CbfQpSlotineLi(SlotineLi):
             )
         else:
             self._solver.update(q=qvec, l=lower, u=upper, Ax=data)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         self.last_status = str(res.info.status)
         x = res.x
         if x is None or not np.all(np.isfinite(x[:n])) or "solved" not in self.last_status:
