@@ -15,6 +15,7 @@ its ``message`` says when and where.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -25,7 +26,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .bounds import JointBounds
-from .controllers import Controller, make_controller
+from .controllers import CONTROLLERS, Controller, make_controller
 from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
 from .results import TrackingResult
 from .robot import Robot
@@ -459,7 +460,12 @@ def track(
         elif bounds.nv != robot.nv:
             raise ShapeError(f"bounds are for {bounds.nv} joints, {robot.name} has {robot.nv}")
         bounds = bounds.with_names(robot.joint_names)
-        ctrl = make_controller(controller, robot, bounds, theta0=theta0, **(gains or {}))
+        options = dict(gains or {})
+        law = CONTROLLERS.get(controller) if isinstance(controller, str) else None
+        if law is not None and "control_period" in inspect.signature(law.__init__).parameters:
+            # a law that sizes its gains for the sample period must know the one it runs at
+            options.setdefault("control_period", control_period)
+        ctrl = make_controller(controller, robot, bounds, theta0=theta0, **options)
     if desired is None:
         desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
     if plant is None:
