@@ -55,6 +55,59 @@ FloatArray = NDArray[np.float64]
 _HAND_OVER = (ValueError, TypeError, ZeroDivisionError, OverflowError, IndexError)
 _F64 = np.dtype(np.float64)
 
+# ---------------------------------------------------------------------- per-joint kernels
+# Plain Python over float64 arrays, compiled by numba where it is installed (a dependency of
+# pinbarrier; without it they run as they are: same numbers, much slower). Each mirrors the
+# reference law line by line; the test suite checks both the compiled and the plain form.
+try:
+    import numba
+
+    _jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba is a dependency
+
+    def _jit(f: Any) -> Any:
+        return f
+
+    COMPILED = False
+
+
+@_jit
+def _torque(Y, theta, fb, out):  # type: ignore[no-untyped-def]
+    """``out = Y theta + fb``; True if every entry is finite (a non-finite input reaches it)."""
+    finite = True
+    for i in range(Y.shape[0]):
+        acc = 0.0
+        for j in range(Y.shape[1]):
+            acc += Y[i, j] * theta[j]
+        out[i] = acc + fb[i]
+        finite = finite and math.isfinite(out[i])
+    return finite
+
+
+@_jit
+def _adapt(theta, Y, s, dt_gamma, lower, upper):  # type: ignore[no-untyped-def]
+    """In place: ``theta = clip(theta - dt_gamma * (Y^T s), lower, upper)``."""
+    for j in range(Y.shape[1]):
+        acc = 0.0
+        for i in range(Y.shape[0]):
+            acc += s[i] * Y[i, j]
+        theta[j] = min(max(theta[j] - dt_gamma[j] * acc, lower[j]), upper[j])
+
+
+@_jit
+def _slotine_li_terms(q, dq, q_d, dq_d, ddq_d, lam, neg_kd, out):  # type: ignore[no-untyped-def]
+    """Slotine–Li per joint into ``out`` = (v_plus, v_minus, ddq_r, fb, s)."""
+    for j in range(q.shape[0]):
+        dq_r = dq_d[j] - lam[j] * (q[j] - q_d[j])
+        s = dq[j] - dq_r
+        out[0, j] = 0.5 * (dq[j] + dq_r)
+        out[1, j] = 0.5 * s
+        out[2, j] = ddq_d[j] - lam[j] * (dq[j] - dq_d[j])
+        out[3, j] = neg_kd[j] * s
+        out[4, j] = s
+    return True
+
 
 class FastController:
     """Same ``step`` as the wrapped :class:`~pinbarrier.controllers.Controller`, computed faster.
@@ -77,9 +130,12 @@ class FastController:
         # Buffers of the regressor's inputs and of the per-joint terms.
         self._v_plus, self._v_minus, self._ddq_r = np.empty(n), np.empty(n), np.empty(n)
         self._fb, self._sig = np.empty(n), np.empty(n)
-        self._rate = np.empty(robot.n_parameters)
         self._dt = math.nan
         self._dt_gamma = np.empty(robot.n_parameters)
+        # Compile (or load from numba's cache) the shared kernels now, not at the first sample.
+        p = robot.n_parameters
+        _torque(np.zeros((n, p)), np.zeros(p), np.zeros(n), np.empty(n))
+        _adapt(np.zeros(p), np.zeros((n, p)), np.zeros(n), np.zeros(p), np.zeros(p), np.zeros(p))
 
     @property
     def theta_hat(self) -> FloatArray:
@@ -117,61 +173,30 @@ class FastController:
         Y = pin.computeJointTorqueRegressor(self._model, self._data, qc, self._v_plus, self._ddq_r)
         Y -= pin.computeJointTorqueRegressor(self._model0, self._data0, qc, self._v_minus, self._zero)
         theta = ctrl.theta_hat
-        tau = Y @ theta
-        tau += self._fb
-        if not math.isfinite(float(tau.sum())):  # also catches non-finite inputs, which reach tau
+        tau = np.empty(self._n)  # the one allocation: the caller keeps the torque
+        if not _torque(Y, theta, self._fb, tau):  # also catches non-finite inputs, which reach tau
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
         if ctrl.adapt:
             if dt != self._dt:
                 np.multiply(dt, ctrl.gamma, out=self._dt_gamma)
                 self._dt = dt
-            rate = np.dot(self._sig, Y, out=self._rate)
-            rate *= self._dt_gamma
-            theta -= rate
-            np.maximum(theta, ctrl.box.lower, out=theta)
-            np.minimum(theta, ctrl.box.upper, out=theta)
+            _adapt(theta, Y, self._sig, self._dt_gamma, ctrl.box.lower, ctrl.box.upper)
         return tau
 
 
 class FastSlotineLi(FastController):
-    """:class:`~pinbarrier.controllers.SlotineLi` with ``out=`` buffers."""
+    """:class:`~pinbarrier.controllers.SlotineLi` with its per-joint terms in one compiled kernel."""
 
     def __init__(self, controller: SlotineLi) -> None:
         super().__init__(controller)
-        self._lam, self._neg_kd = controller.lam, -controller.kd
-        self._dq_r, self._tmp = np.empty(self._n), np.empty(self._n)
+        self._lam, self._neg_kd = np.array(controller.lam, dtype=float), -np.array(controller.kd, dtype=float)
+        self._out = out = np.zeros((5, self._n))
+        self._v_plus, self._v_minus, self._ddq_r, self._fb, self._sig = out
+        z = np.zeros(self._n)
+        _slotine_li_terms(z, z, z, z, z, self._lam, self._neg_kd, np.empty_like(out))  # compile now
 
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
-        lam, tmp, dq_r, s = self._lam, self._tmp, self._dq_r, self._sig
-        np.subtract(q, q_d, out=tmp)  # dq_r = dq_d - lam (q - q_d)
-        np.multiply(lam, tmp, out=tmp)
-        np.subtract(dq_d, tmp, out=dq_r)
-        np.subtract(dq, dq_d, out=tmp)  # ddq_r = ddq_d - lam (dq - dq_d)
-        np.multiply(lam, tmp, out=tmp)
-        np.subtract(ddq_d, tmp, out=self._ddq_r)
-        np.subtract(dq, dq_r, out=s)  # s = dq - dq_r, the adaptation signal
-        np.add(dq, dq_r, out=self._v_plus)
-        self._v_plus *= 0.5
-        np.multiply(0.5, s, out=self._v_minus)  # (dq - dq_r)/2
-        np.multiply(self._neg_kd, s, out=self._fb)
-        return True
-
-
-# ---------------------------------------------------------------------- per-joint kernels
-# Plain Python over float64 arrays, compiled by numba where it is installed (a dependency of
-# pinbarrier; without it they run as they are: same numbers, much slower). Each mirrors the
-# reference law line by line; the test suite checks both the compiled and the plain form.
-try:
-    import numba
-
-    _jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
-    COMPILED = True
-except ImportError:  # pragma: no cover - numba is a dependency
-
-    def _jit(f: Any) -> Any:
-        return f
-
-    COMPILED = False
+        return bool(_slotine_li_terms(q, dq, q_d, dq_d, ddq_d, self._lam, self._neg_kd, self._out))
 
 
 # Columns of the paper kernel's per-joint parameters.
@@ -359,6 +384,7 @@ class FastBarrier(FastController):
         self._k = 0.0
         self._dt_d = math.nan
         self._dt_gamma_d = np.empty(self._n)
+        self._tau_ff = np.empty(self._n)
         q, z = np.array(pos.center, dtype=float), np.zeros(self._n)  # a state inside every interval
         _barrier_terms(q, z, q, z, z, self._P, self._nu, np.empty_like(out))  # compile (or load) now
         _torque_scale(z, z, self._limit, 0.1)
@@ -383,24 +409,20 @@ class FastBarrier(FastController):
         Y = pin.computeJointTorqueRegressor(self._model, self._data, qc, self._v_plus, self._ddq_r)
         Y -= pin.computeJointTorqueRegressor(self._model0, self._data0, qc, self._v_minus, self._zero)
         theta, s = ctrl.theta_hat, self._sig
-        tau_ff = Y @ theta
-        tau_ff += ctrl.d_hat
+        tau_ff = self._tau_ff
+        _torque(Y, theta, ctrl.d_hat, tau_ff)  # Y θ̂ + d̂
         tau_fb = pin.crba(self._model, self._data, qc) @ s  # M̂ s (crba returns the symmetric M)
         tau_fb *= -self._k
         c = float(_torque_scale(tau_ff, tau_fb, self._limit, ctrl.min_scale))
         tau = tau_ff + c * tau_fb
-        if not math.isfinite(float(tau.sum())):
+        if not math.isfinite(float(tau @ self._zero)):  # x·0 is 0, or NaN if x is not finite
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
         ctrl.scale = c
         if ctrl.adapt and c >= 1.0:  # anti-windup, as the reference
             if dt != self._dt:
                 np.multiply(dt, ctrl.gamma, out=self._dt_gamma)
                 self._dt = dt
-            rate = np.dot(s, Y, out=self._rate)
-            rate *= self._dt_gamma
-            theta -= rate
-            np.maximum(theta, ctrl.box.lower, out=theta)
-            np.minimum(theta, ctrl.box.upper, out=theta)
+            _adapt(theta, Y, s, self._dt_gamma, ctrl.box.lower, ctrl.box.upper)
             if ctrl.observer > 0:
                 if dt != self._dt_d:
                     np.multiply(dt, ctrl._gamma_d, out=self._dt_gamma_d)
