@@ -199,6 +199,44 @@ class FastSlotineLi(FastController):
         return bool(_slotine_li_terms(q, dq, q_d, dq_d, ddq_d, self._lam, self._neg_kd, self._out))
 
 
+# Classical RK4 of the plant (simulation.RigidBodyPlant) around its four ABA calls. Row i of
+# ``z`` (4, 3n) holds stage i's (q_i, v_i, a_i): the state x_i = z[i, :2n], the slope
+# k_i = z[i, n:]. Same operations, same order as the textbook formula: the same bits.
+
+
+@_jit
+def rk4_first(z, q, dq, a, c):  # type: ignore[no-untyped-def]
+    """Row 0 = (q, dq, a); row 1's state x_1 = x_0 + c k_0."""
+    n = q.shape[0]
+    for j in range(n):
+        z[0, j], z[0, n + j], z[0, 2 * n + j] = q[j], dq[j], a[j]
+    for j in range(2 * n):
+        z[1, j] = z[0, j] + c * z[0, n + j]
+
+
+@_jit
+def rk4_stage(z, a, i, c):  # type: ignore[no-untyped-def]
+    """Row i-1's acceleration = a; row i's state x_i = x_0 + c k_{i-1}."""
+    n = a.shape[0]
+    for j in range(n):
+        z[i - 1, 2 * n + j] = a[j]
+    for j in range(2 * n):
+        z[i, j] = z[0, j] + c * z[i - 1, n + j]
+
+
+@_jit
+def rk4_final(z, a, sixth, out):  # type: ignore[no-untyped-def]
+    """Row 3's acceleration = a; out = x_0 + h/6 (k_0 + 2 k_1 + 2 k_2 + k_3), summed left to right."""
+    n = a.shape[0]
+    for j in range(n):
+        z[3, 2 * n + j] = a[j]
+    for j in range(2 * n):
+        w = z[0, n + j] + 2.0 * z[1, n + j]
+        w = w + 2.0 * z[2, n + j]
+        w = w + z[3, n + j]
+        out[j] = z[0, j] + sixth * w
+
+
 # Columns of the paper kernel's per-joint parameters.
 _PAPER_COLUMNS: tuple[str, ...] = ("pos_bounded", "pos_lo", "pos_up", "pos_kappa", "pos_width")
 _PAPER_COLUMNS += ("vel_bounded", "vel_lo", "vel_up", "vel_kappa", "vel_width", "lam", "neg_kd")
@@ -448,4 +486,13 @@ def fast_controller(controller: Controller) -> FastController | None:
     return None if cls is None else cls(controller)  # type: ignore[arg-type]
 
 
-__all__ = ["FastBarrier", "FastController", "FastPaper", "FastSlotineLi", "fast_controller"]
+__all__ = [
+    "FastBarrier",
+    "FastController",
+    "FastPaper",
+    "FastSlotineLi",
+    "fast_controller",
+    "rk4_final",
+    "rk4_first",
+    "rk4_stage",
+]

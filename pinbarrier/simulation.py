@@ -101,28 +101,34 @@ class Plant(Protocol):
 
 
 class RigidBodyPlant:
-    """The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call.
+    r"""The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call:
 
-    The stage values live in one buffer reused from call to call (numpy's per-call cost, not the
-    arithmetic, dominates at this size): row :math:`i` holds :math:`(q_i, v_i, a_i)`, so the stage
-    state :math:`x_i = (q_i, v_i)` and the slope :math:`k_i = (v_i, a_i)` are both contiguous views
-    and each update :math:`x_{i+1} = x + c k_i` is one call on :math:`2n` numbers. The operations and
-    their order are those of the textbook formula, so the result is the same to the last bit.
+    .. math::
+       k_1 = f(x),\ k_2 = f(x + \tfrac h2 k_1),\ k_3 = f(x + \tfrac h2 k_2),\ k_4 = f(x + h k_3),\quad
+       x^+ = x + \tfrac h6 (k_1 + 2k_2 + 2k_3 + k_4),
+
+    with :math:`x = (q, \dot q)`, :math:`f(x) = (\dot q, \mathrm{ABA}(q, \dot q, \tau))`. Between the four
+    ABA calls the stage arithmetic runs in small compiled kernels on one reused buffer
+    (:func:`pinbarrier.fast.rk4_stage`; numpy's per-call cost, not the arithmetic, dominates at
+    this size), with the operations in the formula's order: the same result to the last bit.
     The returned arrays are new.
     """
 
     def __init__(self, robot: Robot) -> None:
+        from .fast import rk4_final, rk4_first, rk4_stage  # numba kernels, loaded with the plant
+
         self.robot = robot
         self.nv = n = robot.nv
         self.theta = robot.theta
         self.effort_limit = robot.effort_limit
-        self._z = z = np.empty((4, 3 * n))  # rows: stages 1-4, each (q_i, v_i, a_i)
-        self._x = [z[i, : 2 * n] for i in range(4)]  # x_i = (q_i, v_i)
-        self._k = [z[i, n:] for i in range(4)]  # k_i = (v_i, a_i)
+        self._z = z = np.zeros((4, 3 * n))  # row i: stage i's (q_i, v_i, a_i)
         self._qi = [z[i, :n] for i in range(4)]
         self._vi = [z[i, n : 2 * n] for i in range(4)]
-        self._ai = [z[i, 2 * n :] for i in range(4)]
-        self._w, self._w2 = np.empty(2 * n), np.empty(2 * n)
+        self._first, self._stage, self._final = rk4_first, rk4_stage, rk4_final
+        x = np.zeros(n)  # compile (or load from numba's cache) the kernels now
+        rk4_first(np.zeros_like(z), x, x, x, 0.0)
+        rk4_stage(np.zeros_like(z), x, 2, 0.0)
+        rk4_final(np.zeros_like(z), x, 0.0, np.empty(2 * n))
 
     def _fd(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         robot = self.robot
@@ -131,18 +137,13 @@ class RigidBodyPlant:
         return robot.forward_dynamics(q, dq, tau)
 
     def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-        fd, x, k, qi, vi, ai = self._fd, self._x, self._k, self._qi, self._vi, self._ai
-        qi[0][:], vi[0][:] = q, dq
-        ai[0][:] = fd(q, dq, tau)
-        for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
-            np.add(x[0], np.multiply(c, k[i - 1], out=x[i]), out=x[i])  # x_i = x + c k_{i-1}
-            ai[i][:] = fd(qi[i], vi[i], tau)
-        w, w2 = self._w, self._w2  # x + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right
-        np.add(k[0], np.multiply(2, k[1], out=w), out=w)
-        np.add(w, np.multiply(2, k[2], out=w2), out=w)
-        np.add(w, k[3], out=w)
-        x_next = x[0] + np.multiply(h / 6, w, out=w)
-        n = self.nv
+        fd, z, qi, vi, n = self._fd, self._z, self._qi, self._vi, self.nv
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        self._first(z, q, dq, fd(q, dq, tau), 0.5 * h)  # k_1; x + h/2 k_1
+        self._stage(z, fd(qi[1], vi[1], tau), 2, 0.5 * h)  # k_2; x + h/2 k_2
+        self._stage(z, fd(qi[2], vi[2], tau), 3, h)  # k_3; x + h k_3
+        x_next = np.empty(2 * n)
+        self._final(z, fd(qi[3], vi[3], tau), h / 6, x_next)  # k_4; x + h/6 (k_1 + 2k_2 + 2k_3 + k_4)
         return x_next[:n], x_next[n:]
 
 
