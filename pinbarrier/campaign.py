@@ -45,7 +45,10 @@ from .robot import Robot
 FloatArray = NDArray[np.float64]
 
 ROBOTS = ("two_link", "ur5", "panda")
-LAWS = ("barrier", "paper", "slotine_li", "clamped", "cbf_qp")
+LAWS = ("barrier", "paper", "slotine_li", "slotine_li_100", "clamped", "cbf_qp")
+VARIANTS: dict[str, tuple[str, dict[str, float]]] = {"slotine_li_100": ("slotine_li", {"bandwidth": 100.0})}
+"""Campaign-only gain variants: ``slotine_li_100`` is Slotine–Li with the barrier law's base damping
+rate (100/s × effective inertia instead of 20/s), to separate the effect of the gain from the barrier's."""
 _ROBOT_ID = {name: i for i, name in enumerate(ROBOTS)}
 
 
@@ -256,6 +259,9 @@ def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
     """The law with the campaign's (default) gains; every law gets the same Λ, Γ and θ̂(0)."""
     from .controllers import make_controller
 
+    if law in VARIANTS:
+        base, gains = VARIANTS[law]
+        return make_controller(base, robot, bounds, **gains)
     return make_controller(law, robot, bounds)
 
 
@@ -454,6 +460,7 @@ def format_ratio(rows: Sequence[dict[str, Any]]) -> str:
 __all__ = [
     "LAWS",
     "ROBOTS",
+    "VARIANTS",
     "TrialSpec",
     "WarpedSine",
     "aggregate",
