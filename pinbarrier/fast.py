@@ -237,6 +237,22 @@ def rk4_final(z, a, sixth, out):  # type: ignore[no-untyped-def]
         out[j] = z[0, j] + sixth * w
 
 
+@_jit
+def record_state(q, dq, ext):  # type: ignore[no-untyped-def]
+    """Running extremes ``ext`` = (min q, max q, min dq, max dq) of the simulated states; False,
+    recording nothing, if a value is not finite (the simulation stops there)."""
+    n = q.shape[0]
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j])):
+            return False
+    for j in range(n):
+        ext[0, j] = min(ext[0, j], q[j])
+        ext[1, j] = max(ext[1, j], q[j])
+        ext[2, j] = min(ext[2, j], dq[j])
+        ext[3, j] = max(ext[3, j], dq[j])
+    return True
+
+
 # Columns of the paper kernel's per-joint parameters.
 _PAPER_COLUMNS: tuple[str, ...] = ("pos_bounded", "pos_lo", "pos_up", "pos_kappa", "pos_width")
 _PAPER_COLUMNS += ("vel_bounded", "vel_lo", "vel_up", "vel_kappa", "vel_width", "lam", "neg_kd")
@@ -492,6 +508,7 @@ __all__ = [
     "FastPaper",
     "FastSlotineLi",
     "fast_controller",
+    "record_state",
     "rk4_final",
     "rk4_first",
     "rk4_stage",

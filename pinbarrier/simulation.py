@@ -16,7 +16,6 @@ its ``message`` says when and where.
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
@@ -266,17 +265,24 @@ def simulate(
 
 class _Log:
     def __init__(self, steps: int, n: int, p: int) -> None:
+        from .fast import record_state  # a numba kernel
+
         self.q, self.dq = np.empty((steps, n)), np.empty((steps, n))
         self.tau, self.tau_cmd = np.empty((steps, n)), np.empty((steps, n))
         self.theta = np.empty((steps, p))
         # Extremes of q and dq over every substep: min_t(q_t - lower) == min_t(q_t) - lower exactly
-        # (rounding is monotone), and four min/max calls per substep are cheaper than the margins.
-        self.q_min, self.q_max = np.full(n, np.inf), np.full(n, -np.inf)
-        self.dq_min, self.dq_max = np.full(n, np.inf), np.full(n, -np.inf)
+        # (rounding is monotone), and one compiled call per substep is cheaper than the margins.
+        self.ext = np.array([np.full(n, np.inf), np.full(n, -np.inf)] * 2)
+        self.q_min, self.q_max, self.dq_min, self.dq_max = self.ext
+        self._record = record_state
         self.k = 0
 
+    def record(self, q: FloatArray, dq: FloatArray) -> bool:
+        """Record a state for :meth:`fine`; False, recording nothing, if it is not finite."""
+        return bool(self._record(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), self.ext))
+
     def margins(self, bounds: JointBounds, q: FloatArray, dq: FloatArray) -> None:
-        """Record a state for :meth:`fine` (``bounds`` is the one :meth:`fine` is asked for)."""
+        """Record a (finite) state for :meth:`fine` (``bounds`` is the one :meth:`fine` is asked for)."""
         np.minimum(self.q_min, q, out=self.q_min)
         np.maximum(self.q_max, q, out=self.q_max)
         np.minimum(self.dq_min, dq, out=self.dq_min)
@@ -316,7 +322,6 @@ def _run_sampled(
 
     law = (fast_controller(ctrl) if fast else None) or ctrl
     neg_limit = -limit
-    zero = np.zeros_like(q)  # x @ 0 is 0 for finite x and NaN otherwise: one cheap finiteness test
     log.margins(bounds, q, dq)
     for k, t in enumerate(times):
         if noise > 0:
@@ -333,9 +338,8 @@ def _run_sampled(
         log.k = k + 1
         for _ in range(substeps):
             q, dq = plant.step(q, dq, tau, h)
-            if not math.isfinite(q @ zero + dq @ zero):
+            if not log.record(q, dq):
                 return f"stopped at t = {t:.4g} s (sample {k}): non-finite plant state"
-            log.margins(bounds, q, dq)
         if progress is not None and k % every == 0:
             progress((k + 1) / len(times))
     return "completed"

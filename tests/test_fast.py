@@ -278,3 +278,20 @@ def test_int_and_strided_inputs(panda: pb.Robot) -> None:
     assert fast._plain(q, wide, q_d, dq_d, ddq_d)
     for x in ((q_int, dq, q_d, dq_d, ddq_d), (q, wide, q_d, dq_d, ddq_d)):
         assert _close(ref.step(*x, 1e-3), fast.step(*x, 1e-3)) < RTOL
+
+
+def test_record_state_keeps_extremes_and_refuses_non_finite() -> None:
+    rng = np.random.default_rng(8)
+    states = [(rng.standard_normal(4), rng.standard_normal(4)) for _ in range(20)]
+    ext = np.array([np.full(4, np.inf), np.full(4, -np.inf)] * 2)
+    for q, dq in states:
+        assert fast_module.record_state(q, dq, ext)
+    qs, dqs = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    np.testing.assert_array_equal(ext, [qs.min(0), qs.max(0), dqs.min(0), dqs.max(0)])
+    before = ext.copy()
+    for bad in (np.nan, np.inf, -np.inf):
+        q = np.full(4, 100.0)
+        q[2] = bad
+        assert not fast_module.record_state(q, np.zeros(4), ext)
+        assert not fast_module.record_state(np.zeros(4), q, ext)
+    np.testing.assert_array_equal(ext, before)  # nothing recorded from a non-finite state
