@@ -19,9 +19,10 @@ candidate in turn, and the best repeat counts), so a busy machine shifts both si
    1 kHz with 2 RK4 substeps (everything included: sampling the trajectory, checks, logging), one
    core. Goal ≥ 20×. The "Pinocchio floor" column is the same ratio if only the Pinocchio calls
    (8 ABA and 2 regressor calls per period) cost time.
-4. **Scale-out**: wall time of a campaign-like batch (Panda trials with seeded random payloads)
-   on 1 and on 2 workers, Dask ``LocalCluster`` and local processes; speed-up goal ≥ 1.8×. Cluster
-   start-up is timed separately. Results are checked to be identical however the batch is split.
+4. **Scale-out**: wall time of a batch of safety-campaign trials (``pinbarrier.campaign``, Panda,
+   barrier law) on 1 and on 2 workers, Dask ``LocalCluster`` and local processes; speed-up goal
+   ≥ 1.8×. Cluster start-up is timed separately. Results are checked to be identical however the
+   batch is split.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ import pinocchio as pin
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
 from pinbarrier.fast import fast_controller
-from pinbarrier.parallel import map_jobs, trial_seeds
+from pinbarrier.parallel import map_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "benchmarks.md"
@@ -238,30 +239,43 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     return rows, facts
 
 
-_TRIAL_ROBOT: dict[str, Any] = {}
+def campaign_batch(trials: int) -> list[Any]:
+    """The safety campaign's own jobs (pinbarrier.campaign): Panda trials of the barrier law, each a
+    4 s run from its own seeded draw (trajectory near the limits, payload, parameter error)."""
+    from pinbarrier import campaign
+
+    return campaign.jobs(["panda"], ["barrier"], {"barrier": trials})
 
 
-def campaign_trial(item: tuple[int, int]) -> tuple[int, float, float, str]:
-    """A campaign-like job: a 1.5 s Panda run of the barrier law with a seeded random payload and offset."""
-    index, seed = item
-    if "panda" not in _TRIAL_ROBOT:  # once per worker process
-        r = pb.Robot.from_example("panda")
-        _TRIAL_ROBOT["panda"] = (r, pb.JointBounds.from_robot(r, margin=0.05))
-    r, bounds = _TRIAL_ROBOT["panda"]
-    rng = np.random.default_rng(seed)
-    plant = r.with_payload(rng.uniform(0.0, 2.0), rng.uniform(-0.05, 0.05, 3))
-    desired = pb.SumOfSines.within(bounds, rng.uniform(0.5, 0.85), phase=rng.uniform(0, 2 * np.pi, r.nv))
-    q0, dq0, _ = desired(0.0)
-    res = pb.track(r, desired, duration=1.5, controller="barrier", bounds=bounds, plant=plant, q0=q0, dq0=dq0)
-    worst = float(np.min(res.fine_margins))
-    rms = float(np.sqrt(np.mean((res.q - res.q_des) ** 2)))
-    return index, worst, rms, res.message
+def campaign_trial(job: Any) -> dict[str, Any]:
+    """One campaign trial; its row without the measured step time (which is a timing, not a result)."""
+    from pinbarrier import campaign
+
+    row = campaign.run_trial(job)
+    row.pop("step_time", None)
+    return row
+
+
+def _warm() -> None:
+    """Load the robot and the compiled kernels in a worker, as a long campaign would have."""
+    from pinbarrier import campaign
+
+    campaign.run_trial(campaign.jobs(["panda"], ["barrier"], {"barrier": 1}, duration=1.6)[0])
+
+
+def spin(n: int) -> int:
+    """A pure-Python CPU-bound job: what two workers can give on this machine right now."""
+    acc = 0
+    for i in range(n):
+        acc += i * i
+    return acc
 
 
 def scale_out_table(trials: int) -> tuple[list[list[str]], dict[str, Any]]:
     from distributed import Client, LocalCluster
 
-    items = list(enumerate(trial_seeds(2024, trials)))
+    items = campaign_batch(trials)
+    _warm()  # this process runs the 1-worker batches
     rows, facts = [], {}
     reference = None
     for backend in ("dask", "processes"):
@@ -273,7 +287,7 @@ def scale_out_table(trials: int) -> tuple[list[list[str]], dict[str, Any]]:
                     LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as c,
                     Client(c) as client,
                 ):
-                    client.run(campaign_trial, (0, 0))  # warm every worker (imports, robot) like a long campaign
+                    client.run(_warm)
                     startup = time.perf_counter() - t0
                     t0 = time.perf_counter()
                     out = map_jobs(campaign_trial, items, scheduler=client)
@@ -285,17 +299,43 @@ def scale_out_table(trials: int) -> tuple[list[list[str]], dict[str, Any]]:
                 walls[workers] = time.perf_counter() - t0
             if reference is None:
                 reference = out
-            facts.setdefault("identical", True)
-            facts["identical"] &= out == reference
+            facts["identical"] = facts.get("identical", True) and _same_rows(out, reference)
         speed = walls[1] / walls[2]
         facts[backend] = speed
         note = (
-            f"cluster start-up {facts['dask_startup_1']:.1f} s / {facts['dask_startup_2']:.1f} s, not included"
+            f"cluster start-up and warm-up {facts['dask_startup_1']:.1f} s / {facts['dask_startup_2']:.1f} s, "
+            "not included"
             if backend == "dask"
-            else "includes process start and imports"
+            else "pool start included (forked workers)"
         )
         rows.append([backend, f"{walls[1]:.2f} s", f"{walls[2]:.2f} s", f"**{speed:.2f}×**", note])
+    # Control: the same split of a job that is nothing but CPU, no pinbarrier, no numpy.
+    spins = [2_000_000] * trials
+    walls = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        map_jobs(spin, spins, workers=workers)
+        walls[workers] = time.perf_counter() - t0
+    facts["control"] = walls[1] / walls[2]
+    rows.append(
+        [
+            "control: pure-Python CPU job, processes",
+            f"{walls[1]:.2f} s",
+            f"{walls[2]:.2f} s",
+            f"{facts['control']:.2f}×",
+            "the most 2 workers can give on this machine at this time",
+        ]
+    )
     return rows, facts
+
+
+def _same_rows(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> bool:
+    """Rows equal, NaN equal to NaN."""
+
+    def norm(row: dict[str, Any]) -> dict[str, Any]:
+        return {k: ("nan" if isinstance(v, float) and v != v else v) for k, v in row.items()}
+
+    return len(a) == len(b) and all(norm(x) == norm(y) for x, y in zip(a, b, strict=True))
 
 
 # ---------------------------------------------------------------------- report
@@ -334,13 +374,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--no-write", action="store_true", help="print only, do not update docs/benchmarks.md")
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke test, noisier figures)")
-    ap.add_argument("--trials", type=int, default=8, help="jobs in the scale-out batch (default 8)")
+    ap.add_argument("--trials", type=int, default=16, help="campaign trials in the scale-out batch (default 16)")
     args = ap.parse_args(argv)
     calls, repeats, sim_repeats = (200, 3, 1) if args.quick else (1000, 7, 2)
     command = (
         "python benchmarks/perf.py"
         + (" --quick" if args.quick else "")
-        + (f" --trials {args.trials}" if args.trials != 8 else "")
+        + (f" --trials {args.trials}" if args.trials != 16 else "")
     )
     started = dt.datetime.now().astimezone()
     info = machine()
@@ -378,7 +418,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
-        f"processes {goal(scale['processes'], 1.8, False)}",
+        f"processes {goal(scale['processes'], 1.8, False)}; a pure-CPU control job got {scale['control']:.2f}× "
+        "on the same machine at the same time",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
     ]
     goals_md = "\n".join(goals)
@@ -402,8 +443,9 @@ same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) t
 
 {sim_md}
 
-**Scale-out**: {args.trials} campaign-like trials (1.5 s Panda run of the barrier law each, seeded
-random payload and trajectory, `pinbarrier.parallel.map_jobs`), on 1 and 2 workers.
+**Scale-out**: {args.trials} trials of the safety campaign (`pinbarrier.campaign`: 4 s Panda runs of
+the barrier law, each from its own seeded draw) through `pinbarrier.parallel.map_jobs`, on 1 and
+2 workers; the rows are compared (step timings excluded) to check the split changes nothing.
 
 {scale_md}
 
