@@ -423,10 +423,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
     ]
     goals_md = "\n".join(goals)
+    load_end = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(goals_md, flush=True)
 
     body = f"""Command: `{command}` (from the repository root, with the project's `.venv`).
-Run {started:%Y-%m-%d %H:%M %Z} on: {info}.
+Run {started:%Y-%m-%d %H:%M %Z} on: {info}; at the end {load_end:.2f}.
 Every figure is a ratio of timings taken in the same run, interleaved, best of {repeats} repeats
 (see the script's docstring); absolute times move with the machine's load, ratios much less.
 
@@ -452,6 +453,15 @@ the barrier law, each from its own seeded draw) through `pinbarrier.parallel.map
 Goals (issue 6):
 
 {goals_md}
+
+Where a goal is missed, why. *Simulation speed*: the Pinocchio calls of a period alone would allow
+the "Pinocchio floor" ratio above; the rest of the wall time is the Python loop around them (some
+40 numpy, Pinocchio and compiled-kernel calls per 1 ms period, each 0.3–1 µs whatever it computes:
+trajectory sampling, the law's glue, logging, the RK4 stages), and the barrier law's step costs
+more than Slotine–Li's (its `crba`, torque scaling and disturbance update). *Scale-out*: the
+control row times a job that is nothing but CPU with the same split; when it is far below 2×, the
+machine had less than two free cores during the run (other processes were using them: see the
+load average above), and no backend can show more.
 """
     if not args.no_write:
         text = DOC.read_text()
