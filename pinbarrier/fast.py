@@ -14,13 +14,19 @@ general helpers. At :math:`n = 7` a numpy call on a small array costs about 0.3�
 it computes, so that overhead, not arithmetic, dominates. A :class:`FastController` computes the
 same numbers with
 
-* the per-joint terms of the reference (:math:`\dot q_r`, :math:`\ddot q_r`, :math:`\tau_{fb}`,
-  :math:`\sigma`) as preallocated buffers written with ``out=`` (Slotine–Li) or as plain Python
-  float arithmetic over the joints (the barrier laws, whose 20–40 scalar operations per joint
-  cost less as floats than as as many numpy calls);
+* the per-joint terms of each law (:math:`\dot q_r`, :math:`\ddot q_r`, :math:`\tau_{fb}`,
+  :math:`\sigma`, the barrier law's viable band, damping schedule and torque scale), the torque
+  :math:`Y\hat\theta + \tau_{fb}` and the projected update of :math:`\hat\theta` in small kernels
+  compiled by numba (one call each, about 0.5–1 µs, instead of 10–60 numpy calls); each kernel is
+  plain Python that mirrors the reference line by line, and runs as such where numba is missing;
 * the two Pinocchio regressor calls (each returns a fresh array in Pinocchio 4, so the
-  difference is taken in place, no further copy), the gain products :math:`T\Gamma` and
-  :math:`-K_D` cached, and the box projection as two in-place ``maximum``/``minimum`` calls.
+  difference is taken in place, no further copy) and the gain product :math:`T\Gamma` cached;
+* buffers allocated once; the returned torque is the only new array of a step.
+
+The plant's RK4 stages (:class:`pinbarrier.simulation.RigidBodyPlant`) and the simulation's record
+of the state extremes use kernels of this module too (:func:`rk4_stage`, :func:`record_state`).
+Kernels are compiled when a fast controller or plant is built (a few seconds the first time, then
+loaded from numba's on-disk cache), never in the middle of a control loop.
 
 Equivalence is the contract (``tests/test_fast.py`` checks torque and estimate to 1e-12 relative
 on random states for every law and robot). Whatever the fast path does not expect — wrong shapes,
