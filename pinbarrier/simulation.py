@@ -468,7 +468,8 @@ def track(
         bounds = bounds.with_names(robot.joint_names)
         options = dict(gains or {})
         law = CONTROLLERS.get(controller) if isinstance(controller, str) else None
-        if law is not None and "control_period" in inspect.signature(law.__init__).parameters:
+        valid_period = bool(np.isfinite(control_period) and control_period > 0)  # else simulate() says why
+        if law is not None and valid_period and "control_period" in inspect.signature(law.__init__).parameters:
             # a law that sizes its gains for the sample period must know the one it runs at
             options.setdefault("control_period", control_period)
         ctrl = make_controller(controller, robot, bounds, theta0=theta0, **options)
