@@ -211,7 +211,7 @@ class FastSlotineLi(FastController):
 
 
 @_jit
-def rk4_first(z, q, dq, a, c):  # type: ignore[no-untyped-def]
+def rk4_first(z: FloatArray, q: FloatArray, dq: FloatArray, a: FloatArray, c: float) -> None:
     """Row 0 = (q, dq, a); row 1's state x_1 = x_0 + c k_0."""
     n = q.shape[0]
     for j in range(n):
@@ -221,7 +221,7 @@ def rk4_first(z, q, dq, a, c):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def rk4_stage(z, a, i, c):  # type: ignore[no-untyped-def]
+def rk4_stage(z: FloatArray, a: FloatArray, i: int, c: float) -> None:
     """Row i-1's acceleration = a; row i's state x_i = x_0 + c k_{i-1}."""
     n = a.shape[0]
     for j in range(n):
@@ -231,7 +231,7 @@ def rk4_stage(z, a, i, c):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def rk4_final(z, a, sixth, out):  # type: ignore[no-untyped-def]
+def rk4_final(z: FloatArray, a: FloatArray, sixth: float, out: FloatArray) -> None:
     """Row 3's acceleration = a; out = x_0 + h/6 (k_0 + 2 k_1 + 2 k_2 + k_3), summed left to right."""
     n = a.shape[0]
     for j in range(n):
@@ -244,7 +244,7 @@ def rk4_final(z, a, sixth, out):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def record_state(q, dq, ext):  # type: ignore[no-untyped-def]
+def record_state(q: FloatArray, dq: FloatArray, ext: FloatArray) -> bool:
     """Running extremes ``ext`` = (min q, max q, min dq, max dq) of the simulated states; False,
     recording nothing, if a value is not finite (the simulation stops there)."""
     n = q.shape[0]
