@@ -387,6 +387,29 @@ def _torque_scale(tau_ff, tau_fb, limit, c_min):  # type: ignore[no-untyped-def]
     return 1.0 if room == math.inf else min(max(room, c_min), 1.0)
 
 
+@_jit
+def _scaled_torque(tau_ff, Ms, k, limit, c_min, out):  # type: ignore[no-untyped-def]
+    """``BarrierLaw._terms``' torque: tau_fb = -k M̂ s, c = _torque_scale, out = tau_ff + c tau_fb.
+    Returns c, or NaN if the torque is not finite."""
+    n = tau_ff.shape[0]
+    fb = np.empty(n)
+    for j in range(n):
+        fb[j] = -k * Ms[j]
+    c = _torque_scale(tau_ff, fb, limit, c_min)
+    for j in range(n):
+        out[j] = tau_ff[j] + c * fb[j]
+        if not math.isfinite(out[j]):
+            return math.nan
+    return c
+
+
+@_jit
+def _clip_step(x, rate, s, box, out):  # type: ignore[no-untyped-def]
+    """``out = clip(x - rate * s, -box, box)`` (the disturbance estimate's update)."""
+    for j in range(x.shape[0]):
+        out[j] = min(max(x[j] - rate[j] * s[j], -box[j]), box[j])
+
+
 def _columns(names: tuple[str, ...], values: dict[str, Any], n: int) -> FloatArray:
     """The (n, len(names)) float parameter table of a kernel, bounded flags as 0/1."""
     cols = [np.broadcast_to(np.asarray(values[c], dtype=float), (n,)) for c in names]
@@ -439,6 +462,7 @@ class FastBarrier(FastController):
         self._out = out = np.zeros((4, self._n))
         self._v_plus, self._v_minus, self._ddq_r, self._sig = out
         self._limit = np.ascontiguousarray(c.effort, dtype=float)
+        self._d_box = np.ascontiguousarray(c._d_box, dtype=float)
         self._nu = float(c.nu)
         self._k_cap = c.kappa / c.control_period
         self._k = 0.0
@@ -447,7 +471,8 @@ class FastBarrier(FastController):
         self._tau_ff = np.empty(self._n)
         q, z = np.array(pos.center, dtype=float), np.zeros(self._n)  # a state inside every interval
         _barrier_terms(q, z, q, z, z, self._P, self._nu, np.empty_like(out))  # compile (or load) now
-        _torque_scale(z, z, self._limit, 0.1)
+        _scaled_torque(z, z, 0.0, self._limit, 0.1, np.empty(self._n))
+        _clip_step(z, z, z, self._d_box, np.empty(self._n))
 
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
         self._k = min(self._k_cap, _barrier_terms(q, dq, q_d, dq_d, ddq_d, self._P, self._nu, self._out))
@@ -471,11 +496,10 @@ class FastBarrier(FastController):
         theta, s = ctrl.theta_hat, self._sig
         tau_ff = self._tau_ff
         _torque(Y, theta, ctrl.d_hat, tau_ff)  # Y θ̂ + d̂
-        tau_fb = pin.crba(self._model, self._data, qc) @ s  # M̂ s (crba returns the symmetric M)
-        tau_fb *= -self._k
-        c = float(_torque_scale(tau_ff, tau_fb, self._limit, ctrl.min_scale))
-        tau = tau_ff + c * tau_fb
-        if not math.isfinite(float(tau @ self._zero)):  # x·0 is 0, or NaN if x is not finite
+        Ms = pin.crba(self._model, self._data, qc) @ s  # M̂ s (crba returns the symmetric M)
+        tau = np.empty(self._n)  # the one allocation: the caller keeps the torque
+        c = float(_scaled_torque(tau_ff, Ms, self._k, self._limit, ctrl.min_scale, tau))
+        if not math.isfinite(c):  # a non-finite torque: the reference raises its error
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
         ctrl.scale = c
         if ctrl.adapt and c >= 1.0:  # anti-windup, as the reference
@@ -487,8 +511,9 @@ class FastBarrier(FastController):
                 if dt != self._dt_d:
                     np.multiply(dt, ctrl._gamma_d, out=self._dt_gamma_d)
                     self._dt_d = dt
-                d = ctrl.d_hat - self._dt_gamma_d * s
-                ctrl.d_hat = np.minimum(np.maximum(d, -ctrl._d_box, out=d), ctrl._d_box, out=d)
+                d_hat = np.empty(self._n)  # a new array, as the reference's (callers may hold the old one)
+                _clip_step(ctrl.d_hat, self._dt_gamma_d, s, self._d_box, d_hat)
+                ctrl.d_hat = d_hat
         return tau
 
 

@@ -256,7 +256,15 @@ def test_controller_fast_method(two_link: pb.Robot) -> None:
 @pytest.mark.parametrize("law", LAWS)
 def test_plain_python_kernels_give_the_same_step(law: str, monkeypatch: pytest.MonkeyPatch, panda: pb.Robot) -> None:
     """The kernels' uncompiled form (what runs without numba) is the same law: same torque as the reference."""
-    for name in ("_paper_terms", "_barrier_terms", "_torque_scale", "_torque", "_adapt", "_slotine_li_terms"):
+    for name in (
+        "_paper_terms",
+        "_barrier_terms",
+        "_scaled_torque",
+        "_clip_step",
+        "_torque",
+        "_adapt",
+        "_slotine_li_terms",
+    ):
         monkeypatch.setattr(fast_module, name, getattr(fast_module, name).py_func)
     ref, fast = _pair(law, panda, gamma=2.0)
     rng = np.random.default_rng(21)
