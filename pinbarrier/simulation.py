@@ -43,9 +43,11 @@ def sample_desired(
     finiteness is checked on the whole array at once, which is what makes long runs cheap to set up.
     """
     out = np.empty((3, len(times), nv))
-    for k, t in enumerate(times):
+    q_out, dq_out, ddq_out = out
+    shape = (nv,)
+    for k, t in enumerate(times.tolist()):
         try:
-            values = desired(float(t))
+            values = desired(t)
         except PinbarrierError:
             _raise_nonfinite(out, k, times, names)
             raise
@@ -55,6 +57,10 @@ def sample_desired(
         if not isinstance(values, tuple | list) or len(values) != 3:
             _raise_nonfinite(out, k, times, names)
             raise ShapeError("desired(t) must return a tuple (q, dq, ddq)")
+        q, dq, ddq = values
+        if type(q) is type(dq) is type(ddq) is np.ndarray and q.shape == dq.shape == ddq.shape == shape:
+            q_out[k], dq_out[k], ddq_out[k] = q, dq, ddq  # the common case, checked without conversions
+            continue
         for i, (name, v) in enumerate(zip(("q", "dq", "ddq"), values, strict=True)):
             a = np.asarray(v, dtype=float)
             if a.shape != (nv,):
@@ -280,7 +286,9 @@ class _Log:
 
     def record(self, q: FloatArray, dq: FloatArray) -> bool:
         """Record a state for :meth:`fine`; False, recording nothing, if it is not finite."""
-        return bool(self._record(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), self.ext))
+        if not (type(q) is type(dq) is np.ndarray and q.dtype == dq.dtype == np.float64):
+            q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)  # what the kernel is compiled for
+        return bool(self._record(q, dq, self.ext))
 
     def margins(self, bounds: JointBounds, q: FloatArray, dq: FloatArray) -> None:
         """Record a (finite) state for :meth:`fine` (``bounds`` is the one :meth:`fine` is asked for)."""
