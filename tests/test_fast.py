@@ -303,3 +303,23 @@ def test_record_state_keeps_extremes_and_refuses_non_finite() -> None:
         assert not fast_module.record_state(q, np.zeros(4), ext)
         assert not fast_module.record_state(np.zeros(4), q, ext)
     np.testing.assert_array_equal(ext, before)  # nothing recorded from a non-finite state
+
+
+@pytest.mark.parametrize(
+    "gains",
+    [
+        {"observer": 0.0},
+        {"nu": 0.5, "kappa": 1.5, "brake": 1.0, "velocity_margin": 0.2, "position_margin": 0.05},
+        {"min_scale": 0.9, "disturbance_box": 0.01, "control_period": 2e-3},
+    ],
+)
+def test_barrier_options(gains: dict, ur5: pb.Robot) -> None:
+    """The barrier law's own options reach the fast path (observer off, knee, cap, margins, scale floor)."""
+    ref, fast = _pair("barrier", ur5, gamma=3.0, **gains)
+    rng = np.random.default_rng(13)
+    for i in range(30):
+        x = _state(ref.bounds, rng) if i % 3 == 0 else _near_state(ref.bounds, rng)
+        assert _close(ref.step(*x, 1e-3), fast.step(*x, 1e-3)) < RTOL
+        assert _close(ref.theta_hat, fast.theta_hat) < RTOL
+        assert _close(np.atleast_1d(ref.d_hat), np.atleast_1d(fast.controller.d_hat)) < RTOL
+        assert ref.scale == pytest.approx(fast.controller.scale, rel=RTOL)
