@@ -213,27 +213,30 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     )
     per_period = 4 * substeps * floor_t["aba"] + 2 * floor_t["reg"]
     facts["floor"] = T / per_period
-    for law in ("slotine_li", "barrier"):
-        walls: dict[str, float] = {}
-        messages = {}
+    walls: dict[tuple[str, bool], float] = {}
+    messages: dict[tuple[str, bool], str] = {}
+    for law in ("slotine_li", "barrier"):  # warm-up: imports, numba's kernel cache, first allocations
         for fast in (True, False):
-            best = np.inf
-            for _ in range(repeats):
+            pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, plant=plant, fast=fast)
+    for _ in range(repeats):  # interleaved: a burst of load hits every candidate alike
+        for law in ("slotine_li", "barrier"):
+            for fast in (True, False):
                 t0 = time.perf_counter()
                 res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, plant=plant, fast=fast)
-                best = min(best, time.perf_counter() - t0)
-                messages[fast] = res.message
-            walls["fast" if fast else "ref"] = best
+                wall = time.perf_counter() - t0
+                walls[law, fast] = min(walls.get((law, fast), np.inf), wall)
+                messages[law, fast] = res.message
+    for law in ("slotine_li", "barrier"):
         has_fast = fast_controller(make_controller(law, r, bounds)) is not None
-        speed = duration / walls["fast"]
+        speed = duration / walls[law, True]
         facts[law] = speed
         rows.append(
             [
                 law,
-                f"{duration / walls['ref']:.1f}×",
+                f"{duration / walls[law, False]:.1f}×",
                 f"**{speed:.1f}×**" if has_fast else f"{speed:.1f}× (no fast path)",
                 f"{facts['floor']:.0f}×",
-                messages[True][:40],
+                messages[law, True][:40],
             ]
         )
     return rows, facts
@@ -376,7 +379,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke test, noisier figures)")
     ap.add_argument("--trials", type=int, default=16, help="campaign trials in the scale-out batch (default 16)")
     args = ap.parse_args(argv)
-    calls, repeats, sim_repeats = (200, 3, 1) if args.quick else (1000, 7, 2)
+    calls, repeats, sim_repeats = (200, 3, 1) if args.quick else (1000, 7, 4)
     command = (
         "python benchmarks/perf.py"
         + (" --quick" if args.quick else "")
@@ -439,7 +442,8 @@ the path `simulate()` uses (`pinbarrier.fast`, same torque and estimate to 1e-12
 {step_md}
 
 **Simulation speed**: simulated seconds per wall second, `pb.track` of the Panda (1 kg payload on
-the plant), 10 s at 1 kHz, 2 RK4 substeps, one core, everything included. "Pinocchio floor": the
+the plant), 10 s at 1 kHz, 2 RK4 substeps, one core, everything included; best of {sim_repeats}
+interleaved runs. "Pinocchio floor": the
 same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.
 
 {sim_md}
