@@ -147,7 +147,15 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         f"Command: `{cmd}` (rows cached in `out/campaign/rows.jsonl`; `--tables-only` rebuilds this text) (seed {args.seed}, trials of {args.duration:g} s at 1 kHz, zero-order hold, "
         "2 RK4 substeps, URDF effort limits enforced).",
         f"Date: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}. Machine: {_machine()}. "
-        f"Wall time of this invocation: {wall:.0f} s (step times are wall-clock per controller step on a shared machine).",
+        + (
+            "Tables rebuilt from the cached rows (`--tables-only`); the rows come from earlier invocations of the "
+            "command above, resumed from the cache. "
+            if args.tables_only
+            else f"Wall time of this invocation: {wall:.0f} s. "
+        )
+        + "Step time = median wall time of one controller step (the path the run used: the fast path of "
+        "`pinbarrier/fast.py` where the law has one), measured on 100 recorded states per trial, on a machine "
+        "shared with other jobs.",
         "",
         "Trial design: `pinbarrier/campaign.py` (module docstring). Columns: *infeasible* = trials whose desired "
         "trajectory needs more than 90 % of an effort limit on the true plant after 20 redraws (excluded from the "
@@ -173,7 +181,7 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "Tracking against unconstrained Slotine–Li on the same feasible trials where Slotine–Li stays inside "
         "(goal: barrier within 1.5×):",
         "",
-        campaign.format_ratio(ratio),
+        campaign.format_ratio([r for r in ratio if r["trials"]]),
         "",
     ]
     redrawn = {}
@@ -185,6 +193,9 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
     lines.append(
         "Trials that needed a redraw because the first draw was infeasible (per robot, barrier trials): "
         + ", ".join(f"{k}: {v[0]} of {v[1]}" for k, v in redrawn.items())
+        + ". Redrawing biases the accepted trials toward lighter true plants; per robot, mean payload and "
+        "mean link scale of the accepted trials (the draws are U(0, 3) kg, mean 1.5, and U(0.7, 1.3), mean 1): "
+        + ", ".join(_plant_stats(robot, n, args) for robot, (_, n) in redrawn.items())
         + "."
     )
     lines += ["", "Goal check (computed from the rows above):", ""]
@@ -214,6 +225,13 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
     else:
         lines.append("No barrier trial violated a bound or went non-finite.")
     return "\n".join(lines)
+
+
+def _plant_stats(robot: str, n: int, args: argparse.Namespace) -> str:
+    specs = [campaign.make_trial(robot, i, seed=args.seed, duration=args.duration) for i in range(n)]
+    payload = sum(sp.payload for sp in specs) / n
+    scale = sum(sum(sp.link_scale) / len(sp.link_scale) for sp in specs) / n
+    return f"{robot}: {payload:.2f} kg, {scale:.3f}"
 
 
 def goal_check(table: list[dict[str, Any]], ratio: list[dict[str, Any]], wanted: int) -> list[str]:
