@@ -55,7 +55,9 @@ _ROBOT_ID = {name: i for i, name in enumerate(ROBOTS)}
 class WarpedSine:
     r""":math:`q_d = c + sA\sin(\omega\tau(t) + \varphi)` per joint with the start-at-rest time warp :math:`\tau`."""
 
-    def __init__(self, center: FloatArray, amplitude: FloatArray, omega: FloatArray, phase: FloatArray, ramp: float):
+    def __init__(
+        self, center: FloatArray, amplitude: FloatArray, omega: FloatArray, phase: FloatArray, ramp: float
+    ) -> None:
         self.center, self.amplitude = np.asarray(center, float), np.asarray(amplitude, float)
         self.omega, self.phase = np.asarray(omega, float), np.asarray(phase, float)
         if ramp <= 0:
@@ -348,7 +350,7 @@ def jobs(
 ) -> list[tuple[TrialSpec, str, str]]:
     """The job list: for each robot, trials ``0..trials[law]-1`` for each law (so a law on fewer trials
     runs on the first ones of the same sequence)."""
-    out = []
+    out: list[tuple[TrialSpec, str, str]] = []
     for r in robots:
         n_max = max(trials[law] for law in laws)
         specs = [make_trial(r, i, **trial_kw) for i in range(n_max)]

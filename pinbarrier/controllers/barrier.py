@@ -243,7 +243,8 @@ class BarrierLaw(Controller):
         theta_hat: ArrayLike | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         th = self.theta_hat if theta_hat is None else np.asarray(theta_hat, dtype=float)
-        terms, tau, c = self._terms(*self._inputs(q, dq, q_d, dq_d, ddq_d), th)
+        x, v, x_d, v_d, a_d = self._inputs(q, dq, q_d, dq_d, ddq_d)
+        terms, tau, c = self._terms(x, v, x_d, v_d, a_d, th)
         self._check_torque(tau, q, dq)
         self.scale = c
         if not self.adapt or c < 1.0:
@@ -254,7 +255,8 @@ class BarrierLaw(Controller):
     def step(
         self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
     ) -> FloatArray:
-        terms, tau, c = self._terms(*self._inputs(q, dq, q_d, dq_d, ddq_d), self.theta_hat)
+        x, v, x_d, v_d, a_d = self._inputs(q, dq, q_d, dq_d, ddq_d)
+        terms, tau, c = self._terms(x, v, x_d, v_d, a_d, self.theta_hat)
         self._check_torque(tau, q, dq)
         self.scale = c
         if self.adapt and c >= 1.0:  # anti-windup: no learning while the command is being scaled down
