@@ -274,61 +274,64 @@ def spin(n: int) -> int:
     return acc
 
 
-def scale_out_table(trials: int) -> tuple[list[list[str]], dict[str, Any]]:
+def scale_out_table(trials: int, rounds: int = 2) -> tuple[list[list[str]], dict[str, Any]]:
+    """1 vs 2 workers, alternated for ``rounds`` rounds (best of each), so a change of the machine's
+    load during the run does not pass for a speed-up or a slow-down."""
+    from contextlib import ExitStack
+
     from distributed import Client, LocalCluster
 
     items = campaign_batch(trials)
     _warm()  # this process runs the 1-worker batches
     rows, facts = [], {}
-    reference = None
-    for backend in ("dask", "processes"):
-        walls = {}
-        for workers in (1, 2):
-            if backend == "dask":
-                t0 = time.perf_counter()
-                with (
-                    LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as c,
-                    Client(c) as client,
-                ):
-                    client.run(_warm)
-                    startup = time.perf_counter() - t0
-                    t0 = time.perf_counter()
-                    out = map_jobs(campaign_trial, items, scheduler=client)
-                    walls[workers] = time.perf_counter() - t0
-                facts[f"dask_startup_{workers}"] = startup
-            else:
-                t0 = time.perf_counter()
-                out = map_jobs(campaign_trial, items, workers=workers)
-                walls[workers] = time.perf_counter() - t0
-            if reference is None:
-                reference = out
-            facts["identical"] = facts.get("identical", True) and _same_rows(out, reference)
-        speed = walls[1] / walls[2]
-        facts[backend] = speed
-        note = (
-            f"cluster start-up and warm-up {facts['dask_startup_1']:.1f} s / {facts['dask_startup_2']:.1f} s, "
-            "not included"
-            if backend == "dask"
-            else "pool start included (forked workers)"
-        )
-        rows.append([backend, f"{walls[1]:.2f} s", f"{walls[2]:.2f} s", f"**{speed:.2f}×**", note])
-    # Control: the same split of a job that is nothing but CPU, no pinbarrier, no numpy.
-    spins = [2_000_000] * trials
-    walls = {}
-    for workers in (1, 2):
+    reference = map_jobs(campaign_trial, items, workers=1)
+    identical = True
+
+    def timed(run: Callable[[], Any]) -> float:
+        nonlocal identical
         t0 = time.perf_counter()
-        map_jobs(spin, spins, workers=workers)
-        walls[workers] = time.perf_counter() - t0
-    facts["control"] = walls[1] / walls[2]
-    rows.append(
-        [
-            "control: pure-Python CPU job, processes",
-            f"{walls[1]:.2f} s",
-            f"{walls[2]:.2f} s",
-            f"{facts['control']:.2f}×",
-            "the most 2 workers can give on this machine at this time",
-        ]
+        out = run()
+        wall = time.perf_counter() - t0
+        identical = identical and (out is None or _same_rows(out, reference))
+        return wall
+
+    def alternate(by_workers: dict[int, Callable[[], Any]]) -> dict[int, float]:
+        best = {w: np.inf for w in by_workers}
+        for _ in range(rounds):
+            for w, run in by_workers.items():
+                best[w] = min(best[w], timed(run))
+        return best
+
+    with ExitStack() as stack:
+        clients, startup = {}, {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            cluster = stack.enter_context(
+                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+            )
+            clients[workers] = stack.enter_context(Client(cluster))
+            clients[workers].run(_warm)
+            startup[workers] = time.perf_counter() - t0
+        dask_runs = {w: (lambda w=w: map_jobs(campaign_trial, items, scheduler=clients[w])) for w in (1, 2)}
+        walls = {"dask": alternate(dask_runs)}
+    # Local processes fork this one: only once the clusters (and their threads) are gone.
+    walls["processes"] = alternate({w: (lambda w=w: map_jobs(campaign_trial, items, workers=w)) for w in (1, 2)})
+    walls["control"] = alternate(
+        {w: (lambda w=w: map_jobs(spin, [2_000_000] * trials, workers=w) and None) for w in (1, 2)}
     )
+    notes = {
+        "dask": f"cluster start-up and warm-up {startup[1]:.1f} s / {startup[2]:.1f} s, not included",
+        "processes": "pool start included (forked workers)",
+        "control": "a pure-Python CPU job, processes: the most 2 workers can give on this machine then",
+    }
+    for name in walls:
+        speed = walls[name][1] / walls[name][2]
+        facts[name] = speed
+        label = "control: pure-Python CPU job" if name == "control" else name
+        shown = f"{speed:.2f}×" if name == "control" else f"**{speed:.2f}×**"
+        rows.append([label, f"{walls[name][1]:.2f} s", f"{walls[name][2]:.2f} s", shown, notes[name]])
+    facts["identical"] = identical
+    facts["dask_1_vs_local_1"] = walls["dask"][1] / walls["processes"][1]
     return rows, facts
 
 
@@ -450,7 +453,8 @@ same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) t
 
 **Scale-out**: {args.trials} trials of the safety campaign (`pinbarrier.campaign`: 4 s Panda runs of
 the barrier law, each from its own seeded draw) through `pinbarrier.parallel.map_jobs`, on 1 and
-2 workers; the rows are compared (step timings excluded) to check the split changes nothing.
+2 workers, alternated for 2 rounds (best of each); the rows are compared (step timings excluded)
+to check the split changes nothing.
 
 {scale_md}
 
@@ -465,7 +469,11 @@ trajectory sampling, the law's glue, logging, the RK4 stages), and the barrier l
 more than Slotine–Li's (its `crba`, torque scaling and disturbance update). *Scale-out*: the
 control row times a job that is nothing but CPU with the same split; when it is far below 2×, the
 machine had less than two free cores during the run (other processes were using them: see the
-load average above), and no backend can show more.
+load average above), and no backend can show more. The processes backend runs its 1-worker batch
+in this process; Dask's 1-worker batch runs in a worker process and took
+{scale["dask_1_vs_local_1"]:.2f}× as long here (scheduler traffic, the worker's own threads), so
+Dask's ratio starts from a slower baseline: on one machine the local processes are the faster
+choice, Dask is for going past it (`map_jobs(..., scheduler="tcp://host:8786")`).
 """
     if not args.no_write:
         text = DOC.read_text()

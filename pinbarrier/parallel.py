@@ -126,7 +126,7 @@ def _map_dask(
             n_workers=min(workers, len(chunks)),
             threads_per_worker=1,  # jobs hold the GIL: one process per core
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port: never collide with another cluster's 8787
         ) as cluster,
         Client(cluster) as client,
     ):

@@ -79,7 +79,7 @@ def test_dask_scheduler_address_and_client() -> None:
     from distributed import Client, LocalCluster
 
     expected = [_seeded_job(x) for x in _items()]
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         # an address, as for a cluster on other machines: backend "dask" is implied
         assert map_jobs(_seeded_job, _items(), scheduler=cluster.scheduler_address, chunksize=3) == expected
         with Client(cluster) as client:
