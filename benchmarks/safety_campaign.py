@@ -165,7 +165,7 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "(for `paper` this includes leaving the barrier's domain); RMS = root mean square over joints of the "
         "whole-run position tracking error, over finite runs; peak τ/effort is of the commanded torque.",
         "",
-        "Every law runs with its defaults (Λ = 2, Γ = 0.2, θ̂(0) = nominal URDF parameters) on the same trials; "
+        "Every law runs with its defaults (Λ = 2, Γ from `normalized_adaptation_gain` at 5/s, θ̂(0) = nominal URDF parameters) on the same trials; "
         "`slotine_li`, `clamped` and `cbf_qp` share the Slotine–Li damping K_D = 20/s × effective inertia, while "
         "`barrier` uses k·M̂(q) with k between 100/s and κ/T = 500/s (docs/theory.md, barrier law, item 4): part of "
         "its better tracking is that higher, sample-period-limited damping, which Slotine–Li's diagonal gain "

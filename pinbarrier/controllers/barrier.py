@@ -44,24 +44,35 @@ sampled loop with effort limits (derivation and measurements: ``docs/theory.md``
 4. **Tracking.** :math:`s = \dot q - \dot q_r`,
 
    .. math::
-      \tau = Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta + \hat d - c\,k\,\hat M(q)\,s,\qquad
+      \tau = \underbrace{Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta + \hat d - \hat M\ddot q_r}_{\tau_h}
+          + c\,\underbrace{\hat M(q)\,(\ddot q_r - k\,s)}_{\tau_a},\qquad
       \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s),\quad \dot{\hat d} = \mathrm{proj}(-\Gamma_d\, s),
 
       k = \min\Big(\frac{\kappa}{T},\ \max_j \omega_j \max\big(\tfrac{J_{c,j}}{J_j},
           \tfrac{K_{v,c,j}}{K_{v,j}}\big)^2\Big).
 
+   With :math:`c = 1` this is :math:`Y\hat\theta + \hat d - k\hat M s`.
    :math:`\hat d` is a constant-torque column appended to the regressor (a disturbance estimate,
    :math:`\Gamma_d = \omega_d^2\,m_j`): with
    :math:`V = \tfrac12 s^TMs + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta + \tfrac12\tilde d^T\Gamma_d^{-1}\tilde d`,
-   :math:`\dot V = -c\,k\,s^T\hat M s \le 0`. The damping is a scalar times :math:`\hat M`, so the
-   sampled damping loop :math:`s_{k+1}\approx(I - cTk M^{-1}\hat M)s_k` has every eigenvalue at
-   :math:`1 - ckT\,(\approx 1 - \kappa)` whatever the coupling between joints; the schedule
+   :math:`\dot V = -k\,s^T\hat M s \le 0`. The damping is a scalar times :math:`\hat M`, so the
+   sampled damping loop :math:`s_{k+1}\approx(I - Tk M^{-1}\hat M)s_k` has every eigenvalue at
+   :math:`1 - kT\,(\approx 1 - \kappa)` whatever the coupling between joints; the schedule
    :math:`\max(\cdot)^2` (growing like :math:`(B')^2` near a bound, :math:`\omega_j` = ``kd`` over the
    joint's effective inertia :math:`m_j`) is what gives :math:`s_\phi = J^{-1}s \in L_2` in
-   continuous time. :math:`c \in [c_{\min}, 1]` is the largest scale for which the command stays
-   within the effort limits (direction-preserving, so :math:`\dot V \le 0` still holds); while
-   :math:`c < 1` the estimates are frozen (anti-windup). :meth:`compute` (continuous time) uses
-   the current :math:`\hat d` without updating it; :meth:`step` updates both estimates.
+   continuous time.
+
+5. **Effort limits.** :math:`c \in [c_{\min}, 1]` is the largest scale for which the command
+   stays within the effort limits on every joint whose holding torque :math:`\tau_h` fits. Only
+   the commanded *acceleration* :math:`\hat M(\ddot q_r - ks)` is scaled, so the arm decelerates
+   along the same joint-space direction, just more slowly; clipping a coupled command joint by
+   joint instead lets one joint's braking accelerate another through :math:`M`'s off-diagonal
+   terms (measured: on the 2-link arm from q(0) = (−2.5, −7), q̇(0) = (−10, 3), braking joint 1 at
+   its 200 N·m limit drove q̇2 9 rad/s past its bound within 20 ms with the earlier scaling of
+   the feedback alone; with this split it stays inside). While :math:`c < 1` the estimates are
+   frozen (anti-windup), and the Lyapunov argument is the saturated one, not the one above.
+   :meth:`compute` (continuous time) uses the current :math:`\hat d` without updating it;
+   :meth:`step` updates both estimates.
 """
 
 from __future__ import annotations
@@ -90,7 +101,7 @@ class BarrierLaw(Controller):
         control_period: the sample period :math:`T` the cap is computed for.
         observer: :math:`\\omega_d` in 1/s of the disturbance estimate (0 disables it).
         disturbance_box: :math:`|\\hat d_j|` is kept below this fraction of the effort limit.
-        min_scale: :math:`c_{\\min}`.
+        min_scale: :math:`c_{\\min}`, floor of the acceleration scale (default 0: the holding torque alone).
     """
 
     name = "barrier"
@@ -106,7 +117,7 @@ class BarrierLaw(Controller):
         control_period: float = 1e-3,
         observer: float = 100.0,
         disturbance_box: float = 0.5,
-        min_scale: float = 0.1,
+        min_scale: float = 0.0,
         **kwargs: Any,
     ) -> None:
         kwargs.setdefault("bandwidth", 100.0)
@@ -120,7 +131,11 @@ class BarrierLaw(Controller):
             ("disturbance_box", disturbance_box, 0.0, 10.0),
             ("min_scale", min_scale, 0.0, 1.0),
         ):
-            if not lo < value < hi and not (what == "brake" and value == 1.0):
+            if (
+                not lo < value < hi
+                and not (what == "brake" and value == 1.0)
+                and not (what == "min_scale" and value == 0.0)
+            ):
                 raise ConfigError(f"{what} must be in ({lo}, {hi}), got {value}")
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0, got {control_period}")
@@ -225,9 +240,16 @@ class BarrierLaw(Controller):
         s = dq - dq_r
         Y = self.robot.regressor(q, dq, dq_r, ddq_r)
         tau_ff = Y @ theta + self.d_hat
-        tau_fb = -self.damping_rate(q, dq) * (self.robot.mass_matrix(q) @ s)
-        c = _torque_scale(tau_ff, tau_fb, self.effort, self.min_scale)
-        return LawTerms(Y, self.d_hat + c * tau_fb, s), tau_ff + c * tau_fb, c
+        # Split the command into the part that holds the arm (gravity, Coriolis, d̂) and the
+        # commanded acceleration M̂(q̈_r - k s); only the latter is scaled into the effort limits,
+        # so every joint keeps its share of the braking (per-joint clipping of a coupled command
+        # would let one joint's braking accelerate another through M's off-diagonal terms).
+        M = self.robot.mass_matrix(q)
+        accel = M @ (ddq_r - self.damping_rate(q, dq) * s)
+        tau_hold = tau_ff - M @ ddq_r
+        c = _torque_scale(tau_hold, accel, self.effort, self.min_scale)
+        tau = tau_hold + c * accel
+        return LawTerms(Y, tau - Y @ theta, s), tau, c
 
     def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
         """Regressor, feedback (:math:`\\hat d - ck\\hat Ms`, scale from the current estimate) and :math:`s`."""
@@ -284,8 +306,8 @@ def _soft_cap(u: FloatArray, h: FloatArray, nu: float) -> tuple[FloatArray, Floa
 
 
 def _torque_scale(tau_ff: FloatArray, tau_fb: FloatArray, limit: FloatArray, c_min: float) -> float:
-    """Largest :math:`c \\le 1` with :math:`|\\tau_{ff} + c\\,\\tau_{fb}| \\le \\tau_{\\max}` on every joint whose
-    feedforward fits (at least ``c_min``)."""
+    """Largest :math:`c \\le 1` with :math:`|\\tau_{h} + c\\,\\tau_{a}| \\le \\tau_{\\max}` on every joint whose
+    holding torque :math:`\\tau_h` (``tau_ff``) fits (at least ``c_min``); :math:`\\tau_a` is ``tau_fb``."""
     fits = np.abs(tau_ff) < limit
     push = fits & (np.abs(tau_fb) > 0) & (np.abs(tau_ff + tau_fb) > limit)
     if not push.any():
