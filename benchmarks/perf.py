@@ -266,14 +266,6 @@ def _warm() -> None:
     campaign.run_trial(campaign.jobs(["panda"], ["barrier"], {"barrier": 1}, duration=1.6)[0])
 
 
-def spin(n: int) -> int:
-    """A pure-Python CPU-bound job: what two workers can give on this machine right now."""
-    acc = 0
-    for i in range(n):
-        acc += i * i
-    return acc
-
-
 def scale_out_table(trials: int, rounds: int = 2) -> tuple[list[list[str]], dict[str, Any]]:
     """1 vs 2 workers, alternated for ``rounds`` rounds (best of each), so a change of the machine's
     load during the run does not pass for a speed-up or a slow-down."""
@@ -316,20 +308,14 @@ def scale_out_table(trials: int, rounds: int = 2) -> tuple[list[list[str]], dict
         walls = {"dask": alternate(dask_runs)}
     # Local processes fork this one: only once the clusters (and their threads) are gone.
     walls["processes"] = alternate({w: (lambda w=w: map_jobs(campaign_trial, items, workers=w)) for w in (1, 2)})
-    walls["control"] = alternate(
-        {w: (lambda w=w: map_jobs(spin, [2_000_000] * trials, workers=w) and None) for w in (1, 2)}
-    )
     notes = {
         "dask": f"cluster start-up and warm-up {startup[1]:.1f} s / {startup[2]:.1f} s, not included",
         "processes": "pool start included (forked workers)",
-        "control": "a pure-Python CPU job, processes: the most 2 workers can give on this machine then",
     }
     for name in walls:
         speed = walls[name][1] / walls[name][2]
         facts[name] = speed
-        label = "control: pure-Python CPU job" if name == "control" else name
-        shown = f"{speed:.2f}×" if name == "control" else f"**{speed:.2f}×**"
-        rows.append([label, f"{walls[name][1]:.2f} s", f"{walls[name][2]:.2f} s", shown, notes[name]])
+        rows.append([name, f"{walls[name][1]:.2f} s", f"{walls[name][2]:.2f} s", f"**{speed:.2f}×**", notes[name]])
     facts["identical"] = identical
     facts["dask_1_vs_local_1"] = walls["dask"][1] / walls["processes"][1]
     return rows, facts
@@ -424,8 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
-        f"processes {goal(scale['processes'], 1.8, False)}; a pure-CPU control job got {scale['control']:.2f}× "
-        "on the same machine at the same time",
+        f"processes {goal(scale['processes'], 1.8, False)}",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
     ]
     goals_md = "\n".join(goals)
@@ -466,10 +451,10 @@ Where a goal is missed, why. *Simulation speed*: the Pinocchio calls of a period
 the "Pinocchio floor" ratio above; the rest of the wall time is the Python loop around them (some
 40 numpy, Pinocchio and compiled-kernel calls per 1 ms period, each 0.3–1 µs whatever it computes:
 trajectory sampling, the law's glue, logging, the RK4 stages), and the barrier law's step costs
-more than Slotine–Li's (its `crba`, torque scaling and disturbance update). *Scale-out*: the
-control row times a job that is nothing but CPU with the same split; when it is far below 2×, the
-machine had less than two free cores during the run (other processes were using them: see the
-load average above), and no backend can show more. The processes backend runs its 1-worker batch
+more than Slotine–Li's (its `crba`, torque scaling and disturbance update). *Scale-out*: two
+workers need two free cores; on this shared 2-core machine other sessions' jobs (see the load
+averages above) take part of them, and the figure moves from run to run with that load (1 and 2
+workers are alternated to spread it evenly, but that cannot remove it). The processes backend runs its 1-worker batch
 in this process; Dask's 1-worker batch runs in a worker process and took
 {scale["dask_1_vs_local_1"]:.2f}× as long here (scheduler traffic, the worker's own threads), so
 Dask's ratio starts from a slower baseline: on one machine the local processes are the faster
