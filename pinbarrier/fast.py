@@ -169,7 +169,11 @@ class FastController:
         """One sample, as :meth:`Controller.step`: torque to hold for ``dt``, estimate advanced by ``dt``."""
         ctrl = self.controller
         try:
-            ok = self._plain(q, dq, q_d, dq_d, ddq_d) and self._terms(q, dq, q_d, dq_d, ddq_d)
+            ok = (
+                self._plain(q, dq, q_d, dq_d, ddq_d)
+                and ctrl.theta_hat.dtype == _F64  # the estimate is updated in place by a float kernel
+                and self._terms(q, dq, q_d, dq_d, ddq_d)
+            )
         except _HAND_OVER:
             ok = False
         if not ok:
@@ -488,7 +492,11 @@ class FastBarrier(FastController):
         :math:`\hat\theta`, :math:`\hat d` advanced only while the command is not scaled."""
         ctrl = self._law
         try:
-            ok = self._plain(q, dq, q_d, dq_d, ddq_d) and self._terms(q, dq, q_d, dq_d, ddq_d)
+            ok = (
+                self._plain(q, dq, q_d, dq_d, ddq_d)
+                and ctrl.theta_hat.dtype == _F64  # the estimate is updated in place by a float kernel
+                and self._terms(q, dq, q_d, dq_d, ddq_d)
+            )
         except _HAND_OVER:
             ok = False
         if not ok:
