@@ -392,7 +392,7 @@ def _torque_scale(tau_ff, tau_fb, limit, c_min):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _scaled_torque(tau_ff, Ma, Ms, k, limit, c_min, out):  # type: ignore[no-untyped-def]
+def _scaled_torque(tau_ff, M, s, ddq_r, k, limit, c_min, out):  # type: ignore[no-untyped-def]
     """``BarrierLaw._terms``' torque: holding part tau_h = tau_ff - M̂ q̈_r, acceleration part
     tau_a = M̂ q̈_r - k M̂ s, c = _torque_scale(tau_h, tau_a), out = tau_h + c tau_a.
     Returns c, or NaN if the torque is not finite."""
@@ -400,8 +400,12 @@ def _scaled_torque(tau_ff, Ma, Ms, k, limit, c_min, out):  # type: ignore[no-unt
     hold = np.empty(n)
     acc = np.empty(n)
     for j in range(n):
-        hold[j] = tau_ff[j] - Ma[j]
-        acc[j] = Ma[j] - k * Ms[j]
+        Ma, Ms = 0.0, 0.0
+        for i in range(n):
+            Ma += M[j, i] * ddq_r[i]
+            Ms += M[j, i] * s[i]
+        hold[j] = tau_ff[j] - Ma
+        acc[j] = Ma - k * Ms
     c = _torque_scale(hold, acc, limit, c_min)
     for j in range(n):
         out[j] = hold[j] + c * acc[j]
@@ -478,7 +482,7 @@ class FastBarrier(FastController):
         self._tau_ff = np.empty(self._n)
         q, z = np.array(pos.center, dtype=float), np.zeros(self._n)  # a state inside every interval
         _barrier_terms(q, z, q, z, z, self._P, self._nu, np.empty_like(out))  # compile (or load) now
-        _scaled_torque(z, z, z, 0.0, self._limit, 0.0, np.empty(self._n))
+        _scaled_torque(z, np.eye(self._n), z, z, 0.0, self._limit, 0.0, np.empty(self._n))
         _clip_step(z, z, z, self._d_box, np.empty(self._n))
 
     def _terms(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> bool:
@@ -508,9 +512,8 @@ class FastBarrier(FastController):
         tau_ff = self._tau_ff
         _torque(Y, theta, ctrl.d_hat, tau_ff)  # Y θ̂ + d̂
         M = pin.crba(self._model, self._data, qc)  # crba returns the symmetric M
-        Ms, Ma = M @ s, M @ self._ddq_r
         tau = np.empty(self._n)  # the one allocation: the caller keeps the torque
-        c = float(_scaled_torque(tau_ff, Ma, Ms, self._k, self._limit, ctrl.min_scale, tau))
+        c = float(_scaled_torque(tau_ff, M, s, self._ddq_r, self._k, self._limit, ctrl.min_scale, tau))
         if not math.isfinite(c):  # a non-finite torque: the reference raises its error
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
         ctrl.scale = c
