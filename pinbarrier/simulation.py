@@ -43,6 +43,16 @@ def sample_desired(
     finiteness is checked on the whole array at once, which is what makes long runs cheap to set up.
     """
     out = np.empty((3, len(times), nv))
+    sample = getattr(desired, "sample", None)
+    if callable(sample):  # a vectorised trajectory (SumOfSines, SeedTrajectory): one call for the run
+        values = sample(times)
+        for i, (name, v) in enumerate(zip(("q", "dq", "ddq"), values, strict=True)):
+            a = np.asarray(v, dtype=float)
+            if a.shape != out.shape[1:]:
+                raise ShapeError(f"desired.sample {name} has shape {a.shape}, expected {out.shape[1:]}")
+            out[i] = a
+        _raise_nonfinite(out, len(times), times, names)
+        return out[0], out[1], out[2]
     q_out, dq_out, ddq_out = out
     shape = (nv,)
     for k, t in enumerate(times.tolist()):

@@ -12,6 +12,7 @@ Any callable with that signature works with :func:`pinbarrier.track`; these are 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +31,17 @@ class SeedTrajectory:
     nv = 2
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        q, dq, ddq = self._eval(t)
+        return q, dq, ddq
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """All samples at once, each (len(times), 2): what :func:`~pinbarrier.simulate` uses."""
+        q, dq, ddq = self._eval(np.asarray(times, dtype=float))
+        return q.T, dq.T, ddq.T
+
+    @staticmethod
+    def _eval(t: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Joint axis first; ``t`` a float or an array."""
         s, c = np.sin(t), np.cos(t)
         e2, e1 = np.exp(-2.0 * t), np.exp(-t)
         # q1 = f sin t with f = -4 - 6 e^{-2t}; q2 = g cos t with g = -4 - 3 e^{-t}
@@ -96,17 +108,23 @@ class SumOfSines:
         return cls(center, amp[None, :], omega[None, :], ph[None, :])
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        q, dq, ddq = self.sample(np.array([t], dtype=float))
+        return q[0], dq[0], ddq[0]
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """All samples at once, each (len(times), nv): what :func:`~pinbarrier.simulate` uses."""
+        t = np.asarray(times, dtype=float)[:, None, None]  # (N, terms, joints)
         arg = self.omega * t + self.phase
         s, c = np.sin(arg), np.cos(arg)
-        x = (self.amplitude * s).sum(axis=0)
-        dx = (self.amplitude * self.omega * c).sum(axis=0)
-        ddx = -(self.amplitude * self.omega**2 * s).sum(axis=0)
-        if self.ramp > 0 and t < self.ramp:
-            h, dh, ddh = self._ramp(t)
+        x = (self.amplitude * s).sum(axis=1)
+        dx = (self.amplitude * self.omega * c).sum(axis=1)
+        ddx = -(self.amplitude * self.omega**2 * s).sum(axis=1)
+        if self.ramp > 0:
+            h, dh, ddh = self._ramp(np.minimum(t[:, :, 0], self.ramp))
             x, dx, ddx = h * x, h * dx + dh * x, h * ddx + 2 * dh * dx + ddh * x
         return self.center + x, dx, ddx
 
-    def _ramp(self, t: float) -> tuple[float, float, float]:
+    def _ramp(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Quintic smooth step from 0 to 1 over ``ramp`` seconds (zero slope and curvature at both ends)."""
         T = self.ramp
         x = t / T

@@ -84,3 +84,35 @@ def test_sum_of_sines_shapes() -> None:
         pb.SumOfSines([0.0, 0.0], [[1.0, 1.0]], [[1.0, 1.0, 1.0]])
     with pytest.raises(pb.ConfigError, match="ramp"):
         pb.SumOfSines([0.0], [[1.0]], [[1.0]], ramp=-1.0)
+
+
+@pytest.mark.parametrize(
+    "desired",
+    [
+        pb.SeedTrajectory(),
+        pb.SumOfSines(
+            [0.1, 0.2], [[1.0, 2.0], [0.3, 0.1]], [[1.0, 2.0], [3.0, 0.5]], [[0.0, 1.0], [2.0, 3.0]], ramp=0.7
+        ),
+    ],
+)
+def test_vectorised_sample_equals_pointwise_calls(desired) -> None:
+    t = np.arange(0.0, 2.0, 1e-3)
+    batch = desired.sample(t)
+    for i in range(3):
+        pointwise = np.array([desired(float(x))[i] for x in t])
+        assert batch[i].shape == pointwise.shape
+        np.testing.assert_array_equal(batch[i], pointwise)
+
+
+def test_sample_desired_checks_a_vectorised_trajectory_shape() -> None:
+    from pinbarrier.simulation import sample_desired
+
+    class Bad:
+        def __call__(self, t):
+            return np.zeros(2), np.zeros(2), np.zeros(2)
+
+        def sample(self, times):
+            return np.zeros((len(times), 3)), np.zeros((len(times), 2)), np.zeros((len(times), 2))
+
+    with pytest.raises(pb.ShapeError, match=r"desired\.sample q has shape"):
+        sample_desired(Bad(), np.arange(5) * 1e-3, 2)
