@@ -33,5 +33,11 @@ format: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy pinbarrier
 
+campaign: $(STAMP)
+	$(BIN)/python benchmarks/safety_campaign.py
+
+perf: $(STAMP)
+	$(BIN)/python benchmarks/perf.py
+
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .mypy_cache
