@@ -34,10 +34,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from .assets import bundled_urdf
 from .bounds import JointBounds
-from .controllers.base import LawTerms
 from .controllers.paper import PaperLaw
 from .controllers.projection import ParameterBox
-from .errors import ConfigError, NonFiniteError, ShapeError
+from .errors import ConfigError, ShapeError
 from .robot import Robot
 from .trajectories import SeedTrajectory
 
@@ -181,25 +180,9 @@ class PaperLawEq33(PaperLaw):
 
     name = "paper_eq33"
 
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
-        pos, vel = self.bounds.position, self.bounds.velocity
-        for kind, x, tr in (("position", q, pos), ("velocity", dq, vel)):
-            inside = tr.contains(x)
-            if not inside.all():
-                i = int(np.flatnonzero(~inside)[0])
-                raise NonFiniteError(
-                    f"paper_eq33: joint {self.robot.joint_names[i]!r} {kind} {x[i]:.6g} is outside "
-                    f"({tr.lower[i]:.6g}, {tr.upper[i]:.6g}); the barrier transform is undefined there"
-                )
-        e1 = pos.forward(q) - pos.forward(q_d)
-        phi2_d = vel.forward(dq_d)
-        e2 = vel.forward(dq) - phi2_d
-        K1, K2 = pos.dinverse_at(q), vel.dinverse_at(dq)  # K = dB^-1/dphi, eq. (33)
-        a = vel.dforward(dq_d) * ddq_d - self.lam * e2
-        v = phi2_d - self.lam * e1
-        r = e2 + self.lam * e1
-        Y = self.robot.regressor(q, dq, v / K1, a / K2)
-        return LawTerms(Y, -self.kd * K2 * r, K2 * r)
+    def coordinate_gains(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:math:`\\mathcal K = dB^{-1}/d\\varphi` (eq. 33)."""
+        return self.bounds.position.dinverse_at(q), self.bounds.velocity.dinverse_at(dq)
 
 
 def claim_numbers(result: Any, last: float = 5.0) -> dict[str, Any]:

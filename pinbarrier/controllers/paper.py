@@ -35,6 +35,10 @@ class PaperLaw(Controller):
 
     name = "paper"
 
+    def coordinate_gains(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """:math:`(\\mathcal K_1, \\mathcal K_2)`, here :math:`B'(x)` (eqs. 24-27)."""
+        return self.bounds.position.dforward(q), self.bounds.velocity.dforward(dq)
+
     def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
         pos, vel = self.bounds.position, self.bounds.velocity
         for kind, x, tr in (("position", q, pos), ("velocity", dq, vel)):
@@ -42,12 +46,12 @@ class PaperLaw(Controller):
             if not inside.all():
                 i = int(np.flatnonzero(~inside)[0])
                 raise NonFiniteError(
-                    f"paper: joint {self.robot.joint_names[i]!r} {kind} {x[i]:.6g} is outside "
+                    f"{self.name}: joint {self.robot.joint_names[i]!r} {kind} {x[i]:.6g} is outside "
                     f"({tr.lower[i]:.6g}, {tr.upper[i]:.6g}); the barrier transform is undefined there"
                 )
         phi1, phi2 = pos.forward(q), vel.forward(dq)
         phi1_d, phi2_d = pos.forward(q_d), vel.forward(dq_d)
-        K1, K2 = pos.dforward(q), vel.dforward(dq)  # K = B'(x), eqs. (24)-(27)
+        K1, K2 = self.coordinate_gains(q, dq)
         dphi2_d = vel.dforward(dq_d) * ddq_d
         e1, e2 = phi1 - phi1_d, phi2 - phi2_d
         a = dphi2_d - self.lam * e2
