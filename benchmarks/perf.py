@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from machine import cpu_name
 
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
@@ -338,14 +339,7 @@ def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (
         f"{cpu}, {os.cpu_count()} cores ({pb.parallel.default_workers()} usable), {platform.system()} "

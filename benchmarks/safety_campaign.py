@@ -25,6 +25,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, next to this script)
+
 from pinbarrier import campaign  # noqa: E402
 from pinbarrier.parallel import map_jobs  # noqa: E402
 
@@ -36,14 +38,7 @@ def _key(row: dict[str, Any]) -> tuple[Any, ...]:
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     return f"{platform.system()} {platform.release()}, {cpu}, {os.cpu_count()} logical cores, Python {platform.python_version()}"
 
 
