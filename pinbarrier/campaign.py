@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .assets import EXAMPLE_ARMS
 from .bounds import JointBounds
 from .errors import ConfigError
 from .robot import Robot
@@ -49,7 +50,8 @@ LAWS = ("barrier", "paper", "slotine_li", "slotine_li_100", "clamped", "cbf_qp")
 VARIANTS: dict[str, tuple[str, dict[str, float]]] = {"slotine_li_100": ("slotine_li", {"bandwidth": 100.0})}
 """Campaign-only gain variants: ``slotine_li_100`` is Slotine–Li with the barrier law's base damping
 rate (100/s × effective inertia instead of 20/s), to separate the effect of the gain from the barrier's."""
-_ROBOT_ID = {name: i for i, name in enumerate(ROBOTS)}
+_ROBOT_ID = {name: i for i, name in enumerate(ROBOTS + tuple(sorted(set(EXAMPLE_ARMS) - set(ROBOTS))))}
+"""Robot index in each trial's seed; the issue's three come first, so their trials never change."""
 
 
 class WarpedSine:
@@ -124,16 +126,17 @@ _ROBOT_CACHE: dict[str, Robot] = {}
 
 
 def load_robot(name: str) -> Robot:
-    """The campaign's robots, cached per process: ``"two_link"`` (bundled), ``"ur5"``, ``"panda"``."""
+    """The campaign's robots, cached per process: ``"two_link"`` (bundled), ``"ur5"``, ``"panda"``
+    (the issue's three), or any other arm of :data:`pinbarrier.assets.EXAMPLE_ARMS`."""
     if name not in _ROBOT_CACHE:
         if name == "two_link":
             from . import seed
 
             _ROBOT_CACHE[name] = seed.robot()
-        elif name in ("ur5", "panda"):
+        elif name in EXAMPLE_ARMS:
             _ROBOT_CACHE[name] = Robot.from_example(name)
         else:
-            raise ConfigError(f"unknown campaign robot {name!r}; choose one of {list(ROBOTS)}")
+            raise ConfigError(f"unknown campaign robot {name!r}; choose two_link or one of {sorted(EXAMPLE_ARMS)}")
     return _ROBOT_CACHE[name]
 
 
@@ -167,9 +170,18 @@ def make_trial(
 ) -> TrialSpec:
     """Trial ``index`` of ``robot_name``, drawn from its own seeded generator (see the module docstring)."""
     if robot_name not in _ROBOT_ID:
-        raise ConfigError(f"unknown campaign robot {robot_name!r}; choose one of {list(ROBOTS)}")
+        raise ConfigError(f"unknown campaign robot {robot_name!r}; choose one of {list(_ROBOT_ID)}")
     if not duration > ramp + 0.5:
         raise ConfigError(f"duration {duration} must exceed ramp {ramp} by at least 0.5 s")
+    robot = load_robot(robot_name)
+    bounds = campaign_bounds(robot_name, robot)
+    unbounded = ~(np.isfinite(bounds.q_lower) & np.isfinite(bounds.q_upper))
+    if unbounded.any():
+        joint = robot.joint_names[int(np.flatnonzero(unbounded)[0])]
+        raise ConfigError(
+            f"campaign trials reach 90-98 % of each joint's range; joint {joint!r} of {robot_name} has no finite "
+            "range (continuous joint): choose an arm with position limits on every joint"
+        )
     rng = np.random.default_rng((int(seed), _ROBOT_ID[robot_name], int(index)))
     spec = None
     for draw in range(1, max_draws + 1):
@@ -368,7 +380,7 @@ def aggregate(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per (plant, robot, law): the campaign table (see :func:`format_table` for columns)."""
     keys = sorted(
         {(r["plant"], r["robot"], r["law"]) for r in rows},
-        key=lambda k: (k[0], ROBOTS.index(k[1]), LAWS.index(k[2]) if k[2] in LAWS else 99),
+        key=lambda k: (k[0], _ROBOT_ID[k[1]], LAWS.index(k[2]) if k[2] in LAWS else 99),
     )
     table = []
     for plant, robot, law in keys:
@@ -404,7 +416,7 @@ def rms_ratio(
     """Per (plant, robot): ``law``'s tracking RMS against ``reference``'s on the feasible trials where
     ``reference`` stayed inside and finite (median of each, and the 95th percentile of per-trial ratios)."""
     out = []
-    for plant, robot in sorted({(r["plant"], r["robot"]) for r in rows}, key=lambda k: (k[0], ROBOTS.index(k[1]))):
+    for plant, robot in sorted({(r["plant"], r["robot"]) for r in rows}, key=lambda k: (k[0], _ROBOT_ID[k[1]])):
         ref = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, reference)}
         mine = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, law)}
         common = [i for i in ref if i in mine and ref[i]["feasible"] and not ref[i]["violated"] and ref[i]["finite"]]

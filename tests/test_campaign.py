@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pinbarrier import campaign
+from pinbarrier.errors import ConfigError
 from pinbarrier.parallel import map_jobs
 
 
@@ -128,3 +129,13 @@ def test_small_campaign_barrier_never_violates() -> None:
         assert t["violations"] == 0, [r for r in rows if r["robot"] == robot and r["violated"]]
         assert t["non_finite"] == 0
         assert t["infeasible"] <= 2  # rare by construction
+
+
+def test_other_example_arms_get_trials_without_changing_the_three() -> None:
+    # the robots keep their seeds (index 0..2 in the seed tuple) when more arms are allowed
+    assert [campaign._ROBOT_ID[r] for r in campaign.ROBOTS] == [0, 1, 2]
+    spec = campaign.make_trial("ur3", 0, duration=2.0)
+    robot = campaign.load_robot("ur3")
+    assert len(spec.q0) == robot.nv
+    with pytest.raises(ConfigError, match="no finite range"):
+        campaign.make_trial("kinova", 0, duration=2.0)
