@@ -163,25 +163,34 @@ class FastController:
         """Fill ``_v_plus``, ``_v_minus``, ``_ddq_r``, ``_fb``, ``_sig``; False hands over to the reference."""
         raise NotImplementedError
 
-    def step(
-        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
-    ) -> FloatArray:
-        """One sample, as :meth:`Controller.step`: torque to hold for ``dt``, estimate advanced by ``dt``."""
-        ctrl = self.controller
+    def _prepare(self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any) -> tuple[Any, FloatArray] | None:
+        """The law's terms and the regressor at this sample, or None to hand the sample over to
+        the reference ``step`` (unusual input, or a state the kernels do not cover)."""
         try:
             ok = (
                 self._plain(q, dq, q_d, dq_d, ddq_d)
-                and ctrl.theta_hat.dtype == _F64  # the estimate is updated in place by a float kernel
+                and self.controller.theta_hat.dtype == _F64  # updated in place by a float kernel
                 and self._terms(q, dq, q_d, dq_d, ddq_d)
             )
         except _HAND_OVER:
             ok = False
         if not ok:
-            return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
+            return None
         qc = q if self._same_q else self.robot.configuration(q)
         # Pinocchio 4 returns a new array from each call: take the difference in place.
         Y = pin.computeJointTorqueRegressor(self._model, self._data, qc, self._v_plus, self._ddq_r)
         Y -= pin.computeJointTorqueRegressor(self._model0, self._data0, qc, self._v_minus, self._zero)
+        return qc, Y
+
+    def step(
+        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
+    ) -> FloatArray:
+        """One sample, as :meth:`Controller.step`: torque to hold for ``dt``, estimate advanced by ``dt``."""
+        ctrl = self.controller
+        prepared = self._prepare(q, dq, q_d, dq_d, ddq_d)
+        if prepared is None:
+            return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
+        _, Y = prepared
         theta = ctrl.theta_hat
         tau = np.empty(self._n)  # the one allocation: the caller keeps the torque
         if not _torque(Y, theta, self._fb, tau):  # also catches non-finite inputs, which reach tau
@@ -495,19 +504,10 @@ class FastBarrier(FastController):
         r"""One sample, as :meth:`BarrierLaw.step`: torque scaled into the effort limits, estimates
         :math:`\hat\theta`, :math:`\hat d` advanced only while the command is not scaled."""
         ctrl = self._law
-        try:
-            ok = (
-                self._plain(q, dq, q_d, dq_d, ddq_d)
-                and ctrl.theta_hat.dtype == _F64  # the estimate is updated in place by a float kernel
-                and self._terms(q, dq, q_d, dq_d, ddq_d)
-            )
-        except _HAND_OVER:
-            ok = False
-        if not ok:
+        prepared = self._prepare(q, dq, q_d, dq_d, ddq_d)
+        if prepared is None:
             return ctrl.step(q, dq, q_d, dq_d, ddq_d, dt)
-        qc = q if self._same_q else self.robot.configuration(q)
-        Y = pin.computeJointTorqueRegressor(self._model, self._data, qc, self._v_plus, self._ddq_r)
-        Y -= pin.computeJointTorqueRegressor(self._model0, self._data0, qc, self._v_minus, self._zero)
+        qc, Y = prepared
         theta, s = ctrl.theta_hat, self._sig
         tau_ff = self._tau_ff
         _torque(Y, theta, ctrl.d_hat, tau_ff)  # Y θ̂ + d̂
