@@ -271,8 +271,7 @@ class BarrierLaw(Controller):
         self.scale = c
         if not self.adapt or c < 1.0:
             return tau, np.zeros_like(th)
-        rate = -self.gamma * (terms.Y.T @ terms.adapt_signal)
-        return tau, self.box.project_rate(th, rate)
+        return tau, self._theta_rate(terms, th)
 
     def step(
         self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
@@ -282,8 +281,7 @@ class BarrierLaw(Controller):
         self._check_torque(tau, q, dq)
         self.scale = c
         if self.adapt and c >= 1.0:  # anti-windup: no learning while the command is being scaled down
-            self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
-            self.box.clip(self.theta_hat)
+            self._advance_theta(terms, dt)
             if self.observer > 0:
                 self.d_hat = np.clip(self.d_hat - dt * self._gamma_d * terms.adapt_signal, -self._d_box, self._d_box)
         return tau

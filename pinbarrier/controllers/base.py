@@ -189,8 +189,7 @@ class Controller(abc.ABC):
         self._check_torque(tau, q, dq)
         if not self.adapt:
             return tau, np.zeros_like(th)
-        rate = -self.gamma * (terms.Y.T @ terms.adapt_signal)
-        return tau, self.box.project_rate(th, rate)
+        return tau, self._theta_rate(terms, th)
 
     def step(
         self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
@@ -200,9 +199,17 @@ class Controller(abc.ABC):
         tau = terms.Y @ self.theta_hat + terms.feedback
         self._check_torque(tau, q, dq)
         if self.adapt:
-            self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
-            self.box.clip(self.theta_hat)
+            self._advance_theta(terms, dt)
         return tau
+
+    def _theta_rate(self, terms: LawTerms, theta: FloatArray) -> FloatArray:
+        """Continuous-time update :math:`\\mathrm{proj}(-\\Gamma Y^T\\sigma)` at ``theta``."""
+        return self.box.project_rate(theta, -self.gamma * (terms.Y.T @ terms.adapt_signal))
+
+    def _advance_theta(self, terms: LawTerms, dt: float) -> None:
+        """Sampled update: one Euler step of ``dt``, clipped to the box (in place)."""
+        self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
+        self.box.clip(self.theta_hat)
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
         n = self.robot.nv
