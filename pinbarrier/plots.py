@@ -94,30 +94,36 @@ def _bound_lines(ax: Axes, t: FloatArray, lo: float, up: float) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- figures
-def plot_positions(result: TrackingResult) -> Figure:
-    """Each joint's position against the desired one and its position bounds δ₁, Δ₁ (red dashes)."""
-    fig, axes = _figure(result.nv, _title(result, "joint positions and bounds"))
-    b = result.bounds
+def _plot_against_bounds(
+    result: TrackingResult,
+    actual: FloatArray,
+    desired: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    what: str,
+    unit: str,
+) -> Figure:
+    """Each joint's ``actual`` against ``desired`` and its bounds (red dashes)."""
+    fig, axes = _figure(result.nv, _title(result, f"joint {what} and bounds"))
     for i, ax in enumerate(axes):
-        ax.plot(result.t, result.q_des[:, i], color="0.55", ls=":", lw=1.2, label="desired")
-        ax.plot(result.t, result.q[:, i], color="tab:blue", lw=1.2, label="actual")
-        _bound_lines(ax, result.t, b.q_lower[i], b.q_upper[i])
-        ax.set_ylabel(f"{result.joint_names[i]}\n[rad]", fontsize=8)
+        ax.plot(result.t, desired[:, i], color="0.55", ls=":", lw=1.2, label="desired")
+        ax.plot(result.t, actual[:, i], color="tab:blue", lw=1.2, label="actual")
+        _bound_lines(ax, result.t, lower[i], upper[i])
+        ax.set_ylabel(f"{result.joint_names[i]}\n[{unit}]", fontsize=8)
     axes[0].legend(loc="upper right", fontsize=7)
     return fig
+
+
+def plot_positions(result: TrackingResult) -> Figure:
+    """Each joint's position against the desired one and its position bounds δ₁, Δ₁ (red dashes)."""
+    b = result.bounds
+    return _plot_against_bounds(result, result.q, result.q_des, b.q_lower, b.q_upper, "positions", "rad")
 
 
 def plot_velocities(result: TrackingResult) -> Figure:
     """Each joint's velocity against the desired one and its velocity bounds δ₂, Δ₂ (red dashes)."""
-    fig, axes = _figure(result.nv, _title(result, "joint velocities and bounds"))
     b = result.bounds
-    for i, ax in enumerate(axes):
-        ax.plot(result.t, result.dq_des[:, i], color="0.55", ls=":", lw=1.2, label="desired")
-        ax.plot(result.t, result.dq[:, i], color="tab:blue", lw=1.2, label="actual")
-        _bound_lines(ax, result.t, b.dq_lower[i], b.dq_upper[i])
-        ax.set_ylabel(f"{result.joint_names[i]}\n[rad/s]", fontsize=8)
-    axes[0].legend(loc="upper right", fontsize=7)
-    return fig
+    return _plot_against_bounds(result, result.dq, result.dq_des, b.dq_lower, b.dq_upper, "velocities", "rad/s")
 
 
 def plot_tracking_errors(result: TrackingResult) -> Figure:
