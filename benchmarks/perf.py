@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from machine import cpu_name
+from pinbarrier.fast import fast_controller
 
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
-from pinbarrier.fast import fast_controller
 from pinbarrier.parallel import map_jobs
 
 ROOT = Path(__file__).resolve().parents[1]

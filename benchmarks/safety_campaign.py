@@ -57,12 +57,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--mujoco", type=int, default=100, help="trials per robot on the MuJoCo plant (barrier, slotine_li)"
     )
-    ap.add_argument(
-        "--reference",
-        type=int,
-        default=50,
-        help="barrier trials per robot re-run with the reference step (no fast path)",
-    )
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=None)
@@ -76,12 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     others = [law for law in campaign.LAWS if law != "barrier"]
     first = min(args.others, args.trials)
     # Stages in order, so that an interrupted campaign has the comparison first: every law on the
-    # first trials, then the MuJoCo plant, then the reference-step spot check, then the rest of
-    # the barrier trials. A later stage skips the runs an earlier one did.
+    # first trials, then the MuJoCo plant, then the rest of the barrier trials. A later stage skips the runs an earlier one did.
     plan: list[tuple[str, dict[str, int], list[str]]] = [
         ("pinocchio", {"barrier": first, **dict.fromkeys(others, args.others)}, list(campaign.LAWS)),
         ("mujoco", {"barrier": args.mujoco, "slotine_li": args.mujoco}, ["barrier", "slotine_li"]),
-        ("pinocchio/reference", {"barrier": args.reference}, ["barrier"]),
         ("pinocchio", {"barrier": args.trials}, ["barrier"]),
     ]
     args.cache.parent.mkdir(parents=True, exist_ok=True)
@@ -136,7 +128,7 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
     ratio = campaign.rms_ratio(rows)
     cmd = (
         f"python benchmarks/safety_campaign.py --trials {args.trials} --others {args.others} --mujoco {args.mujoco} "
-        f"--reference {args.reference} --duration {args.duration:g} --seed {args.seed}"
+        f"--duration {args.duration:g} --seed {args.seed}"
     )
     lines = [
         f"Command: `{cmd}` (rows cached in `out/campaign/rows.jsonl`; `--tables-only` rebuilds this text) (seed {args.seed}, trials of {args.duration:g} s at 1 kHz, zero-order hold, "
@@ -167,8 +159,7 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "cannot use safely on a coupled arm; `slotine_li_100` is Slotine–Li with the barrier law's base rate "
         "(100/s × effective inertia) to separate the gain from the barrier. `clamped` = Slotine–Li with the reference clamped to the limits "
         "(ros2_control joint_limits style, `pinbarrier/controllers/clamped.py`); `cbf_qp` = Slotine–Li behind an "
-        "OSQP CBF filter on the nominal model (`pinbarrier/controllers/cbf_qp.py`); `pinocchio/reference` rows "
-        "re-run barrier trials through the reference `step` instead of the fast path; `mujoco` rows simulate the "
+        "OSQP CBF filter on the nominal model (`pinbarrier/controllers/cbf_qp.py`); `mujoco` rows simulate the "
         "true plant with MuJoCo (`pinbarrier/mujoco_plant.py`) instead of Pinocchio.",
         "",
         campaign.format_table(table),
@@ -195,18 +186,6 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
     )
     lines += ["", "Goal check (computed from the rows above):", ""]
     lines += goal_check(table, ratio, args.trials)
-    ref = {(r["robot"], r["index"]): r for r in rows if r["plant"] == "pinocchio/reference"}
-    fast = {(r["robot"], r["index"]): r for r in rows if r["plant"] == "pinocchio" and r["law"] == "barrier"}
-    both = [k for k in ref if k in fast]
-    if both:
-        drms = max(abs(ref[k]["rms"] - fast[k]["rms"]) for k in both)
-        same = sum(ref[k]["violated"] == fast[k]["violated"] and ref[k]["finite"] == fast[k]["finite"] for k in both)
-        lines += [
-            "",
-            f"Fast path check: {len(both)} barrier trials re-run with the reference `BarrierLaw.step` "
-            f"(`pinocchio/reference` rows) instead of the fast path the campaign uses (`pinbarrier/fast.py`): "
-            f"same outcome in {same} of {len(both)}, largest tracking-RMS difference {drms:.2g} rad.",
-        ]
     bad = [r for r in rows if r["law"] == "barrier" and (r["violated"] or not r["finite"])]
     lines.append("")
     if bad:

@@ -11,9 +11,17 @@ Quick start::
 from __future__ import annotations
 
 from .assets import bundled_urdf, example_robot_data_dir, example_urdf
-from .barrier import BarrierTransform
 from .bounds import JointBounds
-from .controllers import CONTROLLERS, BarrierLaw, Controller, PaperLaw, ParameterBox, SlotineLi, make_controller
+from .controllers import (
+    CONTROLLERS,
+    BarrierLaw,
+    Controller,
+    LawTerms,
+    PaperLaw,
+    ParameterBox,
+    SlotineLi,
+    make_controller,
+)
 from .errors import (
     BoundsError,
     ConfigError,
@@ -24,10 +32,12 @@ from .errors import (
     StateOutsideBoundsError,
     URDFError,
 )
-from .results import TrackingResult
+from .plant import Plant, RigidBodyPlant
+from .results import RunStatus, TrackingResult
 from .robot import Robot
-from .simulation import simulate, track
+from .simulation import RunConfig, simulate, track
 from .trajectories import Desired, SeedTrajectory, SumOfSines
+from .transform import BarrierTransform
 
 __version__ = "0.1.0"
 
@@ -41,11 +51,16 @@ __all__ = [
     "Desired",
     "JointBounds",
     "JointError",
+    "LawTerms",
     "NonFiniteError",
     "PaperLaw",
     "ParameterBox",
     "PinbarrierError",
+    "Plant",
+    "RigidBodyPlant",
     "Robot",
+    "RunConfig",
+    "RunStatus",
     "SeedTrajectory",
     "ShapeError",
     "SlotineLi",

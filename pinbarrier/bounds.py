@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .barrier import BarrierTransform
 from .errors import BoundsError, ShapeError, StateOutsideBoundsError
+from .transform import BarrierTransform
 
 if TYPE_CHECKING:
     from .robot import Robot

@@ -40,16 +40,18 @@ from numpy.typing import NDArray
 
 from .assets import EXAMPLE_ARMS
 from .bounds import JointBounds
+from .controllers import CONTROLLERS, make_controller
 from .errors import ConfigError
 from .robot import Robot
 
 FloatArray = NDArray[np.float64]
 
 ROBOTS = ("two_link", "ur5", "panda")
-LAWS = ("barrier", "paper", "slotine_li", "slotine_li_100", "clamped", "cbf_qp")
 VARIANTS: dict[str, tuple[str, dict[str, float]]] = {"slotine_li_100": ("slotine_li", {"bandwidth": 100.0})}
 """Campaign-only gain variants: ``slotine_li_100`` is Slotine–Li with the barrier law's base damping
 rate (100/s × effective inertia instead of 20/s), to separate the effect of the gain from the barrier's."""
+LAWS = (*CONTROLLERS, *VARIANTS)
+"""Every registered law (a new law file joins the campaign by being defined), then the variants."""
 _ROBOT_ID = {name: i for i, name in enumerate(ROBOTS + tuple(sorted(set(EXAMPLE_ARMS) - set(ROBOTS))))}
 """Robot index in each trial's seed; the issue's three come first, so their trials never change."""
 
@@ -271,8 +273,6 @@ def check_feasible(spec: TrialSpec, fraction: float = 0.9, step: float = 0.01) -
 
 def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
     """The law with the campaign's (default) gains; every law gets the same Λ, Γ and θ̂(0)."""
-    from .controllers import make_controller
-
     if law in VARIANTS:
         base, gains = VARIANTS[law]
         return make_controller(base, robot, bounds, **gains)
@@ -282,25 +282,22 @@ def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
 def run_trial(job: tuple[TrialSpec, str, str]) -> dict[str, Any]:
     """Run one ``(spec, law, plant_kind)`` job; a metrics row.
 
-    ``plant_kind``: ``"pinocchio"`` or ``"mujoco"``; a ``"/reference"`` suffix runs the law's reference
-    :meth:`~pinbarrier.controllers.Controller.step` instead of its fast path (:mod:`pinbarrier.fast`).
+    ``plant_kind``: ``"pinocchio"`` or ``"mujoco"``.
     """
     from .simulation import simulate
 
     spec, law, plant_kind = job
-    reference_step = plant_kind.endswith("/reference")
-    plant_kind_base = plant_kind.split("/")[0]
     robot = load_robot(spec.robot)
     bounds = campaign_bounds(spec.robot, robot)
     plant_robot = true_plant(spec)
-    if plant_kind_base == "mujoco":
+    if plant_kind == "mujoco":
         from .mujoco_plant import MujocoPlant
 
         plant: Any = MujocoPlant.from_robot(plant_robot)
-    elif plant_kind_base == "pinocchio":
+    elif plant_kind == "pinocchio":
         plant = plant_robot
     else:
-        raise ConfigError(f"plant_kind must be 'pinocchio' or 'mujoco' (optionally + '/reference'), got {plant_kind!r}")
+        raise ConfigError(f"plant_kind must be 'pinocchio' or 'mujoco', got {plant_kind!r}")
     ctrl = build_controller(law, robot, bounds)
     res = simulate(
         ctrl,
@@ -311,9 +308,8 @@ def run_trial(job: tuple[TrialSpec, str, str]) -> dict[str, Any]:
         dq0=np.zeros(robot.nv),
         noise=spec.noise,
         seed=spec.index,
-        fast=not reference_step,
     )
-    step_time = _time_steps(build_controller(law, robot, bounds), res, fast=not reference_step)
+    step_time = _time_steps(build_controller(law, robot, bounds), res)
     s = res.summary()
     pos_v = max(0.0, -s["worst_position_margin"])
     vel_v = max(0.0, -s["worst_velocity_margin"])
@@ -338,11 +334,8 @@ def run_trial(job: tuple[TrialSpec, str, str]) -> dict[str, Any]:
     }
 
 
-def _time_steps(ctrl: Any, res: Any, fast: bool, samples: int = 100) -> float:
-    """Median wall time of one controller step (the path the run used) over ``samples`` recorded states."""
-    from .fast import fast_controller
-
-    law = (fast_controller(ctrl) if fast else None) or ctrl
+def _time_steps(law: Any, res: Any, samples: int = 100) -> float:
+    """Median wall time of one controller step over ``samples`` recorded states."""
     k = len(res.t)
     if k == 0:
         return math.nan

@@ -3,19 +3,20 @@
 ::
 
     pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed] [--duration S]
-                     [--controller barrier|paper|slotine_li] [--config FILE.toml]
+                     [--controller LAW] [--config FILE.toml]
                      [--out run.npz] [--plot DIR] [--html run.html] [--view]
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
     pinbarrier demo two-link|panda [--out DIR] [--duration S]
 
 ``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
-arm (``panda``, ``ur5``, ...; fingers locked). Exit codes: 0 success, 2 bad input (a
+arm (``panda``, ``ur5``, ...; fingers locked). ``LAW`` is any registered law
+(:data:`pinbarrier.controllers.CONTROLLERS`: barrier, slotine_li, cbf_qp, clamped, paper). Exit codes: 0 success, 2 bad input (a
 :class:`~pinbarrier.errors.PinbarrierError`, message on stderr), 3 the run stopped early (non-finite).
 
 Configuration file (TOML), every key optional::
 
-    controller = "barrier"        # or "paper", "slotine_li"
+    controller = "barrier"        # or any other registered law ("slotine_li", "paper", ...)
     trajectory = "sine"           # or "seed" (2-joint arms)
     duration = 5.0                # s
     control_period = 0.001        # s
@@ -50,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from .bounds import JointBounds
+from .controllers import CONTROLLERS
 from .errors import ConfigError, PinbarrierError, URDFError
 from .results import TrackingResult
 from .robot import Robot
@@ -103,8 +105,6 @@ def _number(value: Any, key: str, where: str) -> float:
 
 def parse_config(data: dict[str, Any], where: str = "config") -> Config:
     """Validate a parsed TOML table; every problem is a ConfigError naming the key."""
-    from .controllers import CONTROLLERS
-
     cfg = Config(source=where)
     for key, value in data.items():
         kind = _TOP.get(key)
@@ -435,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot(p)
     p.add_argument("--trajectory", choices=TRAJECTORIES, help="sine: one sinusoid per joint; seed: eq. (48)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
-    p.add_argument("--controller", choices=("barrier", "paper", "slotine_li"))
+    p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")
     p.add_argument("--html", type=Path, metavar="RUN.html", help="write a standalone HTML replay")

@@ -1,7 +1,7 @@
 r"""An independent plant: the robot simulated by MuJoCo instead of Pinocchio.
 
 The campaign's claim should not rest on the controller's own dynamics library, so
-:class:`MujocoPlant` implements the :class:`~pinbarrier.simulation.Plant` protocol with MuJoCo's
+:class:`MujocoPlant` implements the :class:`~pinbarrier.plant.Plant` protocol with MuJoCo's
 recursive algorithms and its RK4 integrator. It is the *same rigid-body model*:
 
 * the URDF is loaded by MuJoCo's own URDF parser after ``package://`` paths are rewritten to
@@ -63,7 +63,7 @@ def urdf_for_mujoco(robot: Robot) -> str:
 
 
 class MujocoPlant:
-    """The :class:`~pinbarrier.simulation.Plant` of ``robot`` (its current inertial parameters) in MuJoCo."""
+    """The :class:`~pinbarrier.plant.Plant` of ``robot`` (its current inertial parameters) in MuJoCo."""
 
     def __init__(self, robot: Robot) -> None:
         import mujoco

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field, fields
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,24 @@ from .bounds import JointBounds
 
 FloatArray = NDArray[np.float64]
 _ARRAYS = ("t", "q", "dq", "q_des", "dq_des", "ddq_des", "tau", "tau_cmd", "theta_hat", "theta_true", "fine_margins")
+
+
+class RunStatus(str, Enum):
+    """How a run ended."""
+
+    COMPLETED = "completed"
+    """Ran to the end."""
+    CONTROLLER_NONFINITE = "non-finite controller output"
+    """The law raised :class:`~pinbarrier.errors.NonFiniteError` (e.g. the state left a barrier's domain)."""
+    PLANT_NONFINITE = "non-finite plant state"
+    """The simulated state stopped being finite."""
+    BOUND_CROSSED = "bound crossed"
+    """Continuous time: the solution reached a bound where the law is undefined (an event on the dense output)."""
+
+    @property
+    def finite(self) -> bool:
+        """Whether every number of the run stayed finite."""
+        return self in (RunStatus.COMPLETED, RunStatus.BOUND_CROSSED)
 
 
 @dataclass
@@ -52,9 +71,12 @@ class TrackingResult:
     urdf_path: str | None = None
     mode: str = "sampled"
     control_period: float = 1e-3
-    finite: bool = True
     message: str = "completed"
+    status: RunStatus = RunStatus.COMPLETED
     meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.status = RunStatus(self.status)
 
     @property
     def nv(self) -> int:
@@ -62,7 +84,11 @@ class TrackingResult:
 
     @property
     def completed(self) -> bool:
-        return self.message == "completed"
+        return self.status is RunStatus.COMPLETED
+
+    @property
+    def finite(self) -> bool:
+        return self.status.finite
 
     def summary(self, settle_time: float | None = None) -> dict[str, Any]:
         """Metrics of the run as a JSON-ready dict (lists are per joint)."""
@@ -86,6 +112,7 @@ class TrackingResult:
             "duration": float(self.t[-1] + self.control_period) if len(self.t) else 0.0,
             "completed": self.completed,
             "finite": self.finite,
+            "status": self.status.value,
             "message": self.message,
             "joints": list(self.joint_names),
             "position_margin_lower": worst[0].tolist(),
@@ -150,7 +177,7 @@ class TrackingResult:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {
-            f.name: getattr(self, f.name)
+            f.name: getattr(self, f.name).value if f.name == "status" else getattr(self, f.name)
             for f in fields(self)
             if f.name not in _ARRAYS and f.name not in ("bounds", "effort_limit")
         }
@@ -174,6 +201,15 @@ class TrackingResult:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in _ARRAYS}
             names = tuple(meta.pop("joint_names"))
+            if "status" not in meta:  # written before RunStatus: infer it from the old fields
+                finite = meta.get("finite", True)
+                done = meta.get("message") == "completed"
+                meta["status"] = (
+                    RunStatus.COMPLETED
+                    if done
+                    else (RunStatus.BOUND_CROSSED if finite else RunStatus.CONTROLLER_NONFINITE)
+                )
+            meta.pop("finite", None)
             bounds = JointBounds(
                 z["bounds_q_lower"], z["bounds_q_upper"], z["bounds_dq_lower"], z["bounds_dq_upper"], names
             )

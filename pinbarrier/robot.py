@@ -302,23 +302,20 @@ class Robot:
         n = self.nv
         qc = self.configuration(_as_vector(q, n, "q"))
         dq, dq_r, ddq_r = _as_vector(dq, n, "dq"), _as_vector(dq_r, n, "dq_r"), _as_vector(ddq_r, n, "ddq_r")
-        Y = pin.computeJointTorqueRegressor(self.model, self.data, qc, 0.5 * (dq + dq_r), ddq_r).copy()
-        Y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, 0.5 * (dq - dq_r), self._zero)
-        return Y
+        return self.split_regressor(qc, 0.5 * (dq + dq_r), 0.5 * (dq - dq_r), ddq_r)
 
-    def regressor_into(
-        self, out: FloatArray, qc: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray
-    ) -> FloatArray:
-        """Allocation-light :meth:`regressor` for the 1 kHz path.
+    def split_regressor(self, qc: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray) -> FloatArray:
+        """:meth:`regressor` from the Pinocchio configuration ``qc`` and its two velocity arguments,
+        ``v_plus = (dq + dq_r)/2`` and ``v_minus = (dq - dq_r)/2`` (theory §3): the per-sample path
+        of every law, without conversions. Returns a new (nv, n_parameters) array."""
+        # Pinocchio 4 returns a new array from each call: take the difference in place.
+        Y = pin.computeJointTorqueRegressor(self.model, self.data, qc, v_plus, ddq_r)
+        Y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, v_minus, self._zero)
+        return Y.reshape(self.nv, -1)  # a 1-DoF arm's regressor comes back 1-D
 
-        ``qc`` is the Pinocchio configuration, ``v_plus = (dq + dq_r)/2``, ``v_minus = (dq - dq_r)/2``.
-        """
-        np.subtract(
-            pin.computeJointTorqueRegressor(self.model, self.data, qc, v_plus, ddq_r),
-            pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, v_minus, self._zero),
-            out=out,
-        )
-        return out
+    def mass_matrix_at(self, qc: FloatArray) -> FloatArray:
+        """:math:`M` at the Pinocchio configuration ``qc`` (``crba`` fills both triangles in Pinocchio 4)."""
+        return pin.crba(self.model, self.data, qc).reshape(self.nv, self.nv)
 
     def frame_placement(self, q: ArrayLike, frame: str | None = None) -> FloatArray:
         """Position (3,) of ``frame`` (default: the last joint's frame) at joint coordinates ``q``."""

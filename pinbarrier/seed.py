@@ -171,18 +171,18 @@ def eq46(vartheta: ArrayLike, q: ArrayLike, dq: ArrayLike, g: float = 9.81) -> t
     return M, C, G
 
 
-class PaperLawEq33(PaperLaw):
+class PaperLawEq33(PaperLaw, register=False):
     r"""The printed law with the *other* reading of :math:`\mathcal K`: eq. (33)'s
     :math:`\mathcal K = \partial B^{-1}/\partial\varphi = J` instead of (24)–(27)'s
-    :math:`(\partial x/\partial\varphi)^{-1} = B'(x) = 1/J`. For the sensitivity study only:
-    with it :math:`M\mathcal K_2^{-1}\dot\phi_2 = M\ddot q / J_2^2` is not :math:`M\ddot q`, so eq.
-    (30) is not the robot's dynamics."""
+    :math:`(\partial x/\partial\varphi)^{-1} = B'(x) = 1/J`. For the sensitivity study only (not
+    registered as a controller): with it :math:`M\mathcal K_2^{-1}\dot\phi_2 = M\ddot q / J_2^2` is
+    not :math:`M\ddot q`, so eq. (30) is not the robot's dynamics."""
 
     name = "paper_eq33"
 
-    def coordinate_gains(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """:math:`\\mathcal K = dB^{-1}/d\\varphi` (eq. 33)."""
-        return self.bounds.position.dinverse_at(q), self.bounds.velocity.dinverse_at(dq)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("reading", "eq33")
+        super().__init__(*args, **kwargs)
 
 
 def claim_numbers(result: Any, last: float = 5.0) -> dict[str, Any]:

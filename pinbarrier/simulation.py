@@ -9,25 +9,29 @@ r"""Simulated runs: a controller driving a plant, sampled-data or continuous-tim
   evaluated continuously (no hold), piecewise so that a failure keeps what came before.
 
 A run that goes non-finite (the controller raises :class:`~pinbarrier.errors.NonFiniteError`, or
-the plant state stops being finite) stops cleanly: the result keeps every sample up to then and
-its ``message`` says when and where.
+the plant state stops being finite) stops cleanly: the result keeps every sample up to then, its
+``status`` (:class:`~pinbarrier.results.RunStatus`) says how it ended and its ``message`` when
+and where. The plant is :mod:`pinbarrier.plant`'s; this module only orchestrates plant, law and log.
 """
 
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .bounds import JointBounds
 from .controllers import CONTROLLERS, Controller, make_controller
 from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
-from .results import TrackingResult
+from .kernels import jit
+from .plant import Plant, RigidBodyPlant, saturate
+from .results import RunStatus, TrackingResult
 from .robot import Robot
 from .trajectories import Desired, SumOfSines
 
@@ -102,68 +106,53 @@ def check_desired(bounds: JointBounds, q_d: FloatArray, dq_d: FloatArray, times:
         bounds.check(q_d[k], dq_d[k], "desired trajectory", float(times[k]))
 
 
-class Plant(Protocol):
-    """What :func:`simulate` needs of the simulated robot: any plant with this shape can be used
-    (e.g. :class:`RigidBodyPlant`, or a MuJoCo model as an independent check)."""
+@dataclass(frozen=True)
+class RunConfig:
+    """How a run is simulated (validated on construction; see :func:`simulate`)."""
 
-    nv: int
-    theta: FloatArray
-    effort_limit: FloatArray
+    duration: float
+    control_period: float = 1e-3
+    mode: str = "sampled"
+    substeps: int = 2
+    saturate: bool = True
+    noise: float = 0.0
+    seed: int | None = 0
+    check: bool = True
 
-    def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-        """State after holding ``tau`` for ``h`` seconds."""
-        ...
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError(f"duration must be finite and > 0, got {self.duration}")
+        if not (np.isfinite(self.control_period) and 0 < self.control_period <= self.duration):
+            raise ConfigError(f"control_period must be in (0, duration], got {self.control_period}")
+        if self.mode not in ("sampled", "continuous"):
+            raise ConfigError(f"mode must be 'sampled' or 'continuous', got {self.mode!r}")
+        if int(self.substeps) < 1:
+            raise ConfigError(f"substeps must be >= 1, got {self.substeps}")
+        if not (np.isfinite(self.noise) and self.noise >= 0):
+            raise ConfigError(f"noise must be finite and >= 0, got {self.noise}")
 
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.control_period))
 
-class RigidBodyPlant:
-    r"""The true robot's forward dynamics (Pinocchio ABA), one classical RK4 step per call:
-
-    .. math::
-       k_1 = f(x),\ k_2 = f(x + \tfrac h2 k_1),\ k_3 = f(x + \tfrac h2 k_2),\ k_4 = f(x + h k_3),\quad
-       x^+ = x + \tfrac h6 (k_1 + 2k_2 + 2k_3 + k_4),
-
-    with :math:`x = (q, \dot q)`, :math:`f(x) = (\dot q, \mathrm{ABA}(q, \dot q, \tau))`. Between the four
-    ABA calls the stage arithmetic runs in small compiled kernels on one reused buffer
-    (:func:`pinbarrier.fast.rk4_stage`; numpy's per-call cost, not the arithmetic, dominates at
-    this size), with the operations in the formula's order: the same result to the last bit.
-    The returned arrays are new.
-    """
-
-    def __init__(self, robot: Robot) -> None:
-        from .fast import rk4_final, rk4_first, rk4_stage  # numba kernels, loaded with the plant
-
-        self.robot = robot
-        self.nv = n = robot.nv
-        self.theta = robot.theta
-        self.effort_limit = robot.effort_limit
-        self._z = z = np.zeros((4, 3 * n))  # row i: stage i's (q_i, v_i, a_i)
-        self._qi = [z[i, :n] for i in range(4)]
-        self._vi = [z[i, n : 2 * n] for i in range(4)]
-        self._first, self._stage, self._final = rk4_first, rk4_stage, rk4_final
-        x = np.zeros(n)  # compile (or load from numba's cache) the kernels now
-        rk4_first(np.zeros_like(z), x, x, x, 0.0)
-        rk4_stage(np.zeros_like(z), x, 2, 0.0)
-        rk4_final(np.zeros_like(z), x, 0.0, np.empty(2 * n))
-
-    def _fd(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
-        robot = self.robot
-        if robot.nq == robot.nv:  # else continuous joints need the (cos, sin) configuration
-            return pin.aba(robot.model, robot.data, q, dq, tau)
-        return robot.forward_dynamics(q, dq, tau)
-
-    def step(self, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-        fd, z, qi, vi, n = self._fd, self._z, self._qi, self._vi, self.nv
-        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        self._first(z, q, dq, fd(q, dq, tau), 0.5 * h)  # k_1; x + h/2 k_1
-        self._stage(z, fd(qi[1], vi[1], tau), 2, 0.5 * h)  # k_2; x + h/2 k_2
-        self._stage(z, fd(qi[2], vi[2], tau), 3, h)  # k_3; x + h k_3
-        x_next = np.empty(2 * n)
-        self._final(z, fd(qi[3], vi[3], tau), h / 6, x_next)  # k_4; x + h/6 (k_1 + 2k_2 + 2k_3 + k_4)
-        return x_next[:n], x_next[n:]
+    def times(self) -> FloatArray:
+        """The sample instants :math:`kT`."""
+        return np.arange(self.steps, dtype=np.float64) * np.float64(self.control_period)
 
 
-def _saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
-    return np.clip(tau, -limit, limit)
+@dataclass
+class _Run:
+    """What a runner needs: the law, the plant, the sampled desired, the log."""
+
+    ctrl: Controller
+    config: RunConfig
+    log: _Log
+    times: FloatArray
+    q_d: FloatArray
+    dq_d: FloatArray
+    ddq_d: FloatArray
+    limit: FloatArray
+    progress: Callable[[float], None] | None
 
 
 def simulate(
@@ -182,32 +171,18 @@ def simulate(
     seed: int | None = 0,
     check: bool = True,
     progress: Callable[[float], None] | None = None,
-    fast: bool = True,
 ) -> TrackingResult:
-    """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`Plant`); see the module docstring.
-
-    Inputs are all checked first. Continuous mode needs a :class:`Robot` plant. ``fast`` lets the
-    sampled loop use the law's fast path (:mod:`pinbarrier.fast`: same torque and estimate to
-    rounding, tested to 1e-12) where one exists; ``fast=False`` runs :meth:`Controller.step`.
-    """
+    """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`~pinbarrier.plant.Plant`);
+    see the module docstring. Inputs are all checked first (:class:`RunConfig`). Continuous mode
+    needs a :class:`Robot` plant."""
+    config = RunConfig(duration, control_period, mode, substeps, saturate, noise, seed, check)
     robot, bounds = controller.robot, controller.bounds
     if mode == "continuous" and not isinstance(plant, Robot):
         raise ConfigError("continuous mode integrates a Robot's dynamics; pass a Robot as plant")
     n = robot.nv
     if plant.nv != n:
         raise ShapeError(f"plant has {plant.nv} joints, the controller's robot {n}")
-    if not (np.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration must be finite and > 0, got {duration}")
-    if not (np.isfinite(control_period) and 0 < control_period <= duration):
-        raise ConfigError(f"control_period must be in (0, duration], got {control_period}")
-    if mode not in ("sampled", "continuous"):
-        raise ConfigError(f"mode must be 'sampled' or 'continuous', got {mode!r}")
-    if int(substeps) < 1:
-        raise ConfigError(f"substeps must be >= 1, got {substeps}")
-    if not (np.isfinite(noise) and noise >= 0):
-        raise ConfigError(f"noise must be finite and >= 0, got {noise}")
-    steps = int(round(duration / control_period))
-    times: FloatArray = np.arange(steps, dtype=np.float64) * np.float64(control_period)
+    times = config.times()
     q_d, dq_d, ddq_d = sample_desired(desired, times, n, robot.joint_names)
     if check:
         check_desired(bounds, q_d, dq_d, times)
@@ -216,43 +191,13 @@ def simulate(
     if check:
         bounds.check(q, dq, "start state")
     limit = plant.effort_limit if saturate else np.full(n, np.inf)
-    log = _Log(steps, n, robot.n_parameters)
+    run = _Run(controller, config, _Log(config.steps, n, robot.n_parameters), times, q_d, dq_d, ddq_d, limit, progress)
     if mode == "sampled":
-        message = _run_sampled(
-            controller,
-            RigidBodyPlant(plant) if isinstance(plant, Robot) else plant,
-            log,
-            q,
-            dq,
-            q_d,
-            dq_d,
-            ddq_d,
-            times,
-            control_period,
-            int(substeps),
-            limit,
-            noise,
-            seed,
-            bounds,
-            progress,
-            fast,
-        )
+        status, message = _run_sampled(run, RigidBodyPlant(plant) if isinstance(plant, Robot) else plant, q, dq)
     else:
         assert isinstance(plant, Robot)  # checked above
-        message = _run_continuous(
-            controller,
-            plant,
-            log,
-            q,
-            dq,
-            desired,
-            times,
-            control_period,
-            limit,
-            bounds,
-            progress,
-        )
-    k = log.k
+        status, message = _run_continuous(run, plant, q, dq, desired)
+    log, k = run.log, run.log.k
     return TrackingResult(
         t=times[:k],
         q=log.q[:k],
@@ -273,16 +218,30 @@ def simulate(
         urdf_path=str(robot.urdf_path) if robot.urdf_path else None,
         mode=mode,
         control_period=control_period,
-        finite=message == "completed" or "non-finite" not in message,
         message=message,
+        status=status,
         meta={"substeps": int(substeps), "noise": noise, "saturate": saturate},
     )
 
 
+@jit
+def record_state(q: FloatArray, dq: FloatArray, ext: FloatArray) -> bool:
+    """Running extremes ``ext`` = (min q, max q, min dq, max dq) of the simulated states; False,
+    recording nothing, if a value is not finite (the simulation stops there)."""
+    n = q.shape[0]
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j])):
+            return False
+    for j in range(n):
+        ext[0, j] = min(ext[0, j], q[j])
+        ext[1, j] = max(ext[1, j], q[j])
+        ext[2, j] = min(ext[2, j], dq[j])
+        ext[3, j] = max(ext[3, j], dq[j])
+    return True
+
+
 class _Log:
     def __init__(self, steps: int, n: int, p: int) -> None:
-        from .fast import record_state  # a numba kernel
-
         self.q, self.dq = np.empty((steps, n)), np.empty((steps, n))
         self.tau, self.tau_cmd = np.empty((steps, n)), np.empty((steps, n))
         self.theta = np.empty((steps, p))
@@ -290,22 +249,13 @@ class _Log:
         # (rounding is monotone), and one compiled call per substep is cheaper than the margins.
         self.ext = np.array([np.full(n, np.inf), np.full(n, -np.inf)] * 2)
         self.q_min, self.q_max, self.dq_min, self.dq_max = self.ext
-        self._record = record_state
-        record_state(np.zeros(n), np.zeros(n), self.ext.copy())  # compile (or load) it now, not in the loop
         self.k = 0
 
     def record(self, q: FloatArray, dq: FloatArray) -> bool:
         """Record a state for :meth:`fine`; False, recording nothing, if it is not finite."""
         if not (type(q) is type(dq) is np.ndarray and q.dtype == dq.dtype == np.float64):
             q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)  # what the kernel is compiled for
-        return bool(self._record(q, dq, self.ext))
-
-    def margins(self, bounds: JointBounds, q: FloatArray, dq: FloatArray) -> None:
-        """Record a (finite) state for :meth:`fine` (``bounds`` is the one :meth:`fine` is asked for)."""
-        np.minimum(self.q_min, q, out=self.q_min)
-        np.maximum(self.q_max, q, out=self.q_max)
-        np.minimum(self.dq_min, dq, out=self.dq_min)
-        np.maximum(self.dq_max, dq, out=self.dq_max)
+        return bool(record_state(q, dq, self.ext))
 
     def fine(self, bounds: JointBounds) -> FloatArray:
         """Worst margins (4, nv) over the recorded states, in the order of :meth:`JointBounds.margins`."""
@@ -314,34 +264,15 @@ class _Log:
         return np.array(m)  # +inf where nothing was recorded or a bound is infinite
 
 
-def _run_sampled(
-    ctrl: Controller,
-    plant: Plant,
-    log: _Log,
-    q: FloatArray,
-    dq: FloatArray,
-    q_d: FloatArray,
-    dq_d: FloatArray,
-    ddq_d: FloatArray,
-    times: FloatArray,
-    T: float,
-    substeps: int,
-    limit: FloatArray,
-    noise: float,
-    seed: int | None,
-    bounds: JointBounds,
-    progress: Callable[[float], None] | None,
-    fast: bool = True,
-) -> str:
-    rng = np.random.default_rng(seed)
+def _run_sampled(run: _Run, plant: Plant, q: FloatArray, dq: FloatArray) -> tuple[RunStatus, str]:
+    ctrl, cfg, log, limit = run.ctrl, run.config, run.log, run.limit
+    q_d, dq_d, ddq_d, times = run.q_d, run.dq_d, run.ddq_d, run.times
+    T, substeps, noise = cfg.control_period, int(cfg.substeps), cfg.noise
+    rng = np.random.default_rng(cfg.seed)
     h = T / substeps
     every = max(1, len(times) // 100)
-    # The fast path (pinbarrier.fast) computes the same torque and estimate with fewer numpy calls.
-    from .fast import fast_controller  # imported here: it loads numba, which `import pinbarrier` need not
-
-    law = (fast_controller(ctrl) if fast else None) or ctrl
     neg_limit = -limit
-    log.margins(bounds, q, dq)
+    log.record(q, dq)
     for k, t in enumerate(times):
         if noise > 0:
             q_meas, dq_meas = q + noise * rng.standard_normal(q.shape), dq + noise * 10 * rng.standard_normal(dq.shape)
@@ -349,42 +280,35 @@ def _run_sampled(
             q_meas, dq_meas = q, dq
         log.theta[k] = ctrl.theta_hat  # the estimate the torque is computed with
         try:
-            tau_cmd = law.step(q_meas, dq_meas, q_d[k], dq_d[k], ddq_d[k], T)
+            tau_cmd = ctrl.step(q_meas, dq_meas, q_d[k], dq_d[k], ddq_d[k], T)
         except NonFiniteError as exc:
-            return f"stopped at t = {t:.4g} s (sample {k}): non-finite controller output: {exc}"
+            return (
+                RunStatus.CONTROLLER_NONFINITE,
+                f"stopped at t = {t:.4g} s (sample {k}): non-finite controller output: {exc}",
+            )
         tau = np.minimum(np.maximum(tau_cmd, neg_limit), limit)  # saturation (tau_cmd is finite)
         log.q[k], log.dq[k], log.tau[k], log.tau_cmd[k] = q, dq, tau, tau_cmd
         log.k = k + 1
         for _ in range(substeps):
             q, dq = plant.step(q, dq, tau, h)
             if not log.record(q, dq):
-                return f"stopped at t = {t:.4g} s (sample {k}): non-finite plant state"
-        if progress is not None and k % every == 0:
-            progress((k + 1) / len(times))
-    return "completed"
+                return RunStatus.PLANT_NONFINITE, f"stopped at t = {t:.4g} s (sample {k}): non-finite plant state"
+        if run.progress is not None and k % every == 0:
+            run.progress((k + 1) / len(times))
+    return RunStatus.COMPLETED, "completed"
 
 
-def _run_continuous(
-    ctrl: Controller,
-    plant: Robot,
-    log: _Log,
-    q: FloatArray,
-    dq: FloatArray,
-    desired: Desired,
-    times: FloatArray,
-    T: float,
-    limit: FloatArray,
-    bounds: JointBounds,
-    progress: Callable[[float], None] | None,
-) -> str:
+def _run_continuous(run: _Run, plant: Robot, q: FloatArray, dq: FloatArray, desired: Desired) -> tuple[RunStatus, str]:
+    ctrl, log, times, limit, progress = run.ctrl, run.log, run.times, run.limit, run.progress
+    T = run.config.control_period
     from scipy.integrate import solve_ivp
 
-    n, p = plant.nv, plant.n_parameters
+    n = plant.nv
 
     def rhs(t: float, x: FloatArray) -> FloatArray:
         qx, dqx, th = x[:n], x[n : 2 * n], x[2 * n :]
         tau, dth = ctrl.compute(qx, dqx, *desired(t), theta_hat=th)
-        return np.concatenate([dqx, plant.forward_dynamics(qx, dqx, _saturate(tau, limit)), dth])
+        return np.concatenate([dqx, plant.forward_dynamics(qx, dqx, saturate(tau, limit)), dth])
 
     x = np.concatenate([q, dq, ctrl.theta_hat])
     seg = max(1, int(round(0.05 / T)))  # integrate 50 ms pieces so a failure keeps the earlier ones
@@ -395,27 +319,35 @@ def _run_continuous(
         try:
             sol = solve_ivp(rhs, (grid[0], grid[-1]), x, t_eval=grid, rtol=1e-7, atol=1e-9, max_step=T)
         except NonFiniteError as exc:
-            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite controller output: {exc}"
+            return (
+                RunStatus.CONTROLLER_NONFINITE,
+                f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite controller output: {exc}",
+            )
         if not sol.success or not np.isfinite(sol.y).all():
-            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite state ({sol.message})"
+            return (
+                RunStatus.PLANT_NONFINITE,
+                f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite state ({sol.message})",
+            )
         for j in range(sol.y.shape[1] - 1):
             k = start + j
             xq, xdq, th = sol.y[:n, j], sol.y[n : 2 * n, j], sol.y[2 * n :, j]
             try:
                 tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
             except NonFiniteError as exc:
-                return f"stopped at t = {times[k]:.4g} s: non-finite controller output: {exc}"
+                return (
+                    RunStatus.CONTROLLER_NONFINITE,
+                    f"stopped at t = {times[k]:.4g} s: non-finite controller output: {exc}",
+                )
             log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
-            log.tau_cmd[k], log.tau[k] = tau_cmd, _saturate(tau_cmd, limit)
-            log.margins(bounds, xq, xdq)
+            log.tau_cmd[k], log.tau[k] = tau_cmd, saturate(tau_cmd, limit)
+            log.record(xq, xdq)
             log.k = k + 1
         x = sol.y[:, -1]
-        log.margins(bounds, x[:n], x[n : 2 * n])
+        log.record(x[:n], x[n : 2 * n])
         if progress is not None:
             progress(min(1.0, (start + seg) / len(times)))
-    ctrl.theta_hat = x[2 * n :].copy()
-    _ = p
-    return "completed"
+    ctrl.theta_hat = x[2 * n :]
+    return RunStatus.COMPLETED, "completed"
 
 
 def _vector(x: ArrayLike, n: int, what: str, names: tuple[str, ...] | None = None) -> FloatArray:
@@ -449,7 +381,6 @@ def track(
     noise: float = 0.0,
     seed: int | None = 0,
     progress: Callable[[float], None] | None = None,
-    fast: bool = True,
 ) -> TrackingResult:
     """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -469,7 +400,6 @@ def track(
         substeps: RK4 plant steps per control period.
         saturate: clip torques at the plant's effort limits.
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
-        fast: use the law's fast per-sample path (:mod:`pinbarrier.fast`) where one exists.
     """
     if not isinstance(robot, Robot):
         robot = Robot.from_urdf(robot, locked_joints)
@@ -509,5 +439,4 @@ def track(
         noise=noise,
         seed=seed,
         progress=progress,
-        fast=fast,
     )

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import pinbarrier as pb
 from pinbarrier import seed
-from pinbarrier.controllers.barrier import BarrierLaw, _soft_cap, _torque_scale
+from pinbarrier.controllers.barrier import BarrierLaw, soft_cap, torque_scale
 
 
 @given(
@@ -20,29 +20,29 @@ from pinbarrier.controllers.barrier import BarrierLaw, _soft_cap, _torque_scale
 )
 @settings(max_examples=200, deadline=None)
 def test_soft_cap_inside_monotone_and_derivatives(u: float, h: float, nu: float) -> None:
-    sig, d_u, d_h = _soft_cap(np.array([u]), np.array([h]), nu)
-    assert sig[0] < h + 1e-12
-    assert (sig[0] == u) if u <= nu * h else (nu * h <= sig[0] <= h)
-    assert 0.0 <= d_u[0] <= 1.0
+    sig, d_u, d_h = soft_cap(u, h, nu)
+    assert sig < h + 1e-12
+    assert (sig == u) if u <= nu * h else (nu * h <= sig <= h)
+    assert 0.0 <= d_u <= 1.0
     eps = 1e-4 * (1 - nu) * h  # well below the width (1 - ν)h of the curved part
-    fd_u = _soft_cap(np.array([u + eps]), np.array([h]), nu)[0] - _soft_cap(np.array([u - eps]), np.array([h]), nu)[0]
-    fd_h = _soft_cap(np.array([u]), np.array([h + eps]), nu)[0] - _soft_cap(np.array([u]), np.array([h - eps]), nu)[0]
+    fd_u = soft_cap(u + eps, h, nu)[0] - soft_cap(u - eps, h, nu)[0]
+    fd_h = soft_cap(u, h + eps, nu)[0] - soft_cap(u, h - eps, nu)[0]
     if abs(u - nu * h) > 10 * eps and abs(u - nu * (h + eps)) > 10 * eps:  # away from the knee's kink in h
-        assert fd_u[0] / (2 * eps) == pytest.approx(d_u[0], abs=1e-5, rel=1e-4)
-        assert fd_h[0] / (2 * eps) == pytest.approx(d_h[0], abs=1e-5, rel=1e-4)
+        assert fd_u / (2 * eps) == pytest.approx(d_u, abs=1e-5, rel=1e-4)
+        assert fd_h / (2 * eps) == pytest.approx(d_h, abs=1e-5, rel=1e-4)
 
 
 def test_soft_cap_is_c1_at_the_knee() -> None:
-    h, nu = np.array([2.0]), 0.9
-    below = _soft_cap(np.array([1.8 - 1e-9]), h, nu)
-    above = _soft_cap(np.array([1.8 + 1e-9]), h, nu)
-    assert above[0][0] - below[0][0] == pytest.approx(2e-9, abs=1e-12)
-    assert above[1][0] == pytest.approx(1.0, abs=1e-6) and below[1][0] == 1.0
+    h, nu = 2.0, 0.9
+    below = soft_cap(1.8 - 1e-9, h, nu)
+    above = soft_cap(1.8 + 1e-9, h, nu)
+    assert above[0] - below[0] == pytest.approx(2e-9, abs=1e-12)
+    assert above[1] == pytest.approx(1.0, abs=1e-6) and below[1] == 1.0
 
 
 def test_soft_cap_vanishes_with_the_band() -> None:
-    sig, _, _ = _soft_cap(np.array([5.0, -1.0]), np.array([0.0, 0.0]), 0.9)
-    assert sig[0] == pytest.approx(0.0, abs=1e-9) and sig[1] == -1.0  # moving away is never capped by h
+    assert soft_cap(5.0, 0.0, 0.9)[0] == pytest.approx(0.0, abs=1e-9)
+    assert soft_cap(-1.0, 0.0, 0.9)[0] == -1.0  # moving away is never capped by h
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +70,8 @@ def test_reference_inside_the_viable_band(law: BarrierLaw, seed_: int) -> None:
     b = law.bounds
     assert np.all(dq_r < (1 - law.velocity_margin) * b.dq_upper + 1e-12)
     assert np.all(dq_r > (1 - law.velocity_margin) * b.dq_lower - 1e-12)
-    stop_up = np.sqrt(2 * law.a_brake * np.maximum(law._q_hi - q, 0))
-    stop_lo = np.sqrt(2 * law.a_brake * np.maximum(q - law._q_lo, 0))
+    stop_up = np.sqrt(2 * law.a_brake * np.maximum(law.q_hi - q, 0))
+    stop_lo = np.sqrt(2 * law.a_brake * np.maximum(q - law.q_lo, 0))
     assert np.all(dq_r <= stop_up + 1e-12) and np.all(-dq_r <= stop_lo + 1e-12)
     assert np.all(np.abs(ddq_r) <= law.a_max + 1e-12)
 
@@ -91,10 +91,10 @@ def test_reference_acceleration_is_the_time_derivative(law: BarrierLaw, seed_: i
 
     fd = (at(eps) - at(-eps)) / (2 * eps)
     hi = np.minimum(
-        (1 - law.velocity_margin) * law.bounds.dq_upper, np.sqrt(2 * law.a_brake * np.maximum(law._q_hi - q, 0))
+        (1 - law.velocity_margin) * law.bounds.dq_upper, np.sqrt(2 * law.a_brake * np.maximum(law.q_hi - q, 0))
     )
     lo = np.maximum(
-        (1 - law.velocity_margin) * law.bounds.dq_lower, -np.sqrt(2 * law.a_brake * np.maximum(q - law._q_lo, 0))
+        (1 - law.velocity_margin) * law.bounds.dq_lower, -np.sqrt(2 * law.a_brake * np.maximum(q - law.q_lo, 0))
     )
     exact = (np.abs(dq) <= np.minimum(hi, -lo)) & (np.abs(ddq_r) < law.a_max)
     np.testing.assert_allclose(ddq_r[exact], fd[exact], rtol=1e-4, atol=1e-4)
@@ -113,7 +113,7 @@ def test_reference_is_the_barrier_reference_in_the_middle(law: BarrierLaw) -> No
 
 
 def test_stopping_curve_reaches_zero_at_the_internal_margin(law: BarrierLaw) -> None:
-    q = law._q_hi.copy()
+    q = law.q_hi.copy()
     q_d = 0.5 * (law.bounds.q_lower + law.bounds.q_upper)
     dq_r, _ = law.reference(q, np.zeros(2), q, np.ones(2), np.zeros(2))  # the desired pushes toward the bound
     assert np.all(dq_r <= 1e-9)
@@ -139,7 +139,7 @@ def test_damping_is_capped_and_grows_near_a_bound(law: BarrierLaw) -> None:
 def test_torque_scale_keeps_the_command_within_limits(ff: list[float], fb: list[float]) -> None:
     lim = np.array([200.0, 100.0, 50.0])
     tau_ff, tau_fb = np.array(ff), np.array(fb)
-    c = _torque_scale(tau_ff, tau_fb, lim, 0.0)
+    c = torque_scale(tau_ff, tau_fb, lim, 0.0)
     assert 0.0 <= c <= 1.0
     fits = np.abs(tau_ff) < lim
     assert np.all(np.abs(tau_ff + c * tau_fb)[fits] <= lim[fits] * (1 + 1e-12))

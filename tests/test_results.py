@@ -17,6 +17,7 @@ SUMMARY_KEYS = {
     "duration",
     "completed",
     "finite",
+    "status",
     "message",
     "joints",
     "position_margin_lower",
@@ -145,7 +146,17 @@ def assert_same(a: pb.TrackingResult, b: pb.TrackingResult) -> None:
     for k in ("q_lower", "q_upper", "dq_lower", "dq_upper"):
         np.testing.assert_array_equal(getattr(a.bounds, k), getattr(b.bounds, k))
     assert a.bounds.joint_names == b.bounds.joint_names
-    for k in ("controller", "joint_names", "robot_name", "urdf_path", "mode", "control_period", "finite", "message"):
+    for k in (
+        "controller",
+        "joint_names",
+        "robot_name",
+        "urdf_path",
+        "mode",
+        "control_period",
+        "status",
+        "finite",
+        "message",
+    ):
         assert getattr(a, k) == getattr(b, k), k
     assert a.meta == b.meta
     assert a.summary() == b.summary()
@@ -155,10 +166,27 @@ def test_save_load_round_trip_synthetic(tmp_path: Path) -> None:
     r = synthetic(cross=True)
     r.meta = {"note": "x", "n": 3}
     r.message = "stopped at t = 0.99 s (sample 99): non-finite plant state"
-    r.finite = False
+    r.status = pb.RunStatus.PLANT_NONFINITE
     path = r.save(tmp_path / "sub" / "r.npz")
     assert path.is_file()
-    assert_same(r, pb.TrackingResult.load(path))
+    back = pb.TrackingResult.load(path)
+    assert_same(r, back)
+    assert back.status is pb.RunStatus.PLANT_NONFINITE and not back.finite and not back.completed
+
+
+def test_load_infers_the_status_of_a_file_written_before_it(tmp_path: Path) -> None:
+    import json
+
+    r = synthetic(cross=True)
+    r.message = "stopped at t = 0.99 s (sample 99): non-finite plant state"
+    path = r.save(tmp_path / "r.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    del meta["status"]
+    meta["finite"] = False  # what older files stored instead
+    np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
+    assert pb.TrackingResult.load(path).status is pb.RunStatus.CONTROLLER_NONFINITE
 
 
 def test_save_load_round_trip_of_a_real_run(tmp_path: Path, panda: pb.Robot) -> None:

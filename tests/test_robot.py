@@ -81,13 +81,6 @@ def test_regressor_two_link_property(x: list[float]) -> None:
     assert np.abs(robot.regressor(q, dq, dq_r, ddq_r) @ robot.theta - rhs).max() <= 1e-9 * max(1.0, np.abs(rhs).max())
 
 
-def test_regressor_into_matches_regressor(panda: pb.Robot, rng: np.random.Generator) -> None:
-    q, dq, dq_r, ddq_r = random_state(panda, rng)
-    out = np.empty((panda.nv, panda.n_parameters))
-    panda.regressor_into(out, panda.configuration(q), 0.5 * (dq + dq_r), 0.5 * (dq - dq_r), ddq_r)
-    np.testing.assert_allclose(out, panda.regressor(q, dq, dq_r, ddq_r), atol=1e-12)
-
-
 # ---------------------------------------------------------------- M and C
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "kinova", "xarm7", "z1", "so100"])
 def test_mass_matrix_symmetric_positive_definite(name: str) -> None:

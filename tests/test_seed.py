@@ -198,8 +198,7 @@ def test_eq33_reading_is_a_different_law(arm: pb.Robot) -> None:
     np.testing.assert_allclose(t24.adapt_signal * J2, t33.adapt_signal / J2)
     with pytest.raises(pb.NonFiniteError, match="outside"):
         seed.PaperLawEq33(arm, b, **kw).law(np.array([4.2, 0.0]), dq, qd, dqd, ddqd)
-    ctrl = seed.PaperLawEq33(arm, b, **kw)
-    assert ctrl.fast() is ctrl  # no fast kernel may stand in for the overridden law in the sampled loop
+    assert "paper_eq33" not in pb.CONTROLLERS  # a study variant, not a law the CLI offers
 
 
 # ---------------------------------------------------------------- figures, headless

@@ -1,24 +1,29 @@
-"""Adaptive tracking laws: one abstract base, one law per module."""
+"""Adaptive tracking laws: one abstract base, one law per module.
+
+Every module of this package is imported here, so a new law is one new file: defining a
+:class:`Controller` subclass with a ``name`` registers it in :data:`CONTROLLERS`.
+"""
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 from typing import Any
 
 from ..bounds import JointBounds
 from ..errors import ConfigError
 from ..robot import Robot
-from .barrier import BarrierLaw
-from .base import Controller, LawTerms
-from .cbf_qp import CbfQpSlotineLi
-from .clamped import ClampedSlotineLi
-from .paper import PaperLaw
+from .base import CONTROLLERS, Controller, LawTerms
 from .projection import ParameterBox
-from .slotine_li import SlotineLi
 
-CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (BarrierLaw, PaperLaw, SlotineLi, ClampedSlotineLi, CbfQpSlotineLi)
-}
-"""Laws by the name ``track(controller=...)`` accepts."""
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
+
+from .barrier import BarrierLaw  # noqa: E402  (re-exports, after every law is registered)
+from .cbf_qp import CbfQpSlotineLi  # noqa: E402
+from .clamped import ClampedSlotineLi  # noqa: E402
+from .paper import PaperLaw  # noqa: E402
+from .slotine_li import SlotineLi  # noqa: E402
 
 
 def make_controller(name: str, robot: Robot, bounds: JointBounds | None = None, **gains: Any) -> Controller:
@@ -34,6 +39,8 @@ def make_controller(name: str, robot: Robot, bounds: JointBounds | None = None, 
 __all__ = [
     "CONTROLLERS",
     "BarrierLaw",
+    "CbfQpSlotineLi",
+    "ClampedSlotineLi",
     "Controller",
     "LawTerms",
     "PaperLaw",

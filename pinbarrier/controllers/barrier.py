@@ -45,13 +45,13 @@ sampled loop with effort limits (derivation and measurements: ``docs/theory.md``
 
    .. math::
       \tau = \underbrace{Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta + \hat d - \hat M\ddot q_r}_{\tau_h}
-          + c\,\underbrace{\hat M(q)\,(\ddot q_r - k\,s)}_{\tau_a},\qquad
+          + \eta\,\underbrace{\hat M(q)\,(\ddot q_r - k\,s)}_{\tau_a},\qquad
       \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s),\quad \dot{\hat d} = \mathrm{proj}(-\Gamma_d\, s),
 
       k = \min\Big(\frac{\kappa}{T},\ \max_j \omega_j \max\big(\tfrac{J_{c,j}}{J_j},
           \tfrac{K_{v,c,j}}{K_{v,j}}\big)^2\Big).
 
-   With :math:`c = 1` this is :math:`Y\hat\theta + \hat d - k\hat M s`.
+   With :math:`\eta = 1` this is :math:`Y\hat\theta + \hat d - k\hat M s` (the adaptation signal is :math:`w = s`).
    :math:`\hat d` is a constant-torque column appended to the regressor (a disturbance estimate,
    :math:`\Gamma_d = \omega_d^2\,m_j`): with
    :math:`V = \tfrac12 s^TMs + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta + \tfrac12\tilde d^T\Gamma_d^{-1}\tilde d`,
@@ -62,14 +62,14 @@ sampled loop with effort limits (derivation and measurements: ``docs/theory.md``
    joint's effective inertia :math:`m_j`) is what gives :math:`s_\phi = J^{-1}s \in L_2` in
    continuous time.
 
-5. **Effort limits.** :math:`c \in [c_{\min}, 1]` is the largest scale for which the command
+5. **Effort limits.** :math:`\eta \in [\eta_{\min}, 1]` is the largest scale for which the command
    stays within the effort limits on every joint whose holding torque :math:`\tau_h` fits. Only
    the commanded *acceleration* :math:`\hat M(\ddot q_r - ks)` is scaled, so the arm decelerates
    along the same joint-space direction, just more slowly; clipping a coupled command joint by
    joint instead lets one joint's braking accelerate another through :math:`M`'s off-diagonal
    terms (measured: on the 2-link arm from q(0) = (−2.5, −7), q̇(0) = (−10, 3), braking joint 1 at
    its 200 N·m limit drove q̇2 9 rad/s past its bound within 20 ms with the earlier scaling of
-   the feedback alone; with this split it stays inside). While :math:`c < 1` the estimates are
+   the feedback alone; with this split it stays inside). While :math:`\eta < 1` the estimates are
    frozen (anti-windup), and the Lyapunov argument is the saturated one, not the one above.
    :meth:`compute` (continuous time) uses the current :math:`\hat d` without updating it;
    :meth:`step` updates both estimates.
@@ -77,16 +77,162 @@ sampled loop with effort limits (derivation and measurements: ``docs/theory.md``
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..barrier import BarrierTransform
+from .. import kernels
 from ..errors import ConfigError
-from .base import Controller, FloatArray, LawTerms
+from ..kernels import DDQ_R, DQ_R, V_MINUS, V_PLUS, W, columns, jit, logit, table
+from .base import Controller, FloatArray
 
 _UNLIMITED_ACCEL = 50.0  # rad/s², braking deceleration assumed for a joint without effort limit
+
+
+class Params(NamedTuple):
+    """Per-joint constants (theory §4.3): the position and velocity intervals, the readings of q
+    and dq a hair inside them, :math:`\\Lambda`, the band's caps and braking, the damping schedule."""
+
+    pos_bounded: float
+    pos_lo: float
+    pos_up: float
+    pos_width: float
+    pos_mu: float
+    q_in_lo: float
+    q_in_up: float
+    vel_bounded: float
+    vel_lo: float
+    vel_up: float
+    vel_width: float
+    dq_in_lo: float
+    dq_in_up: float
+    lam: float
+    q_hi: float
+    """:math:`A_m`, the upper end the stopping curve aims at."""
+    q_lo: float
+    v_hi: float
+    """:math:`(1 - m_v)\\Delta_2`."""
+    neg_v_lo: float
+    """:math:`-(1 - m_v)\\delta_2`."""
+    a_brake: float
+    a_max: float
+    J_c: float
+    Kv_c: float
+    omega: float
+    """:math:`\\omega_j` of the damping schedule."""
+    nu: float
+    """:math:`\\nu`, the knee of the velocity barrier (one value for every joint)."""
+
+
+C = columns(Params)
+
+
+@jit
+def band_edge(dist, v_cap, toward, a_brake):  # type: ignore[no-untyped-def]
+    """One edge :math:`h` of the viable band toward a bound at ``dist``, and :math:`\\dot h`."""
+    stop = math.sqrt(2.0 * a_brake * max(dist, 0.0))
+    if stop < v_cap:
+        return stop, -a_brake * min(max(toward / max(stop, 1e-12), -1.0), 1.0)
+    return v_cap, 0.0
+
+
+@jit
+def soft_cap(u, h, nu):  # type: ignore[no-untyped-def]
+    """:math:`(\\sigma, \\partial\\sigma/\\partial u, \\partial\\sigma/\\partial h)` of the upper side: identity
+    up to :math:`\\nu h`, then :math:`h(\\nu + (1-\\nu)\\tanh z)`; :math:`\\sigma \\to 0` as :math:`h \\to 0`."""
+    hs = max(h, 1e-12)
+    if not u > nu * hs:
+        return u, 1.0, 0.0
+    t = math.tanh((u - nu * hs) / ((1.0 - nu) * hs))
+    d_h = nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs if math.isfinite(h) else 0.0
+    return hs * (nu + (1.0 - nu) * t), 1.0 - t * t, d_h
+
+
+@jit
+def barrier_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def]
+    """Per joint: the barrier-coordinate reference (1), band (2) and velocity barrier (3) into
+    ``out``, :math:`w = s`; returns the uncapped damping rate :math:`\\max_j \\omega_j g_j^2` (4)."""
+    k = -math.inf
+    for j in range(q.shape[0]):
+        x, v, xd, vd, ad = q[j], dq[j], q_d[j], dq_d[j], ddq_d[j]
+        lam = P[j, C.lam]
+        # 1. position reference in barrier coordinates (q read just inside its interval)
+        if P[j, C.pos_bounded] > 0.0:
+            lo, up, wd, mu = P[j, C.pos_lo], P[j, C.pos_up], P[j, C.pos_width], P[j, C.pos_mu]
+            xb = min(max(x, P[j, C.q_in_lo]), P[j, C.q_in_up])
+            J, J_d = (xb - lo) * (up - xb) / wd, (xd - lo) * (up - xd) / wd
+            rho, rho_d = (up + lo - 2.0 * xb) / wd, (up + lo - 2.0 * xd) / wd
+            e = logit(xb, lo, up, mu) - logit(xd, lo, up, mu)
+        else:
+            J, J_d, rho, rho_d, e = 1.0, 1.0, 0.0, 0.0, x - xd
+        dphi_d = vd / J_d
+        ddphi_d = ad / J_d - rho_d * (dphi_d * dphi_d)
+        dphi_r = dphi_d - lam * e
+        u = J * dphi_r
+        du = rho * v * dphi_r + J * ddphi_d - lam * (v - J * dphi_d)
+        # 2-3. viable band edge and soft cap on the side u points to
+        nu = P[j, C.nu]
+        if u > 0:
+            h, dh = band_edge(P[j, C.q_hi] - x, P[j, C.v_hi], v, P[j, C.a_brake])
+            dq_r, d_u, d_h = soft_cap(u, h, nu)
+            ddq_r = d_u * du + d_h * dh
+        else:
+            h, dh = band_edge(x - P[j, C.q_lo], P[j, C.neg_v_lo], -v, P[j, C.a_brake])
+            dq_r, d_u, d_h = soft_cap(-u, h, nu)
+            dq_r = -dq_r
+            ddq_r = d_u * du - d_h * dh
+        a_max = P[j, C.a_max]
+        ddq_r = min(max(ddq_r, -a_max), a_max)
+        # 4. damping schedule: omega_j max(J_c/J, K_vc/K_v)^2
+        if P[j, C.vel_bounded] > 0.0:
+            vb = min(max(v, P[j, C.dq_in_lo]), P[j, C.dq_in_up])
+            Kv = (vb - P[j, C.vel_lo]) * (P[j, C.vel_up] - vb) / P[j, C.vel_width]
+        else:
+            Kv = 1.0
+        g = max(P[j, C.J_c] / J, P[j, C.Kv_c] / Kv)
+        k = max(k, P[j, C.omega] * (g * g))
+        out[V_PLUS, j] = 0.5 * (v + dq_r)
+        out[V_MINUS, j] = 0.5 * (v - dq_r)
+        out[DDQ_R, j] = ddq_r
+        out[W, j] = v - dq_r
+        out[DQ_R, j] = dq_r
+    return k
+
+
+@jit
+def torque_scale(tau_h, tau_a, limit, eta_min):  # type: ignore[no-untyped-def]
+    """Largest :math:`\\eta \\le 1` with :math:`|\\tau_h + \\eta\\tau_a| \\le \\tau_{\\max}` on every joint whose
+    holding torque fits (at least ``eta_min``)."""
+    room = math.inf
+    for j in range(tau_h.shape[0]):
+        ff, fb, lim = tau_h[j], tau_a[j], limit[j]
+        if abs(ff) < lim and abs(fb) > 0.0 and abs(ff + fb) > lim:
+            room = min(room, (lim - math.copysign(1.0, fb) * ff) / abs(fb))
+    return 1.0 if room == math.inf else min(max(room, eta_min), 1.0)
+
+
+@jit
+def scaled_torque(tau_ff, M, s, ddq_r, k, limit, eta_min, out):  # type: ignore[no-untyped-def]
+    """(5) ``out`` = :math:`\\tau_h + \\eta\\tau_a` with :math:`\\tau_h = \\tau_{ff} - \\hat M\\ddot q_r`,
+    :math:`\\tau_a = \\hat M(\\ddot q_r - ks)`; returns :math:`\\eta`, NaN if the torque is not finite."""
+    n = tau_ff.shape[0]
+    hold = np.empty(n)
+    acc = np.empty(n)
+    for j in range(n):
+        Ma, Ms = 0.0, 0.0
+        for i in range(n):
+            Ma += M[j, i] * ddq_r[i]
+            Ms += M[j, i] * s[i]
+        hold[j] = tau_ff[j] - Ma
+        acc[j] = Ma - k * Ms
+    eta = torque_scale(hold, acc, limit, eta_min)
+    for j in range(n):
+        out[j] = hold[j] + eta * acc[j]
+        if not math.isfinite(out[j]):
+            return math.nan
+    return eta
 
 
 class BarrierLaw(Controller):
@@ -101,10 +247,11 @@ class BarrierLaw(Controller):
         control_period: the sample period :math:`T` the cap is computed for.
         observer: :math:`\\omega_d` in 1/s of the disturbance estimate (0 disables it).
         disturbance_box: :math:`|\\hat d_j|` is kept below this fraction of the effort limit.
-        min_scale: :math:`c_{\\min}`, floor of the acceleration scale (default 0: the holding torque alone).
+        min_scale: :math:`\\eta_{\\min}`, floor of the acceleration scale (default 0: the holding torque alone).
     """
 
     name = "barrier"
+    terms = staticmethod(barrier_terms)
 
     def __init__(
         self,
@@ -147,25 +294,29 @@ class BarrierLaw(Controller):
         self.observer, self.disturbance_box = float(observer), float(disturbance_box)
         robot, pos, vel = self.robot, self.bounds.position, self.bounds.velocity
         n = robot.nv
-        self._J_c = np.where(pos.bounded, 0.25 * (pos.upper - pos.lower), 1.0)
-        self._Kv_c = np.where(vel.bounded, 0.25 * (vel.upper - vel.lower), 1.0)
-        self._m = 1.0 / np.abs(robot.inverse_mass_matrix(robot.neutral())).sum(axis=1)
-        self._rate = self.kd / self._m  # ω_j, 1/s
+        self.J_c = np.where(pos.bounded, 0.25 * (pos.upper - pos.lower), 1.0)
+        self.Kv_c = np.where(vel.bounded, 0.25 * (vel.upper - vel.lower), 1.0)
+        self.m = 1.0 / np.abs(robot.inverse_mass_matrix(robot.neutral())).sum(axis=1)
+        """:math:`m_j`, each joint's effective inertia at the middle of the range."""
+        self.omega = self.kd / self.m  # ω_j, 1/s
         width = np.where(pos.bounded, pos.upper - pos.lower, 0.0)
-        self._q_hi = np.where(pos.bounded, pos.upper - self.position_margin * width, np.inf)
-        self._q_lo = np.where(pos.bounded, pos.lower + self.position_margin * width, -np.inf)
-        self._v_hi = (1.0 - self.velocity_margin) * vel.upper
-        self._v_lo = (1.0 - self.velocity_margin) * vel.lower
-        self.effort = robot.effort_limit.copy()
+        self.q_hi = np.where(pos.bounded, pos.upper - self.position_margin * width, np.inf)
+        self.q_lo = np.where(pos.bounded, pos.lower + self.position_margin * width, -np.inf)
+        self.v_hi = (1.0 - self.velocity_margin) * vel.upper
+        self.v_lo = (1.0 - self.velocity_margin) * vel.lower
+        self.effort = np.ascontiguousarray(robot.effort_limit, dtype=float)
         a_avail = self._available_deceleration()
         self.a_brake = self.brake * a_avail
         self.a_max = a_avail
-        self._gamma_d = self.observer**2 * self._m
-        box = np.where(np.isfinite(self.effort), self.disturbance_box * self.effort, np.inf)
-        self._d_box = box
+        self.gamma_d = self.observer**2 * self.m
+        self.d_box = np.where(np.isfinite(self.effort), self.disturbance_box * self.effort, np.inf)
         self.d_hat = np.zeros(n)
         self.scale = 1.0
-        """The torque scale :math:`c` of the last evaluation."""
+        """:math:`\\eta`, the acceleration scale of the last evaluation."""
+        self._k_cap = self.kappa / self.control_period
+        self._tau_ff = np.empty(n)
+        self._dt_d = math.nan
+        self._dt_gamma_d = np.empty(n)
 
     # ------------------------------------------------------------------ set-up
     def _available_deceleration(self) -> FloatArray:
@@ -187,135 +338,59 @@ class BarrierLaw(Controller):
         room = np.maximum(room, 0.2 * eff)
         return np.where(np.isfinite(room), room / m_max, _UNLIMITED_ACCEL)
 
+    def parameters(self) -> FloatArray:
+        pos, vel = self.bounds.position, self.bounds.velocity
+        eps_q = 1e-9 * np.where(pos.bounded, pos.upper - pos.lower, 1.0)  # a reading at a bound is just inside
+        eps_v = 1e-9 * np.where(vel.bounded, vel.upper - vel.lower, 1.0)
+        values = {
+            "pos_bounded": pos.bounded, "pos_lo": pos.safe_lower, "pos_up": pos.safe_upper,
+            "pos_width": pos.width, "pos_mu": pos.mu, "q_in_lo": pos.lower + eps_q, "q_in_up": pos.upper - eps_q,
+            "vel_bounded": vel.bounded, "vel_lo": vel.safe_lower, "vel_up": vel.safe_upper, "vel_width": vel.width,
+            "dq_in_lo": vel.lower + eps_v, "dq_in_up": vel.upper - eps_v, "lam": self.lam,
+            "q_hi": self.q_hi, "q_lo": self.q_lo, "v_hi": self.v_hi, "neg_v_lo": -self.v_lo,
+            "a_brake": self.a_brake, "a_max": self.a_max, "J_c": self.J_c, "Kv_c": self.Kv_c,
+            "omega": self.omega, "nu": self.nu,
+        }  # fmt: skip
+        return table(Params, values, self.robot.nv)
+
     def reset(self, theta0: ArrayLike | None = None) -> None:
         super().reset(theta0)
         self.d_hat = np.zeros(self.robot.nv)
         self.scale = 1.0
 
-    # ------------------------------------------------------------------ reference
-    def reference(
-        self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """:math:`(\\dot q_r, \\ddot q_r)` of the barrier reference in the viable band."""
-        pos = self.bounds.position
-        qb = _just_inside(pos, q)
-        J, J_d = pos.dinverse_at(qb), pos.dinverse_at(q_d)
-        rho, rho_d = pos.curvature_at(qb), pos.curvature_at(q_d)
-        dphi_d = dq_d / J_d
-        ddphi_d = ddq_d / J_d - rho_d * dphi_d**2
-        dphi_r = dphi_d - self.lam * (pos.forward(qb) - pos.forward(q_d))
-        u = J * dphi_r
-        du = rho * dq * dphi_r + J * ddphi_d - self.lam * (dq - J * dphi_d)
-        hi, dhi = self._band_edge(self._q_hi - q, self._v_hi, dq)
-        lo, dlo = self._band_edge(q - self._q_lo, -self._v_lo, -dq)
-        # upper side on u, lower side on -u (mirror)
-        up_v, up_u, up_h = _soft_cap(u, hi, self.nu)
-        lo_v, lo_u, lo_h = _soft_cap(-u, lo, self.nu)
-        upper = u > 0
-        dq_r = np.where(upper, up_v, -lo_v)
-        ddq_r = np.where(upper, up_u * du + up_h * dhi, lo_u * du - lo_h * dlo)
-        return dq_r, np.clip(ddq_r, -self.a_max, self.a_max)
-
-    def _band_edge(self, dist: FloatArray, v_cap: FloatArray, toward: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """One edge :math:`h` of the viable band (toward a bound at ``dist``) and :math:`\\dot h`."""
-        stop = np.sqrt(2.0 * self.a_brake * np.maximum(dist, 0.0))
-        active = stop < v_cap
-        h = np.where(active, stop, v_cap)
-        ratio = np.clip(toward / np.maximum(h, 1e-12), -1.0, 1.0)
-        return h, np.where(active, -self.a_brake * ratio, 0.0)
-
     # ------------------------------------------------------------------ damping and torque
-    def damping_rate(self, q: FloatArray, dq: FloatArray) -> float:
+    def damping_rate(self, q: ArrayLike, dq: ArrayLike) -> float:
         """Scalar :math:`k` of :math:`K = k\\hat M`: barrier-scheduled, capped for the sample period."""
-        pos, vel = self.bounds.position, self.bounds.velocity
-        J = pos.dinverse_at(_just_inside(pos, q))
-        Kv = vel.dinverse_at(_just_inside(vel, dq))
-        growth = np.maximum(self._J_c / J, self._Kv_c / Kv) ** 2
-        return float(min(self.kappa / self.control_period, float(np.max(self._rate * growth))))
+        z = np.zeros(self.robot.nv)
+        q = np.asarray(q, dtype=float)
+        self._evaluate(self._inputs(q, dq, q, z, z), regressor=False)
+        return min(self._k_cap, self._aux)
 
-    def _terms(
-        self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray, theta: FloatArray
-    ) -> tuple[LawTerms, FloatArray, float]:
-        dq_r, ddq_r = self.reference(q, dq, q_d, dq_d, ddq_d)
-        s = dq - dq_r
-        Y = self.robot.regressor(q, dq, dq_r, ddq_r)
-        tau_ff = Y @ theta + self.d_hat
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
         # Split the command into the part that holds the arm (gravity, Coriolis, d̂) and the
         # commanded acceleration M̂(q̈_r - k s); only the latter is scaled into the effort limits,
         # so every joint keeps its share of the braking (per-joint clipping of a coupled command
         # would let one joint's braking accelerate another through M's off-diagonal terms).
-        M = self.robot.mass_matrix(q)
-        accel = M @ (ddq_r - self.damping_rate(q, dq) * s)
-        tau_hold = tau_ff - M @ ddq_r
-        c = _torque_scale(tau_hold, accel, self.effort, self.min_scale)
-        tau = tau_hold + c * accel
-        return LawTerms(Y, tau - Y @ theta, s), tau, c
-
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
-        """Regressor, feedback (:math:`\\hat d - ck\\hat Ms`, scale from the current estimate) and :math:`s`."""
-        return self._terms(q, dq, q_d, dq_d, ddq_d, self.theta_hat)[0]
-
-    def compute(
-        self,
-        q: ArrayLike,
-        dq: ArrayLike,
-        q_d: ArrayLike,
-        dq_d: ArrayLike,
-        ddq_d: ArrayLike,
-        theta_hat: ArrayLike | None = None,
-    ) -> tuple[FloatArray, FloatArray]:
-        th = self.theta_hat if theta_hat is None else np.asarray(theta_hat, dtype=float)
-        x, v, x_d, v_d, a_d = self._inputs(q, dq, q_d, dq_d, ddq_d)
-        terms, tau, c = self._terms(x, v, x_d, v_d, a_d, th)
-        self._check_torque(tau, q, dq)
-        self.scale = c
-        if not self.adapt or c < 1.0:
-            return tau, np.zeros_like(th)
-        return tau, self._theta_rate(terms, th)
-
-    def step(
-        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
-    ) -> FloatArray:
-        x, v, x_d, v_d, a_d = self._inputs(q, dq, q_d, dq_d, ddq_d)
-        terms, tau, c = self._terms(x, v, x_d, v_d, a_d, self.theta_hat)
-        self._check_torque(tau, q, dq)
-        self.scale = c
-        if self.adapt and c >= 1.0:  # anti-windup: no learning while the command is being scaled down
-            self._advance_theta(terms, dt)
-            if self.observer > 0:
-                self.d_hat = np.clip(self.d_hat - dt * self._gamma_d * terms.adapt_signal, -self._d_box, self._d_box)
+        kernels.torque(Y, theta, self.d_hat, self._tau_ff)  # Y θ̂ + d̂
+        tau = np.empty(self.robot.nv)
+        out = self._out
+        k = min(self._k_cap, aux)
+        eta = scaled_torque(
+            self._tau_ff, self.robot.mass_matrix_at(qc), out[W], out[DDQ_R], k, self.effort, self.min_scale, tau
+        )
+        if eta == eta:
+            self.scale = float(eta)
         return tau
 
+    def _learns(self) -> bool:
+        return self.adapt and self.scale >= 1.0  # anti-windup: no learning while the command is scaled down
 
-def _soft_cap(u: FloatArray, h: FloatArray, nu: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    r""":math:`(\sigma, \partial\sigma/\partial u, \partial\sigma/\partial h)` of the upper side: identity up to
-    :math:`\nu h`, then :math:`h(\nu + (1-\nu)\tanh z)`; :math:`\sigma \to 0` as :math:`h \to 0`."""
-    hs = np.maximum(h, 1e-12)
-    w = (1.0 - nu) * hs
-    above = u > nu * hs
-    with np.errstate(over="ignore", invalid="ignore"):
-        z = np.where(above, (u - nu * hs) / w, 0.0)
-        t = np.tanh(z)
-        sig = np.where(above, hs * (nu + (1.0 - nu) * t), u)
-        d_u = np.where(above, 1.0 - t * t, 1.0)
-        d_h = np.where(above, nu + (1.0 - nu) * t - (1.0 - t * t) * u / hs, 0.0)
-    d_h = np.where(np.isfinite(h), d_h, 0.0)
-    return sig, d_u, d_h
-
-
-def _torque_scale(tau_ff: FloatArray, tau_fb: FloatArray, limit: FloatArray, c_min: float) -> float:
-    """Largest :math:`c \\le 1` with :math:`|\\tau_{h} + c\\,\\tau_{a}| \\le \\tau_{\\max}` on every joint whose
-    holding torque :math:`\\tau_h` (``tau_ff``) fits (at least ``c_min``); :math:`\\tau_a` is ``tau_fb``."""
-    fits = np.abs(tau_ff) < limit
-    push = fits & (np.abs(tau_fb) > 0) & (np.abs(tau_ff + tau_fb) > limit)
-    if not push.any():
-        return 1.0
-    room = (limit[push] - np.sign(tau_fb[push]) * tau_ff[push]) / np.abs(tau_fb[push])
-    return float(np.clip(room.min(), c_min, 1.0))
-
-
-def _just_inside(tr: BarrierTransform, x: FloatArray) -> FloatArray:
-    """``x`` clipped a hair inside its interval: a measurement at or past a bound (sensor noise)
-    is read as just inside, where :math:`J \\approx 0`, so the reference asks to stop, the safe answer."""
-    eps = 1e-9 * np.where(tr.bounded, tr.upper - tr.lower, 1.0)
-    return np.where(tr.bounded, np.clip(x, tr.lower + eps, tr.upper - eps), x)
+    def _advance(self, Y: FloatArray, dt: float) -> None:
+        super()._advance(Y, dt)
+        if self.observer > 0:
+            if dt != self._dt_d:
+                np.multiply(dt, self.gamma_d, out=self._dt_gamma_d)
+                self._dt_d = dt
+            d_hat = np.empty(self.robot.nv)  # a new array: callers may hold the old one
+            kernels.clip_step(self.d_hat, self._dt_gamma_d, self._out[W], self.d_box, d_hat)
+            self.d_hat = d_hat

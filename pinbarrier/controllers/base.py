@@ -1,40 +1,49 @@
-r"""Abstract adaptive tracking law.
+r"""The one abstract base of every tracking law, and the registry that lists them.
 
-Every law here has the same shape (seed eqs. 41 and 43, and Slotine–Li):
+Every law here has the same shape (seed eqs. 41 and 43, and Slotine–Li; ``docs/theory.md`` §4):
 
 .. math::
    \tau = Y(q, \dot q, \dot q_r, \ddot q_r)\,\hat\theta + \tau_{fb}, \qquad
-   \dot{\hat\theta} = \mathrm{proj}\big(-\Gamma\, Y^T \sigma\big),
+   \dot{\hat\theta} = \mathrm{proj}\big(-\Gamma\, Y^T w\big),
 
-where a subclass defines the reference velocity :math:`\dot q_r`, acceleration
-:math:`\ddot q_r`, the feedback :math:`\tau_{fb}` and the adaptation signal :math:`\sigma`
-(:meth:`Controller.law`). :math:`\Gamma` is the adaptation *gain* (the seed writes
-:math:`\Gamma^{-1}` for it). A law is a per-sample object, usable in any loop::
+where a law defines the reference velocity :math:`\dot q_r`, acceleration :math:`\ddot q_r`,
+the feedback :math:`\tau_{fb}` and the adaptation signal :math:`w`. :math:`\Gamma` is the
+adaptation *gain* (the seed writes :math:`\Gamma^{-1}` for it).
 
-    tau = controller.step(q, dq, q_d, dq_d, ddq_d, dt)   # torque for the next period, estimate updated
+**A law is one file.** It subclasses :class:`Controller` with a ``name``, builds its per-joint
+constants once (:meth:`Controller.parameters`, a table whose columns a ``NamedTuple`` names) and
+gives one compiled kernel, :attr:`Controller.terms`, that writes the per-joint terms of one sample
+(:mod:`pinbarrier.kernels`). Defining the class registers it: it appears in
+:data:`CONTROLLERS`, :func:`~pinbarrier.controllers.make_controller`, ``track(controller=...)``,
+the CLI, the campaign and the law-generic tests. The same kernel serves the sampled loop
+(:meth:`Controller.step`) and continuous time (:meth:`Controller.compute`); there is no second
+copy of a law to keep equal (the tests hold a plain numpy restatement of each, as a check).
 
-:meth:`Controller.compute` is the pure form (torque and :math:`\dot{\hat\theta}` for a given
-estimate) used by the continuous-time simulation. A non-finite torque is never returned: it raises
-:class:`~pinbarrier.errors.NonFiniteError`.
+A non-finite torque is never returned: it raises :class:`~pinbarrier.errors.NonFiniteError`.
 """
 
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING, NamedTuple
+import math
+import numbers
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import kernels
 from ..bounds import JointBounds
 from ..errors import ConfigError, NonFiniteError, ShapeError
+from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W
 from ..robot import Robot
 from .projection import ParameterBox
 
-if TYPE_CHECKING:
-    from ..fast import FastController
-
 FloatArray = NDArray[np.float64]
+_F64 = np.dtype(np.float64)
+
+CONTROLLERS: dict[str, type[Controller]] = {}
+"""Laws by the name ``track(controller=...)`` accepts; filled by defining a :class:`Controller`."""
 
 
 class LawTerms(NamedTuple):
@@ -43,9 +52,9 @@ class LawTerms(NamedTuple):
     Y: FloatArray
     """Regressor (nv, n_theta)."""
     feedback: FloatArray
-    """:math:`\\tau_{fb}` (nv,)."""
+    """:math:`\\tau_{fb} = \\tau - Y\\hat\\theta` (nv,)."""
     adapt_signal: FloatArray
-    """:math:`\\sigma` in :math:`\\dot{\\hat\\theta} = -\\Gamma Y^T \\sigma` (nv,)."""
+    """:math:`w` in :math:`\\dot{\\hat\\theta} = -\\Gamma Y^T w` (nv,)."""
 
 
 def _gain_vector(value: ArrayLike, n: int, what: str) -> FloatArray:
@@ -113,7 +122,19 @@ class Controller(abc.ABC):
         adapt: False freezes :math:`\\hat\\theta` (pure computed-torque-like law).
     """
 
-    name: str = "controller"
+    name: ClassVar[str] = "controller"
+    terms: ClassVar[Any]
+    """The law's compiled per-joint kernel ``terms(q, dq, q_d, dq_d, ddq_d, P, out) -> float``: it
+    fills the rows ``V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R`` of ``out`` (:mod:`pinbarrier.kernels`)
+    and returns a number the law's :meth:`_command` may use, NaN where the state is outside the
+    law's domain."""
+
+    def __init_subclass__(cls, register: bool = True, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if register and "name" in cls.__dict__:
+            if cls.name in CONTROLLERS and CONTROLLERS[cls.name].__qualname__ != cls.__qualname__:
+                raise ConfigError(f"two laws are called {cls.name!r}: {CONTROLLERS[cls.name]} and {cls}")
+            CONTROLLERS[cls.name] = cls
 
     def __init__(
         self,
@@ -155,23 +176,63 @@ class Controller(abc.ABC):
         if not self.box.contains(theta0):
             raise ConfigError("theta0 lies outside the projection box; widen the box or move theta0")
         self.theta0 = theta0.copy()
-        self.theta_hat = theta0.copy()
+        self._theta = theta0.copy()
         self.adapt = adapt
+        self._out = np.zeros((6, n))  # rows V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R of the terms kernel
+        self._same_q = robot.nq == robot.nv  # else the configuration needs (cos, sin) per continuous joint
+        self._dt = math.nan
+        self._dt_gamma = np.empty(p)
+        self._P: FloatArray | None = None  # the law's table, built at the first sample (after __init__)
+
+    @property
+    def theta_hat(self) -> FloatArray:
+        """:math:`\\hat\\theta`, updated in place by :meth:`step`."""
+        return self._theta
+
+    @theta_hat.setter
+    def theta_hat(self, value: ArrayLike) -> None:
+        v = np.array(value, dtype=float)  # a float64 copy: the kernels update it in place
+        if v.shape != self._theta.shape:
+            raise ShapeError(f"theta_hat must have shape {self._theta.shape}, got {v.shape}")
+        self._theta = v
 
     def reset(self, theta0: ArrayLike | None = None) -> None:
         """Start again from ``theta0`` (default: the constructor's)."""
-        self.theta_hat = (self.theta0 if theta0 is None else np.asarray(theta0, dtype=float)).copy()
+        self.theta_hat = self.theta0 if theta0 is None else theta0
 
-    def fast(self) -> Controller | FastController:
-        """The allocation-light per-sample path of this law (:mod:`pinbarrier.fast`), sharing its
-        estimate; ``self`` if the law has none. Same ``step`` signature and numbers."""
-        from ..fast import fast_controller  # the fast module builds on this one
-
-        return fast_controller(self) or self
-
+    # ------------------------------------------------------------------ what a law defines
     @abc.abstractmethod
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
-        """Regressor, feedback and adaptation signal at one instant."""
+    def parameters(self) -> FloatArray:
+        """The law's per-joint constants, the table ``P`` its :attr:`terms` kernel reads (built once)."""
+
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
+        """Torque from the regressor and the terms: :math:`Y\\hat\\theta + \\tau_{fb}` (a new array)."""
+        tau = np.empty(self.robot.nv)
+        kernels.torque(Y, theta, self._out[FB], tau)
+        return tau
+
+    def _learns(self) -> bool:
+        """Whether the estimate moves at this sample (after :meth:`_command`)."""
+        return self.adapt
+
+    def _describe_outside(self, q: FloatArray, dq: FloatArray) -> str:
+        """Why the terms kernel returned NaN (a law with a domain says which joint left it)."""
+        return "the state is outside the law's domain"
+
+    # ------------------------------------------------------------------ the per-sample API
+    def step(
+        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
+    ) -> FloatArray:
+        """One sample: torque to hold for ``dt``; :math:`\\hat\\theta` advanced by ``dt`` (Euler, clipped)."""
+        if not (type(dt) is float and 0.0 < dt < math.inf):
+            dt = _period(dt)
+        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
+        Y, qc = self._evaluate(x)
+        tau = self._command(Y, self._theta, self._aux, qc)
+        self._check_torque(tau, x)
+        if self._learns():
+            self._advance(Y, dt)
+        return tau
 
     def compute(
         self,
@@ -182,52 +243,98 @@ class Controller(abc.ABC):
         ddq_d: ArrayLike,
         theta_hat: ArrayLike | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """Torque and (projected) :math:`\\dot{\\hat\\theta}` for the estimate ``theta_hat``."""
-        th = self.theta_hat if theta_hat is None else np.asarray(theta_hat, dtype=float)
-        terms = self.law(*self._inputs(q, dq, q_d, dq_d, ddq_d))
-        tau = terms.Y @ th + terms.feedback
-        self._check_torque(tau, q, dq)
-        if not self.adapt:
-            return tau, np.zeros_like(th)
-        return tau, self._theta_rate(terms, th)
+        """Torque and (projected) :math:`\\dot{\\hat\\theta}` for the estimate ``theta_hat`` (continuous time)."""
+        th = self._theta if theta_hat is None else np.ascontiguousarray(theta_hat, dtype=float)
+        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
+        Y, qc = self._evaluate(x)
+        tau = self._command(Y, th, self._aux, qc)
+        self._check_torque(tau, x)
+        rate = np.zeros_like(th)
+        if self._learns():
+            kernels.adapt_rate(th, Y, self._out[W], self.gamma, self.box.lower, self.box.upper, rate)
+        return tau, rate
 
-    def step(
-        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
-    ) -> FloatArray:
-        """One sample: torque to hold for ``dt``; :math:`\\hat\\theta` advanced by ``dt`` (Euler, clipped)."""
-        terms = self.law(*self._inputs(q, dq, q_d, dq_d, ddq_d))
-        tau = terms.Y @ self.theta_hat + terms.feedback
-        self._check_torque(tau, q, dq)
-        if self.adapt:
-            self._advance_theta(terms, dt)
-        return tau
+    def law(self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike) -> LawTerms:
+        """Regressor, feedback and adaptation signal at one instant (copies; the estimate is not moved)."""
+        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
+        Y, qc = self._evaluate(x)
+        tau = self._command(Y, self._theta, self._aux, qc)
+        return LawTerms(Y, tau - Y @ self._theta, self._out[W].copy())
 
-    def _theta_rate(self, terms: LawTerms, theta: FloatArray) -> FloatArray:
-        """Continuous-time update :math:`\\mathrm{proj}(-\\Gamma Y^T\\sigma)` at ``theta``."""
-        return self.box.project_rate(theta, -self.gamma * (terms.Y.T @ terms.adapt_signal))
+    def reference(
+        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """:math:`(\\dot q_r, \\ddot q_r)` at one instant."""
+        self._evaluate(self._inputs(q, dq, q_d, dq_d, ddq_d), regressor=False)
+        return self._out[DQ_R].copy(), self._out[DDQ_R].copy()
 
-    def _advance_theta(self, terms: LawTerms, dt: float) -> None:
+    # ------------------------------------------------------------------ machinery
+    def _evaluate(self, x: tuple[FloatArray, ...], regressor: bool = True) -> tuple[FloatArray, FloatArray]:
+        """Run the terms kernel on the checked inputs ``x``; the regressor and the configuration."""
+        if self._P is None:
+            self._P = self.parameters()
+        q, dq = x[0], x[1]
+        self._x = x  # the inputs of this evaluation, for a law whose command needs the state
+        aux = self.terms(*x, self._P, self._out)
+        if aux != aux:  # NaN: outside the law's domain, or a non-finite input reached a kernel test
+            self._raise_if_nonfinite(x)
+            raise NonFiniteError(f"{self.name}: {self._describe_outside(q, dq)}")
+        self._aux = float(aux)
+        qc = q if self._same_q else self.robot.configuration(q)
+        if not regressor:
+            return self._out, qc
+        out = self._out
+        return self.robot.split_regressor(qc, out[V_PLUS], out[V_MINUS], out[DDQ_R]), qc
+
+    def _advance(self, Y: FloatArray, dt: float) -> None:
         """Sampled update: one Euler step of ``dt``, clipped to the box (in place)."""
-        self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
-        self.box.clip(self.theta_hat)
+        if dt != self._dt:
+            np.multiply(dt, self.gamma, out=self._dt_gamma)
+            self._dt = dt
+        kernels.adapt(self._theta, Y, self._out[W], self._dt_gamma, self.box.lower, self.box.upper)
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
+        """The five state/desired vectors as float64 arrays of shape (nv,). Plain float64 arrays pass
+        as they are (their finiteness is checked through the torque they give); anything else is
+        converted and checked here."""
         n = self.robot.nv
+        if all(type(a) is np.ndarray and a.shape == (n,) and a.dtype == _F64 for a in arrays):
+            return arrays  # type: ignore[return-value]
         out = []
         for name, a in zip(("q", "dq", "q_d", "dq_d", "ddq_d"), arrays, strict=True):
-            v = np.asarray(a, dtype=float)
+            try:
+                v = np.ascontiguousarray(a, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ShapeError(f"{self.name}: {name} must be {n} numbers, got {a!r}") from exc
             if v.shape != (n,):
                 raise ShapeError(f"{name} must have shape ({n},), got {v.shape}")
+            out.append(v)
+        self._raise_if_nonfinite(tuple(out))
+        return tuple(out)
+
+    def _raise_if_nonfinite(self, x: tuple[FloatArray, ...]) -> None:
+        for name, v in zip(("q", "dq", "q_d", "dq_d", "ddq_d"), x, strict=True):
             if not np.isfinite(v).all():
                 i = int(np.flatnonzero(~np.isfinite(v))[0])
                 raise NonFiniteError(f"{self.name}: input {name} is {v[i]} at joint {self.robot.joint_names[i]!r}")
-            out.append(v)
-        return tuple(out)
 
-    def _check_torque(self, tau: FloatArray, q: ArrayLike, dq: ArrayLike) -> None:
-        if not np.isfinite(tau).all():
-            i = int(np.flatnonzero(~np.isfinite(tau))[0])
-            raise NonFiniteError(
-                f"{self.name}: torque at joint {self.robot.joint_names[i]!r} is {tau[i]} "
-                f"(q = {np.asarray(q)[i]:.6g}, dq = {np.asarray(dq)[i]:.6g}); the law left its domain"
-            )
+    def _check_torque(self, tau: FloatArray, x: tuple[FloatArray, ...]) -> None:
+        if np.isfinite(tau).all():
+            return
+        self._raise_if_nonfinite(x)
+        i = int(np.flatnonzero(~np.isfinite(tau))[0])
+        raise NonFiniteError(
+            f"{self.name}: torque at joint {self.robot.joint_names[i]!r} is {tau[i]} "
+            f"(q = {x[0][i]:.6g}, dq = {x[1][i]:.6g}); the law left its domain"
+        )
+
+
+def _period(dt: Any) -> float:
+    """The sample period as a float, or a ConfigError: a zero, negative or non-finite period would
+    move the estimate backwards or make it NaN."""
+    if not isinstance(dt, numbers.Real):
+        raise ConfigError(f"dt must be a number of seconds, got {dt!r}")
+    v = float(dt)
+    if not (0.0 < v < math.inf):
+        raise ConfigError(f"dt must be finite and > 0 (the period the torque is held), got {dt!r}")
+    return v

@@ -5,7 +5,7 @@ filter predicts :math:`\ddot q = \hat M^{-1}(\tau - \hat h)` with the controller
 (:math:`\hat h = \hat C\dot q + \hat g`, URDF parameters) and solves, every sample, with OSQP,
 
 .. math::
-   \min_{\tau,\ \xi}\ \|\tau - \tau_0\|^2 + \rho\|\xi\|^2\quad\text{s.t.}\quad
+   \min_{\tau,\ \xi}\ \|\tau - \tau_0\|^2 + p_\xi\|\xi\|^2\quad\text{s.t.}\quad
    |\tau| \le \tau_{\max},\quad \underline a \le \hat M^{-1}(\tau - \hat h) + \xi \le \bar a,
 
 where, per joint, :math:`[\underline a, \bar a]` (:meth:`CbfQpSlotineLi.acceleration_box`) is the
@@ -14,7 +14,7 @@ intersection of the exponential-CBF conditions
 :math:`\psi = A - q` and :math:`\psi = q - a` (relative degree 2) and
 :math:`\dot\psi + \alpha_v\psi \ge 0` for the velocity margins :math:`\psi = \Delta_2 - \dot q`,
 :math:`\dot q - \delta_2` (relative degree 1): every condition is on one joint's acceleration. The
-slack :math:`\xi` (penalty :math:`\rho`) keeps the QP feasible when the effort limits and the
+slack :math:`\xi` (penalty :math:`p_\xi`) keeps the QP feasible when the effort limits and the
 barrier constraints conflict; a solve that fails returns the saturated nominal torque. Model error
 (the true plant is not the nominal one) is not accounted for: the campaign measures its effect.
 """
@@ -24,7 +24,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 from .base import FloatArray
@@ -115,25 +114,12 @@ class CbfQpSlotineLi(SlotineLi):
         return np.clip(np.asarray(x[:n], dtype=float), -lim, lim)
 
     # ------------------------------------------------------------------ per-sample API
-    def compute(
-        self,
-        q: ArrayLike,
-        dq: ArrayLike,
-        q_d: ArrayLike,
-        dq_d: ArrayLike,
-        ddq_d: ArrayLike,
-        theta_hat: ArrayLike | None = None,
-    ) -> tuple[FloatArray, FloatArray]:
-        tau0, rate = super().compute(q, dq, q_d, dq_d, ddq_d, theta_hat)
-        return self.filter(np.asarray(q, float), np.asarray(dq, float), tau0), rate
-
-    def step(
-        self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
-    ) -> FloatArray:
-        tau0 = super().step(q, dq, q_d, dq_d, ddq_d, dt)
-        tau = self.filter(np.asarray(q, float), np.asarray(dq, float), tau0)
-        self._check_torque(tau, q, dq)
-        return tau
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
+        """The Slotine–Li torque, filtered (the estimate moves as Slotine–Li's)."""
+        tau0 = super()._command(Y, theta, aux, qc)
+        if not np.isfinite(tau0).all():
+            return tau0  # the caller raises, naming the joint
+        return self.filter(self._x[0], self._x[1], tau0)
 
 
 def _csc_data(Minv: FloatArray, n: int) -> FloatArray:

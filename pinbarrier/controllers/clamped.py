@@ -22,19 +22,66 @@ often.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from .base import FloatArray
-from .slotine_li import SlotineLi
+from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, table
+from .base import Controller, FloatArray
 
 
-class ClampedSlotineLi(SlotineLi):
+class Params(NamedTuple):
+    """Per-joint constants: the bounds (±inf where unbounded), :math:`\\Lambda`, :math:`K_D`, :math:`k_p`."""
+
+    q_lower: float
+    q_upper: float
+    dq_lower: float
+    dq_upper: float
+    lam: float
+    kd: float
+    k_position: float
+
+
+C = columns(Params)
+
+
+@jit
+def clamped_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def]
+    """Per joint: the clamped Slotine–Li reference, :math:`\\tau_{fb} = -K_D s`, :math:`w = s`."""
+    for j in range(q.shape[0]):
+        x, v, lam, kp = q[j], dq[j], P[j, C.lam], P[j, C.k_position]
+        a, A, vlo, vup = P[j, C.q_lower], P[j, C.q_upper], P[j, C.dq_lower], P[j, C.dq_upper]
+        qd = min(max(q_d[j], a), A)
+        u = dq_d[j] - lam * (x - qd)
+        du = ddq_d[j] - lam * (v - dq_d[j])
+        pos_hi = kp * (A - x)  # +inf on an unbounded joint
+        pos_lo = kp * (a - x)
+        hi = min(vup, pos_hi)
+        lo = max(vlo, pos_lo)
+        dq_r = min(max(u, lo), hi)
+        if u > hi:
+            ddq_r = -kp * v if pos_hi < vup else 0.0
+        elif u < lo:
+            ddq_r = -kp * v if pos_lo > vlo else 0.0
+        else:
+            ddq_r = du
+        s = v - dq_r
+        out[V_PLUS, j] = 0.5 * (v + dq_r)
+        out[V_MINUS, j] = 0.5 * s
+        out[DDQ_R, j] = ddq_r
+        out[FB, j] = -P[j, C.kd] * s
+        out[W, j] = s
+        out[DQ_R, j] = dq_r
+    return 0.0
+
+
+class ClampedSlotineLi(Controller):
     """Slotine–Li whose reference is clamped to the position and velocity limits (``k_position`` in 1/s)."""
 
     name = "clamped"
+    terms = staticmethod(clamped_terms)
 
     def __init__(self, *args: Any, k_position: float = 10.0, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -42,22 +89,13 @@ class ClampedSlotineLi(SlotineLi):
             raise ConfigError(f"k_position must be finite and > 0, got {k_position}")
         self.k_position = float(k_position)
 
-    def reference(
-        self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
+    def parameters(self) -> FloatArray:
         b = self.bounds
-        qd = np.clip(q_d, b.q_lower, b.q_upper)
-        u = dq_d - self.lam * (q - qd)
-        du = ddq_d - self.lam * (dq - dq_d)
-        with np.errstate(invalid="ignore"):  # inf * 0 never happens: bounds are finite or ±inf
-            pos_hi = self.k_position * (b.q_upper - q)
-            pos_lo = self.k_position * (b.q_lower - q)
-        hi = np.minimum(b.dq_upper, pos_hi)
-        lo = np.maximum(b.dq_lower, pos_lo)
-        dq_r = np.clip(u, lo, hi)
-        ddq_r = np.where(
-            u > hi,
-            np.where(pos_hi < b.dq_upper, -self.k_position * dq, 0.0),
-            np.where(u < lo, np.where(pos_lo > b.dq_lower, -self.k_position * dq, 0.0), du),
-        )
-        return dq_r, ddq_r
+        values: dict[str, ArrayLike] = {
+            "q_lower": b.q_lower,
+            "q_upper": b.q_upper,
+            "dq_lower": b.dq_lower,
+            "dq_upper": b.dq_upper,
+        }
+        values |= {"lam": self.lam, "kd": self.kd, "k_position": self.k_position}
+        return table(Params, values, self.robot.nv)

@@ -20,42 +20,120 @@ derivative of :math:`\tilde\phi_1` belongs, so even with exact :math:`\theta` a 
 remains; the feedback :math:`\beta\mathcal K_2 r` grows like :math:`(B')^2` near a bound, so a
 sampled loop goes non-finite. The state must be strictly inside the bounds: outside, :math:`B` is
 undefined and :meth:`~Controller.step` raises :class:`~pinbarrier.errors.NonFiniteError`.
+
+``reading="eq33"`` takes the chapter's other reading, :math:`\mathcal K = \partial B^{-1}/\partial\varphi = J`
+(for the sensitivity study, :class:`pinbarrier.seed.PaperLawEq33`).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from typing import Any, NamedTuple
 
-from ..errors import NonFiniteError
-from .base import Controller, FloatArray, LawTerms
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ConfigError
+from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, logit, table
+from .base import Controller, FloatArray
+
+
+class Params(NamedTuple):
+    """Per-joint constants: each interval (a, A) of the transform, its width A - a and offset
+    :math:`\\mu` (theory §1; ``bounded`` = 0 for the identity), :math:`\\Lambda`, :math:`\\beta`."""
+
+    pos_bounded: float
+    pos_lo: float
+    pos_up: float
+    pos_mu: float
+    pos_width: float
+    vel_bounded: float
+    vel_lo: float
+    vel_up: float
+    vel_mu: float
+    vel_width: float
+    lam: float
+    kd: float
+    k_is_j: float
+    """1: read :math:`\\mathcal K` as :math:`J = dB^{-1}/d\\varphi` (eq. 33), 0: as :math:`B'` (eqs. 24-27)."""
+
+
+C = columns(Params)
+
+
+@jit
+def paper_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def]
+    """Seed eqs. (37)-(43) per joint; NaN if a state is outside its interval (B undefined there)."""
+    for j in range(q.shape[0]):
+        x, v, xd, vd, ad = q[j], dq[j], q_d[j], dq_d[j], ddq_d[j]
+        if P[j, C.pos_bounded] > 0.0:
+            lo, up, mu, wd = P[j, C.pos_lo], P[j, C.pos_up], P[j, C.pos_mu], P[j, C.pos_width]
+            if not (lo < x and x < up):
+                return math.nan
+            phi1, phi1_d = logit(x, lo, up, mu), logit(xd, lo, up, mu)  # eq. (22)
+            K1 = (x - lo) * (up - x) / wd if P[j, C.k_is_j] > 0.0 else wd / ((x - lo) * (up - x))
+        else:
+            phi1, phi1_d, K1 = x, xd, 1.0
+        if P[j, C.vel_bounded] > 0.0:
+            lo, up, mu, wd = P[j, C.vel_lo], P[j, C.vel_up], P[j, C.vel_mu], P[j, C.vel_width]
+            if not (lo < v and v < up):
+                return math.nan
+            phi2, phi2_d = logit(v, lo, up, mu), logit(vd, lo, up, mu)
+            K2 = (v - lo) * (up - v) / wd if P[j, C.k_is_j] > 0.0 else wd / ((v - lo) * (up - v))
+            dphi2_d = wd / ((vd - lo) * (up - vd)) * ad  # B'(dq_d) ddq_d
+        else:
+            phi2, phi2_d, K2, dphi2_d = v, vd, 1.0, ad
+        e1, e2 = phi1 - phi1_d, phi2 - phi2_d
+        a = dphi2_d - P[j, C.lam] * e2  # eq. (38)
+        dq_r = (phi2_d - P[j, C.lam] * e1) / K1  # K1^-1 v, eq. (39)
+        r = e2 + P[j, C.lam] * e1  # eq. (40)
+        out[V_PLUS, j] = 0.5 * (v + dq_r)
+        out[V_MINUS, j] = 0.5 * (v - dq_r)
+        out[DDQ_R, j] = a / K2
+        out[FB, j] = -P[j, C.kd] * K2 * r  # eq. (41)
+        out[W, j] = K2 * r  # eq. (43)
+        out[DQ_R, j] = dq_r
+    return 1.0
 
 
 class PaperLaw(Controller):
-    """Seed eqs. (37)–(43) as printed, on the bounds' barrier transforms."""
+    """Seed eqs. (37)–(43) as printed, on the bounds' barrier transforms.
+
+    Args (besides :class:`~pinbarrier.controllers.base.Controller`'s):
+        reading: ``"eq24"`` (default, :math:`\\mathcal K = B'`) or ``"eq33"`` (:math:`\\mathcal K = J`).
+    """
 
     name = "paper"
+    terms = staticmethod(paper_terms)
+
+    def __init__(self, *args: Any, reading: str = "eq24", **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if reading not in ("eq24", "eq33"):
+            raise ConfigError(f"reading must be 'eq24' (K = B') or 'eq33' (K = dB^-1/dphi), got {reading!r}")
+        self.reading = reading
+
+    def parameters(self) -> FloatArray:
+        pos, vel = self.bounds.position, self.bounds.velocity
+        values: dict[str, ArrayLike] = {"lam": self.lam, "kd": self.kd, "k_is_j": float(self.reading == "eq33")}
+        for key, tr in (("pos", pos), ("vel", vel)):
+            values |= {f"{key}_bounded": tr.bounded, f"{key}_lo": tr.safe_lower, f"{key}_up": tr.safe_upper}
+            values |= {f"{key}_mu": tr.mu, f"{key}_width": tr.width}
+        return table(Params, values, self.robot.nv)
 
     def coordinate_gains(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """:math:`(\\mathcal K_1, \\mathcal K_2)`, here :math:`B'(x)` (eqs. 24-27)."""
-        return self.bounds.position.dforward(q), self.bounds.velocity.dforward(dq)
-
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
+        """:math:`(\\mathcal K_1, \\mathcal K_2)` in the law's reading."""
         pos, vel = self.bounds.position, self.bounds.velocity
-        for kind, x, tr in (("position", q, pos), ("velocity", dq, vel)):
+        if self.reading == "eq33":
+            return pos.dinverse_at(q), vel.dinverse_at(dq)
+        return pos.dforward(q), vel.dforward(dq)
+
+    def _describe_outside(self, q: FloatArray, dq: FloatArray) -> str:
+        for kind, x, tr in (("position", q, self.bounds.position), ("velocity", dq, self.bounds.velocity)):
             inside = tr.contains(x)
             if not inside.all():
                 i = int(np.flatnonzero(~inside)[0])
-                raise NonFiniteError(
-                    f"{self.name}: joint {self.robot.joint_names[i]!r} {kind} {x[i]:.6g} is outside "
+                return (
+                    f"joint {self.robot.joint_names[i]!r} {kind} {x[i]:.6g} is outside "
                     f"({tr.lower[i]:.6g}, {tr.upper[i]:.6g}); the barrier transform is undefined there"
                 )
-        phi1, phi2 = pos.forward(q), vel.forward(dq)
-        phi1_d, phi2_d = pos.forward(q_d), vel.forward(dq_d)
-        K1, K2 = self.coordinate_gains(q, dq)
-        dphi2_d = vel.dforward(dq_d) * ddq_d
-        e1, e2 = phi1 - phi1_d, phi2 - phi2_d
-        a = dphi2_d - self.lam * e2
-        v = phi2_d - self.lam * e1
-        r = e2 + self.lam * e1
-        Y = self.robot.regressor(q, dq, v / K1, a / K2)
-        return LawTerms(Y, -self.kd * K2 * r, K2 * r)
+        return "the state is outside the barrier intervals"

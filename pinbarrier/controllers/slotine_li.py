@@ -1,11 +1,11 @@
-r"""Slotine–Li adaptive tracking without any barrier (the seed's "without BF").
+r"""Slotine–Li adaptive tracking without any barrier (the seed's "without BF"; theory §4.1).
 
 .. math::
    \tilde q = q - q_d,\quad \dot q_r = \dot q_d - \Lambda\tilde q,\quad
    \ddot q_r = \ddot q_d - \Lambda(\dot q - \dot q_d),\quad s = \dot q - \dot q_r,
 
    \tau = Y(q, \dot q, \dot q_r, \ddot q_r)\hat\theta - K_D s,\qquad
-   \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s).
+   \dot{\hat\theta} = \mathrm{proj}(-\Gamma Y^T s)\quad (w = s).
 
 With :math:`V = \tfrac12 s^T M s + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta` and
 :math:`\dot M - 2C` skew, :math:`\dot V = -s^T K_D s \le 0`: :math:`s \to 0`, hence
@@ -14,21 +14,43 @@ With :math:`V = \tfrac12 s^T M s + \tfrac12\tilde\theta^T\Gamma^{-1}\tilde\theta
 
 from __future__ import annotations
 
-from .base import Controller, FloatArray, LawTerms
+from typing import NamedTuple
+
+from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, table
+from .base import Controller, FloatArray
+
+
+class Params(NamedTuple):
+    """Per-joint constants of the law: :math:`\\Lambda` and :math:`K_D`."""
+
+    lam: float
+    kd: float
+
+
+C = columns(Params)
+
+
+@jit
+def slotine_li_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def]
+    """Per joint j: the reference, :math:`s`, :math:`\\tau_{fb} = -K_D s`, :math:`w = s`."""
+    for j in range(q.shape[0]):
+        lam = P[j, C.lam]
+        dq_r = dq_d[j] - lam * (q[j] - q_d[j])
+        s = dq[j] - dq_r
+        out[V_PLUS, j] = 0.5 * (dq[j] + dq_r)
+        out[V_MINUS, j] = 0.5 * s
+        out[DDQ_R, j] = ddq_d[j] - lam * (dq[j] - dq_d[j])
+        out[FB, j] = -P[j, C.kd] * s
+        out[W, j] = s
+        out[DQ_R, j] = dq_r
+    return 1.0
 
 
 class SlotineLi(Controller):
     """Slotine–Li adaptive law, no barrier (bounds are only reported, never enforced)."""
 
     name = "slotine_li"
+    terms = staticmethod(slotine_li_terms)
 
-    def reference(
-        self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """:math:`(\\dot q_r, \\ddot q_r)`."""
-        return dq_d - self.lam * (q - q_d), ddq_d - self.lam * (dq - dq_d)
-
-    def law(self, q: FloatArray, dq: FloatArray, q_d: FloatArray, dq_d: FloatArray, ddq_d: FloatArray) -> LawTerms:
-        dq_r, ddq_r = self.reference(q, dq, q_d, dq_d, ddq_d)
-        s = dq - dq_r
-        return LawTerms(self.robot.regressor(q, dq, dq_r, ddq_r), -self.kd * s, s)
+    def parameters(self) -> FloatArray:
+        return table(Params, {"lam": self.lam, "kd": self.kd}, self.robot.nv)

@@ -10,23 +10,23 @@ Rewriting the argument, :math:`\frac{A}{a}\frac{a-z}{A-z} = \frac{z-a}{A-z}\big/
 that the transform is a shifted logit, which generalises to any interval by choosing the point
 :math:`c \in (a, A)` that maps to zero:
 
-.. math::  B(z) = \ln\frac{z - a}{A - z} - \kappa, \qquad \kappa = \ln\frac{c - a}{A - c}.
+.. math::  B(z) = \ln\frac{z - a}{A - z} - \mu, \qquad \mu = \ln\frac{c - a}{A - c}.
 
 With :math:`c = 0` this is exactly eq. (12); an interval that does not contain 0 (Panda joint 4 is
-:math:`[-3.07, -0.07]`) uses its midpoint. With :math:`\sigma` the logistic function and
-:math:`u = y + \kappa`:
+:math:`[-3.07, -0.07]`) uses its midpoint. With :math:`S(u) = 1/(1 + e^{-u})` the logistic function and
+:math:`u = y + \mu`:
 
 .. math::
-   B^{-1}(y) = a + (A - a)\,\sigma(u) \qquad\text{(eq. 13)}
+   B^{-1}(y) = a + (A - a)\,S(u) \qquad\text{(eq. 13)}
 
-   K(y) \equiv \frac{dB^{-1}}{dy} = (A - a)\,\sigma(u)\,(1 - \sigma(u))
+   K(y) \equiv \frac{dB^{-1}}{dy} = (A - a)\,S(u)\,(1 - S(u))
         = \frac{(z - a)(A - z)}{A - a} \qquad\text{(eq. 14)}
 
-   \rho(y) \equiv \frac{K'(y)}{K(y)} = 1 - 2\sigma(u) = \frac{A + a - 2z}{A - a} \in (-1, 1)
+   \rho(y) \equiv \frac{K'(y)}{K(y)} = 1 - 2S(u) = \frac{A + a - 2z}{A - a} \in (-1, 1)
 
    \frac{dB}{dz} = \frac{1}{K} = \frac{A - a}{(z - a)(A - z)}.
 
-Written with :math:`\sigma` (``scipy.special.expit``) every function is finite for every finite
+Written with :math:`S` (``scipy.special.expit``) every function is finite for every finite
 :math:`y`: no overflow and no NaN for large :math:`|y|` (in floating point :math:`B^{-1}(y)` rounds
 to an end of the interval for :math:`|y| \gtrsim 37`). Components whose interval is unbounded get
 the identity transform (:math:`B(z) = z`, :math:`K = 1`, :math:`\rho = 0`).
@@ -53,7 +53,7 @@ class BarrierTransform:
             (the seed's form), its midpoint elsewhere.
     """
 
-    __slots__ = ("_kappa", "_lo", "_up", "_width", "bounded", "center", "lower", "upper")
+    __slots__ = ("bounded", "center", "lower", "mu", "safe_lower", "safe_upper", "upper", "width")
 
     def __init__(self, lower: ArrayLike, upper: ArrayLike, center: ArrayLike | None = None) -> None:
         lo = np.atleast_1d(np.asarray(lower, dtype=float)).copy()
@@ -86,10 +86,15 @@ class BarrierTransform:
         self.upper: FloatArray = up
         self.center: FloatArray = c
         self.bounded: NDArray[np.bool_] = bounded
-        self._kappa: FloatArray = np.log((c - lo_s) / (up_s - c)) * bounded
-        self._width: FloatArray = up_s - lo_s
-        self._lo: FloatArray = lo_s
-        self._up: FloatArray = up_s
+        self.mu: FloatArray = np.log((c - lo_s) / (up_s - c)) * bounded
+        """:math:`\\mu`, the offset that maps ``center`` to 0 (0 where unbounded)."""
+        self.width: FloatArray = up_s - lo_s
+        self.safe_lower: FloatArray = lo_s
+        """``lower`` where bounded, -1 elsewhere (a placeholder that keeps the formulas finite)."""
+        self.safe_upper: FloatArray = up_s
+        """``upper`` where bounded, +1 elsewhere."""
+        for value in (self.mu, self.width, lo_s, up_s):
+            value.setflags(write=False)
 
     def __repr__(self) -> str:
         return f"BarrierTransform(lower={self.lower.tolist()}, upper={self.upper.tolist()})"
@@ -102,44 +107,44 @@ class BarrierTransform:
         """:math:`y = B(z)`; ``±inf`` at the ends, NaN outside the interval."""
         z = np.asarray(z, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
-            y = np.log(z - self._lo) - np.log(self._up - z) - self._kappa
+            y = np.log(z - self.safe_lower) - np.log(self.safe_upper - z) - self.mu
         return np.where(self.bounded, y, z)
 
     def inverse(self, y: ArrayLike) -> FloatArray:
         """:math:`z = B^{-1}(y)`, inside the interval for every finite ``y``."""
         y = np.asarray(y, dtype=float)
-        u = y + self._kappa
+        u = y + self.mu
         # Measured from the nearer end, so that rounding never lands past an end (a + (A - a)·1.0
         # can exceed A in floating point).
-        z = np.where(u > 0, self._up - self._width * expit(-u), self._lo + self._width * expit(u))
+        z = np.where(u > 0, self.safe_upper - self.width * expit(-u), self.safe_lower + self.width * expit(u))
         return np.where(self.bounded, z, y)
 
     def dinverse(self, y: ArrayLike) -> FloatArray:
         """:math:`K(y) = dB^{-1}/dy > 0`, bounded, tending to 0 at both ends."""
-        u = np.asarray(y, dtype=float) + self._kappa
-        # σ(u)σ(-u) rather than σ(1 - σ): 1 - σ(u) loses all relative precision for u ≳ 20.
-        return np.where(self.bounded, self._width * expit(u) * expit(-u), 1.0)
+        u = np.asarray(y, dtype=float) + self.mu
+        # S(u)S(-u) rather than S(1 - S): 1 - S(u) loses all relative precision for u ≳ 20.
+        return np.where(self.bounded, self.width * expit(u) * expit(-u), 1.0)
 
     def curvature(self, y: ArrayLike) -> FloatArray:
-        """:math:`\\rho(y) = K'(y)/K(y) = 1 - 2\\sigma(u)`, in (-1, 1)."""
-        s = expit(np.asarray(y, dtype=float) + self._kappa)
+        """:math:`\\rho(y) = K'(y)/K(y) = 1 - 2\\S(u)`, in (-1, 1)."""
+        s = expit(np.asarray(y, dtype=float) + self.mu)
         return np.where(self.bounded, 1.0 - 2.0 * s, 0.0)
 
     def dinverse_at(self, z: ArrayLike) -> FloatArray:
         """:math:`K` as a function of :math:`z`: :math:`(z-a)(A-z)/(A-a)`, exact up to the ends."""
         z = np.asarray(z, dtype=float)
-        return np.where(self.bounded, (z - self._lo) * (self._up - z) / self._width, 1.0)
+        return np.where(self.bounded, (z - self.safe_lower) * (self.safe_upper - z) / self.width, 1.0)
 
     def curvature_at(self, z: ArrayLike) -> FloatArray:
         """:math:`\\rho` as a function of :math:`z`: :math:`(A + a - 2z)/(A - a)`."""
         z = np.asarray(z, dtype=float)
-        return np.where(self.bounded, (self._up + self._lo - 2.0 * z) / self._width, 0.0)
+        return np.where(self.bounded, (self.safe_upper + self.safe_lower - 2.0 * z) / self.width, 0.0)
 
     def dforward(self, z: ArrayLike) -> FloatArray:
         """:math:`dB/dz = 1/K`, growing without bound at the ends."""
         z = np.asarray(z, dtype=float)
         with np.errstate(divide="ignore"):
-            return np.where(self.bounded, self._width / ((z - self._lo) * (self._up - z)), 1.0)
+            return np.where(self.bounded, self.width / ((z - self.safe_lower) * (self.safe_upper - z)), 1.0)
 
     def contains(self, z: ArrayLike) -> NDArray[np.bool_]:
         """Elementwise: ``z`` strictly inside its interval (always true where unbounded)."""

@@ -1,4 +1,4 @@
-r"""Barrier transform (pinbarrier/barrier.py): properties, and the seed's printed eqs. (12)-(14).
+r"""Barrier transform (pinbarrier/transform.py): properties, and the seed's printed eqs. (12)-(14).
 
 Tolerances follow floating-point conditioning, not convenience: a value ``z`` inside ``(a, A)``
 is stored to about ``eps·(|a| + |A|)``, and ``B`` amplifies that by ``dB/dz = 1/K``.

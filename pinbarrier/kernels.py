@@ -1,0 +1,123 @@
+r"""Compiled per-sample kernels shared by every law, and the machinery a law's own kernels use.
+
+A law's math is written once, as plain Python over float64 arrays (one loop over the joints),
+and compiled by numba: at :math:`n = 7` a numpy call on a small array costs 0.3–0.5 µs whatever
+it computes, so the per-call overhead, not the arithmetic, would dominate a 1 kHz loop. The
+same function is the readable statement of the law and the loop that runs it.
+
+A law keeps its per-joint constants in one table ``P`` of shape (n, k) whose columns are named by
+a ``NamedTuple`` (:func:`columns`): a kernel reads ``P[j, C.lam]``, and numba folds ``C.lam``
+(a module-level constant) into the index. This module imports nothing of pinbarrier.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+try:
+    import numba
+
+    jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba is a dependency
+
+    def jit(f: Any) -> Any:
+        return f
+
+    COMPILED = False
+
+T = TypeVar("T", bound=NamedTuple)
+
+# Rows of the ``out`` buffer every terms kernel fills: the regressor's inputs and the feedback.
+V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R = range(6)
+"""``out[V_PLUS] = (dq + dq_r)/2``, ``out[V_MINUS] = (dq - dq_r)/2`` (the regressor's velocity
+arguments, theory §3), ``out[DDQ_R] = ddq_r``, ``out[DQ_R] = dq_r``,
+``out[FB]`` = :math:`\\tau_{fb}`, ``out[W]`` = :math:`w`, the adaptation signal of
+:math:`\\dot{\\hat\\theta} = -\\Gamma Y^T w`."""
+
+
+def columns(cls: type[T]) -> T:
+    """The column indices of a parameter table: ``columns(P).lam == P._fields.index("lam")``."""
+    return cls(*range(len(cls._fields)))
+
+
+def table(cls: type[NamedTuple], values: Mapping[str, ArrayLike], n: int) -> FloatArray:
+    """The (n, len(cls._fields)) float table of a law's per-joint constants (booleans as 0/1)."""
+    missing = set(cls._fields) - set(values)
+    if missing:
+        raise KeyError(f"{cls.__name__}: no value for {sorted(missing)}")
+    cols = [np.broadcast_to(np.asarray(values[c], dtype=float), (n,)) for c in cls._fields]
+    return np.ascontiguousarray(np.column_stack(cols))
+
+
+@jit
+def torque(Y, theta, fb, out):  # type: ignore[no-untyped-def]
+    """``out = Y theta + fb``; True if every entry is finite (a non-finite input reaches it)."""
+    finite = True
+    for i in range(Y.shape[0]):
+        acc = 0.0
+        for j in range(Y.shape[1]):
+            acc += Y[i, j] * theta[j]
+        out[i] = acc + fb[i]
+        finite = finite and math.isfinite(out[i])
+    return finite
+
+
+@jit
+def adapt(theta, Y, w, dt_gamma, lower, upper):  # type: ignore[no-untyped-def]
+    """In place: :math:`\\hat\\theta \\leftarrow \\mathrm{clip}(\\hat\\theta - T\\Gamma Y^T w)` to the box."""
+    for j in range(Y.shape[1]):
+        acc = 0.0
+        for i in range(Y.shape[0]):
+            acc += w[i] * Y[i, j]
+        theta[j] = min(max(theta[j] - dt_gamma[j] * acc, lower[j]), upper[j])
+
+
+@jit
+def adapt_rate(theta, Y, w, gamma, lower, upper, out):  # type: ignore[no-untyped-def]
+    """Continuous time: ``out`` = :math:`\\mathrm{proj}(-\\Gamma Y^T w)`, zero where it leaves the box."""
+    for j in range(Y.shape[1]):
+        acc = 0.0
+        for i in range(Y.shape[0]):
+            acc += w[i] * Y[i, j]
+        r = -gamma[j] * acc
+        out[j] = 0.0 if (theta[j] <= lower[j] and r < 0) or (theta[j] >= upper[j] and r > 0) else r
+
+
+@jit
+def clip_step(x, rate, w, box, out):  # type: ignore[no-untyped-def]
+    """``out = clip(x - rate * w, -box, box)`` (a diagonal estimate's sampled update)."""
+    for j in range(x.shape[0]):
+        out[j] = min(max(x[j] - rate[j] * w[j], -box[j]), box[j])
+
+
+@jit
+def logit(x, lo, up, mu):  # type: ignore[no-untyped-def]
+    """The barrier transform of one component, :math:`B(x) = \\ln\\frac{x-a}{A-x} - \\mu` (theory §1)."""
+    return math.log(x - lo) - math.log(up - x) - mu
+
+
+__all__ = [
+    "COMPILED",
+    "DDQ_R",
+    "DQ_R",
+    "FB",
+    "V_MINUS",
+    "V_PLUS",
+    "W",
+    "adapt",
+    "adapt_rate",
+    "clip_step",
+    "columns",
+    "jit",
+    "logit",
+    "table",
+    "torque",
+]
