@@ -8,8 +8,8 @@ Run from the repository root::
 Every figure is a ratio of two timings taken in the same run, interleaved (each repeat times every
 candidate in turn, and the best repeat counts), so a busy machine shifts both sides alike:
 
-1. **Control step** of each law (reference ``Controller.step`` and the fast path of
-   ``pinbarrier.fast``) on the 2-link, UR5 and Panda, divided by one
+1. **Control step** of each registered law (``Controller.step``: each law has one path, its
+   compiled kernels) on the 2-link, UR5 and Panda, divided by one
    ``pinocchio.computeJointTorqueRegressor`` call on the same robot (the floor of any
    regressor-based law). Goal for the Panda: ≤ 6×.
 2. **Barrier vs CBF-QP**: the ``"barrier"`` step (the path ``simulate`` uses) divided by a step of
@@ -43,7 +43,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from machine import cpu_name
-from pinbarrier.fast import fast_controller
 
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
@@ -53,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "benchmarks.md"
 START, END = "<!-- perf:start -->", "<!-- perf:end -->"
 ROBOTS = ("two_link", "ur5", "panda")
-LAWS = ("slotine_li", "paper", "barrier")
+LAWS = ("slotine_li", "paper", "barrier", "clamped")  # cbf_qp has its own column
 
 
 # ---------------------------------------------------------------------- timing
@@ -173,10 +172,7 @@ def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[
             "aba": lambda r=r, q=q, dq=dq, a=ddq_d: pin.aba(r.model, r.data, q, dq, a),
         }
         for law in LAWS:
-            cands[f"{law}/ref"] = cycling_step(make_controller(law, r, bounds), xs)
-            fast = fast_controller(make_controller(law, r, bounds))
-            if fast is not None:
-                cands[f"{law}/fast"] = cycling_step(fast, xs)
+            cands[law] = cycling_step(make_controller(law, r, bounds), xs)
         cbf, label = cbf_qp_controller(r, bounds)
         cands["cbf_qp"] = cycling_step(cbf, xs)
         t = best_times(cands, calls, repeats)
@@ -184,13 +180,9 @@ def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[
         facts[name] = {k: v for k, v in t.items()}
         facts["cbf_label"] = label
         row = [name, f"{floor * 1e6:.2f} µs", f"{t['regressor'] / floor:.2f}"]
-        for law in LAWS:
-            ref = t[f"{law}/ref"] / floor
-            fast_t = t.get(f"{law}/fast")
-            row.append(f"{ref:.1f}" if fast_t is None else f"{ref:.1f} → **{fast_t / floor:.1f}**")
-        used = t.get("barrier/fast", t["barrier/ref"])
+        row += [f"**{t[law] / floor:.1f}**" for law in LAWS]
         row.append(f"{t['cbf_qp'] / floor:.1f}")
-        row.append(f"**{used / t['cbf_qp']:.2f}**")
+        row.append(f"**{t['barrier'] / t['cbf_qp']:.2f}**")
         rows.append(row)
     return rows, facts
 
@@ -214,32 +206,20 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     )
     per_period = 4 * substeps * floor_t["aba"] + 2 * floor_t["reg"]
     facts["floor"] = T / per_period
-    walls: dict[tuple[str, bool], float] = {}
-    messages: dict[tuple[str, bool], str] = {}
+    walls: dict[str, float] = {}
+    messages: dict[str, str] = {}
     for law in ("slotine_li", "barrier"):  # warm-up: imports, numba's kernel cache, first allocations
-        for fast in (True, False):
-            pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, plant=plant, fast=fast)
+        pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, plant=plant)
     for _ in range(repeats):  # interleaved: a burst of load hits every candidate alike
         for law in ("slotine_li", "barrier"):
-            for fast in (True, False):
-                t0 = time.perf_counter()
-                res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, plant=plant, fast=fast)
-                wall = time.perf_counter() - t0
-                walls[law, fast] = min(walls.get((law, fast), np.inf), wall)
-                messages[law, fast] = res.message
+            t0 = time.perf_counter()
+            res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, plant=plant)
+            walls[law] = min(walls.get(law, np.inf), time.perf_counter() - t0)
+            messages[law] = res.message
     for law in ("slotine_li", "barrier"):
-        has_fast = fast_controller(make_controller(law, r, bounds)) is not None
-        speed = duration / walls[law, True]
+        speed = duration / walls[law]
         facts[law] = speed
-        rows.append(
-            [
-                law,
-                f"{duration / walls[law, False]:.1f}×",
-                f"**{speed:.1f}×**" if has_fast else f"{speed:.1f}× (no fast path)",
-                f"{facts['floor']:.0f}×",
-                messages[law, True][:40],
-            ]
-        )
+        rows.append([law, f"**{speed:.1f}×**", f"{facts['floor']:.0f}×", messages[law][:40]])
     return rows, facts
 
 
@@ -378,7 +358,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "robot",
             "1 regressor call",
             "`robot.regressor` / call",
-            *(f"{law} step / call (reference → fast)" for law in LAWS),
+            *(f"{law} step / call" for law in LAWS),
             "CBF-QP step / call",
             "barrier step / CBF-QP step",
         ],
@@ -387,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(step_md + "\n", flush=True)
     sim_rows, sim = simulation_table(sim_repeats)
     sim_md = table(
-        ["law", "reference path", "fast path (default)", "Pinocchio floor", "run"],
+        ["law", "simulated s / wall s", "Pinocchio floor", "run"],
         sim_rows,
     )
     print(sim_md + "\n", flush=True)
@@ -396,10 +376,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(scale_md + "\n", flush=True)
 
     panda = step["panda"]
-    panda_fast = {law: panda.get(f"{law}/fast", panda[f"{law}/ref"]) / panda["floor"] for law in LAWS}
-    barrier_vs_cbf = panda.get("barrier/fast", panda["barrier/ref"]) / panda["cbf_qp"]
+    panda_step = {law: panda[law] / panda["floor"] for law in LAWS}
+    barrier_vs_cbf = panda["barrier"] / panda["cbf_qp"]
     goals = [
-        *(f"- Panda {law} step ≤ 6 regressor calls: {goal(panda_fast[law], 6.0, True)}" for law in LAWS),
+        *(f"- Panda {law} step ≤ 6 regressor calls: {goal(panda_step[law], 6.0, True)}" for law in LAWS),
         f"- Panda barrier step ≤ 0.5 CBF-QP step: {goal(barrier_vs_cbf, 0.5, True)}",
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
@@ -417,8 +397,8 @@ Every figure is a ratio of timings taken in the same run, interleaved, best of {
 (see the script's docstring); absolute times move with the machine's load, ratios much less.
 
 **Control step** per sample, as a multiple of one `pinocchio.computeJointTorqueRegressor` call on the
-same robot (time of that call in the second column). "reference → fast": `Controller.step` and
-the path `simulate()` uses (`pinbarrier.fast`, same torque and estimate to 1e-12). CBF-QP:
+same robot (time of that call in the second column): `Controller.step`, the one path of each law
+(its compiled kernels; `simulate()` calls the same). CBF-QP:
 {step["cbf_label"]} (Slotine–Li plus an OSQP safety filter). Random states inside 80 % of the bounds.
 
 {step_md}

@@ -311,11 +311,12 @@ class Robot:
         # Pinocchio 4 returns a new array from each call: take the difference in place.
         Y = pin.computeJointTorqueRegressor(self.model, self.data, qc, v_plus, ddq_r)
         Y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, v_minus, self._zero)
-        return Y.reshape(self.nv, -1)  # a 1-DoF arm's regressor comes back 1-D
+        return Y if Y.ndim == 2 else Y.reshape(1, -1)  # a 1-DoF arm's regressor comes back 1-D
 
     def mass_matrix_at(self, qc: FloatArray) -> FloatArray:
         """:math:`M` at the Pinocchio configuration ``qc`` (``crba`` fills both triangles in Pinocchio 4)."""
-        return pin.crba(self.model, self.data, qc).reshape(self.nv, self.nv)
+        M = pin.crba(self.model, self.data, qc)
+        return M if M.ndim == 2 else M.reshape(1, 1)
 
     def frame_placement(self, q: ArrayLike, frame: str | None = None) -> FloatArray:
         """Position (3,) of ``frame`` (default: the last joint's frame) at joint coordinates ``q``."""

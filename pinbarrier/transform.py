@@ -8,11 +8,11 @@ finite inside the interval, :math:`-\infty` at :math:`a` and :math:`+\infty` at 
 :math:`B(0) = 0`. (The seed prints :math:`x` for :math:`z` inside the logarithm: erratum.)
 Rewriting the argument, :math:`\frac{A}{a}\frac{a-z}{A-z} = \frac{z-a}{A-z}\big/\frac{-a}{A}`, shows
 that the transform is a shifted logit, which generalises to any interval by choosing the point
-:math:`c \in (a, A)` that maps to zero:
+:math:`z_0 \in (a, A)` that maps to zero:
 
-.. math::  B(z) = \ln\frac{z - a}{A - z} - \mu, \qquad \mu = \ln\frac{c - a}{A - c}.
+.. math::  B(z) = \ln\frac{z - a}{A - z} - \mu, \qquad \mu = \ln\frac{z_0 - a}{A - z_0}.
 
-With :math:`c = 0` this is exactly eq. (12); an interval that does not contain 0 (Panda joint 4 is
+With :math:`z_0 = 0` this is exactly eq. (12); an interval that does not contain 0 (Panda joint 4 is
 :math:`[-3.07, -0.07]`) uses its midpoint. With :math:`S(u) = 1/(1 + e^{-u})` the logistic function and
 :math:`u = y + \mu`:
 
@@ -49,7 +49,7 @@ class BarrierTransform:
     Args:
         lower: lower ends :math:`a`; ``-inf`` (together with ``upper = +inf``) means no barrier.
         upper: upper ends :math:`A`.
-        center: the point :math:`c` that maps to 0; default 0 where the interval contains it
+        center: the point :math:`z_0` that maps to 0; default 0 where the interval contains it
             (the seed's form), its midpoint elsewhere.
     """
 

@@ -183,7 +183,8 @@ def test_a_new_law_is_registered_by_being_defined(two_link: pb.Robot) -> None:
         name = "test_halved"
 
         def _command(self, Y, theta, aux, qc):  # type: ignore[no-untyped-def]
-            return 0.5 * super()._command(Y, theta, aux, qc)
+            tau, finite = super()._command(Y, theta, aux, qc)
+            return 0.5 * tau, finite
 
     try:
         assert CONTROLLERS["test_halved"] is Halved

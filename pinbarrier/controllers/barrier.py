@@ -366,31 +366,32 @@ class BarrierLaw(Controller):
         self._evaluate(self._inputs(q, dq, q, z, z), regressor=False)
         return min(self._k_cap, self._aux)
 
-    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
         # Split the command into the part that holds the arm (gravity, Coriolis, d̂) and the
         # commanded acceleration M̂(q̈_r - k s); only the latter is scaled into the effort limits,
         # so every joint keeps its share of the braking (per-joint clipping of a coupled command
         # would let one joint's braking accelerate another through M's off-diagonal terms).
         kernels.torque(Y, theta, self.d_hat, self._tau_ff)  # Y θ̂ + d̂
         tau = np.empty(self.robot.nv)
-        out = self._out
+        out = self._rows
         k = min(self._k_cap, aux)
         eta = scaled_torque(
             self._tau_ff, self.robot.mass_matrix_at(qc), out[W], out[DDQ_R], k, self.effort, self.min_scale, tau
         )
-        if eta == eta:
-            self.scale = float(eta)
-        return tau
+        if eta != eta:  # NaN: the torque is not finite
+            return tau, False
+        self.scale = eta
+        return tau, True
 
     def _learns(self) -> bool:
         return self.adapt and self.scale >= 1.0  # anti-windup: no learning while the command is scaled down
 
     def _advance(self, Y: FloatArray, dt: float) -> None:
-        super()._advance(Y, dt)
+        Controller._advance(self, Y, dt)
         if self.observer > 0:
             if dt != self._dt_d:
                 np.multiply(dt, self.gamma_d, out=self._dt_gamma_d)
                 self._dt_d = dt
             d_hat = np.empty(self.robot.nv)  # a new array: callers may hold the old one
-            kernels.clip_step(self.d_hat, self._dt_gamma_d, self._out[W], self.d_box, d_hat)
+            kernels.clip_step(self.d_hat, self._dt_gamma_d, self._rows[W], self.d_box, d_hat)
             self.d_hat = d_hat

@@ -179,6 +179,7 @@ class Controller(abc.ABC):
         self._theta = theta0.copy()
         self.adapt = adapt
         self._out = np.zeros((6, n))  # rows V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R of the terms kernel
+        self._rows = tuple(self._out)  # the same rows as views, made once (a view costs a call per sample)
         self._same_q = robot.nq == robot.nv  # else the configuration needs (cos, sin) per continuous joint
         self._dt = math.nan
         self._dt_gamma = np.empty(p)
@@ -205,11 +206,11 @@ class Controller(abc.ABC):
     def parameters(self) -> FloatArray:
         """The law's per-joint constants, the table ``P`` its :attr:`terms` kernel reads (built once)."""
 
-    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
-        """Torque from the regressor and the terms: :math:`Y\\hat\\theta + \\tau_{fb}` (a new array)."""
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
+        """Torque from the regressor and the terms, :math:`Y\\hat\\theta + \\tau_{fb}` (a new array), and
+        whether it is finite."""
         tau = np.empty(self.robot.nv)
-        kernels.torque(Y, theta, self._out[FB], tau)
-        return tau
+        return tau, kernels.torque(Y, theta, self._rows[FB], tau)
 
     def _learns(self) -> bool:
         """Whether the estimate moves at this sample (after :meth:`_command`)."""
@@ -228,8 +229,9 @@ class Controller(abc.ABC):
             dt = _period(dt)
         x = self._inputs(q, dq, q_d, dq_d, ddq_d)
         Y, qc = self._evaluate(x)
-        tau = self._command(Y, self._theta, self._aux, qc)
-        self._check_torque(tau, x)
+        tau, finite = self._command(Y, self._theta, self._aux, qc)
+        if not finite:
+            self._raise_nonfinite_torque(tau, x)
         if self._learns():
             self._advance(Y, dt)
         return tau
@@ -247,18 +249,21 @@ class Controller(abc.ABC):
         th = self._theta if theta_hat is None else np.ascontiguousarray(theta_hat, dtype=float)
         x = self._inputs(q, dq, q_d, dq_d, ddq_d)
         Y, qc = self._evaluate(x)
-        tau = self._command(Y, th, self._aux, qc)
-        self._check_torque(tau, x)
+        tau, finite = self._command(Y, th, self._aux, qc)
+        if not finite:
+            self._raise_nonfinite_torque(tau, x)
         rate = np.zeros_like(th)
         if self._learns():
-            kernels.adapt_rate(th, Y, self._out[W], self.gamma, self.box.lower, self.box.upper, rate)
+            kernels.adapt_rate(th, Y, self._rows[W], self.gamma, self.box.lower, self.box.upper, rate)
         return tau, rate
 
     def law(self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike) -> LawTerms:
         """Regressor, feedback and adaptation signal at one instant (copies; the estimate is not moved)."""
         x = self._inputs(q, dq, q_d, dq_d, ddq_d)
         Y, qc = self._evaluate(x)
-        tau = self._command(Y, self._theta, self._aux, qc)
+        tau, finite = self._command(Y, self._theta, self._aux, qc)
+        if not finite:
+            self._raise_nonfinite_torque(tau, x)
         return LawTerms(Y, tau - Y @ self._theta, self._out[W].copy())
 
     def reference(
@@ -279,26 +284,30 @@ class Controller(abc.ABC):
         if aux != aux:  # NaN: outside the law's domain, or a non-finite input reached a kernel test
             self._raise_if_nonfinite(x)
             raise NonFiniteError(f"{self.name}: {self._describe_outside(q, dq)}")
-        self._aux = float(aux)
+        self._aux = aux
         qc = q if self._same_q else self.robot.configuration(q)
         if not regressor:
             return self._out, qc
-        out = self._out
-        return self.robot.split_regressor(qc, out[V_PLUS], out[V_MINUS], out[DDQ_R]), qc
+        rows = self._rows
+        return self.robot.split_regressor(qc, rows[V_PLUS], rows[V_MINUS], rows[DDQ_R]), qc
 
     def _advance(self, Y: FloatArray, dt: float) -> None:
         """Sampled update: one Euler step of ``dt``, clipped to the box (in place)."""
         if dt != self._dt:
             np.multiply(dt, self.gamma, out=self._dt_gamma)
             self._dt = dt
-        kernels.adapt(self._theta, Y, self._out[W], self._dt_gamma, self.box.lower, self.box.upper)
+        kernels.adapt(self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper)
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
         """The five state/desired vectors as float64 arrays of shape (nv,). Plain float64 arrays pass
         as they are (their finiteness is checked through the torque they give); anything else is
         converted and checked here."""
         n = self.robot.nv
-        if all(type(a) is np.ndarray and a.shape == (n,) and a.dtype == _F64 for a in arrays):
+        shape = (n,)
+        for a in arrays:
+            if type(a) is not np.ndarray or a.shape != shape or a.dtype != _F64:
+                break
+        else:
             return arrays  # type: ignore[return-value]
         out = []
         for name, a in zip(("q", "dq", "q_d", "dq_d", "ddq_d"), arrays, strict=True):
@@ -318,10 +327,8 @@ class Controller(abc.ABC):
                 i = int(np.flatnonzero(~np.isfinite(v))[0])
                 raise NonFiniteError(f"{self.name}: input {name} is {v[i]} at joint {self.robot.joint_names[i]!r}")
 
-    def _check_torque(self, tau: FloatArray, x: tuple[FloatArray, ...]) -> None:
-        if np.isfinite(tau).all():
-            return
-        self._raise_if_nonfinite(x)
+    def _raise_nonfinite_torque(self, tau: FloatArray, x: tuple[FloatArray, ...]) -> None:
+        self._raise_if_nonfinite(x)  # a non-finite input is the likelier cause: name it
         i = int(np.flatnonzero(~np.isfinite(tau))[0])
         raise NonFiniteError(
             f"{self.name}: torque at joint {self.robot.joint_names[i]!r} is {tau[i]} "

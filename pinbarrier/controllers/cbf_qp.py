@@ -114,12 +114,13 @@ class CbfQpSlotineLi(SlotineLi):
         return np.clip(np.asarray(x[:n], dtype=float), -lim, lim)
 
     # ------------------------------------------------------------------ per-sample API
-    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> FloatArray:
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
         """The Slotine–Li torque, filtered (the estimate moves as Slotine–Li's)."""
-        tau0 = super()._command(Y, theta, aux, qc)
-        if not np.isfinite(tau0).all():
-            return tau0  # the caller raises, naming the joint
-        return self.filter(self._x[0], self._x[1], tau0)
+        tau0, finite = super()._command(Y, theta, aux, qc)
+        if not finite:
+            return tau0, False  # the caller raises, naming the joint
+        tau = self.filter(self._x[0], self._x[1], tau0)
+        return tau, bool(np.isfinite(tau).all())
 
 
 def _csc_data(Minv: FloatArray, n: int) -> FloatArray:
