@@ -140,9 +140,8 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
             if args.tables_only
             else f"Wall time of this invocation: {wall:.0f} s. "
         )
-        + "Step time = median wall time of one controller step (the path the run used: the fast path of "
-        "`pinbarrier/fast.py` where the law has one), measured on 100 recorded states per trial, on a machine "
-        "shared with other jobs.",
+        + "Step time = median wall time of one `Controller.step` (each law has one path, its compiled "
+        "kernels), measured on 100 recorded states per trial, on a machine shared with other jobs.",
         "",
         "Trial design: `pinbarrier/campaign.py` (module docstring). Columns: *infeasible* = trials whose desired "
         "trajectory needs more than 90 % of an effort limit on the true plant after 20 redraws (excluded from the "
