@@ -143,7 +143,7 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         + "Step time = median wall time of one `Controller.step` (each law has one path, its compiled "
         "kernels), measured on 100 recorded states per trial, on a machine shared with other jobs.",
         "",
-        "Trial design: `pinbarrier/campaign.py` (module docstring). Columns: *infeasible* = trials whose desired "
+        "Trial design: `pinbarrier/campaign/design.py` (module docstring). Columns: *infeasible* = trials whose desired "
         "trajectory needs more than 90 % of an effort limit on the true plant after 20 redraws (excluded from the "
         "violation count, their results still enter the worst-violation columns); *redrawn* is not shown: see the "
         "list below; *trials violating* counts feasible trials with any position or velocity sample (every RK4 "

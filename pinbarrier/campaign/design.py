@@ -1,4 +1,4 @@
-r"""Randomized safety campaign: seeded trials, one trial run, and the per-law table.
+r"""Trial design of the randomized safety campaign: seeded trials, the true plant, feasibility.
 
 A trial is drawn from ``numpy.random.default_rng((seed, robot_id, index))``, so trial ``i`` of a
 robot is the same however the campaign is split over workers or machines.
@@ -29,29 +29,19 @@ records ``draws``); a trial still infeasible is reported as such, never counted 
 
 from __future__ import annotations
 
-import math
-import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .assets import EXAMPLE_ARMS
-from .bounds import JointBounds
-from .controllers import CONTROLLERS, make_controller
-from .errors import ConfigError
-from .robot import Robot
+from ..assets import EXAMPLE_ARMS
+from ..bounds import JointBounds
+from ..errors import ConfigError
+from ..robot import Robot
 
 FloatArray = NDArray[np.float64]
 
 ROBOTS = ("two_link", "ur5", "panda")
-VARIANTS: dict[str, tuple[str, dict[str, float]]] = {"slotine_li_100": ("slotine_li", {"bandwidth": 100.0})}
-"""Campaign-only gain variants: ``slotine_li_100`` is Slotine–Li with the barrier law's base damping
-rate (100/s × effective inertia instead of 20/s), to separate the effect of the gain from the barrier's."""
-LAWS = (*CONTROLLERS, *VARIANTS)
-"""Every registered law (a new law file joins the campaign by being defined), then the variants."""
 _ROBOT_ID = {name: i for i, name in enumerate(ROBOTS + tuple(sorted(set(EXAMPLE_ARMS) - set(ROBOTS))))}
 """Robot index in each trial's seed; the issue's three come first, so their trials never change."""
 
@@ -132,7 +122,7 @@ def load_robot(name: str) -> Robot:
     (the issue's three), or any other arm of :data:`pinbarrier.assets.EXAMPLE_ARMS`."""
     if name not in _ROBOT_CACHE:
         if name == "two_link":
-            from . import seed
+            from .. import seed
 
             _ROBOT_CACHE[name] = seed.robot()
         elif name in EXAMPLE_ARMS:
@@ -145,7 +135,7 @@ def load_robot(name: str) -> Robot:
 def campaign_bounds(name: str, robot: Robot) -> JointBounds:
     """The bounds a trial keeps: the seed's eq. (49) for the 2-link arm, the URDF limits for the others."""
     if name == "two_link":
-        from . import seed
+        from .. import seed
 
         return seed.bounds(robot.joint_names)
     return JointBounds.from_robot(robot)
@@ -269,216 +259,3 @@ def check_feasible(spec: TrialSpec, fraction: float = 0.9, step: float = 0.01) -
         j = int(np.argmax(worst))
         return False, f"desired needs {worst[j]:.2f} of joint {plant.joint_names[j]!r}'s effort limit", worst.tolist()
     return True, "", worst.tolist()
-
-
-def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
-    """The law with the campaign's (default) gains; every law gets the same Λ, Γ and θ̂(0)."""
-    if law in VARIANTS:
-        base, gains = VARIANTS[law]
-        return make_controller(base, robot, bounds, **gains)
-    return make_controller(law, robot, bounds)
-
-
-def run_trial(job: tuple[TrialSpec, str, str]) -> dict[str, Any]:
-    """Run one ``(spec, law, plant_kind)`` job; a metrics row.
-
-    ``plant_kind``: ``"pinocchio"`` or ``"mujoco"``.
-    """
-    from .simulation import simulate
-
-    spec, law, plant_kind = job
-    robot = load_robot(spec.robot)
-    bounds = campaign_bounds(spec.robot, robot)
-    plant_robot = true_plant(spec)
-    if plant_kind == "mujoco":
-        from .mujoco_plant import MujocoPlant
-
-        plant: Any = MujocoPlant.from_robot(plant_robot)
-    elif plant_kind == "pinocchio":
-        plant = plant_robot
-    else:
-        raise ConfigError(f"plant_kind must be 'pinocchio' or 'mujoco', got {plant_kind!r}")
-    ctrl = build_controller(law, robot, bounds)
-    res = simulate(
-        ctrl,
-        plant,
-        spec.desired(),
-        duration=spec.duration,
-        q0=np.array(spec.q0),
-        dq0=np.zeros(robot.nv),
-        noise=spec.noise,
-        seed=spec.index,
-    )
-    step_time = _time_steps(build_controller(law, robot, bounds), res)
-    s = res.summary()
-    pos_v = max(0.0, -s["worst_position_margin"])
-    vel_v = max(0.0, -s["worst_velocity_margin"])
-    rms = float(np.sqrt(np.mean(np.square(s["rms_error"])))) if s["finite"] else math.nan
-    return {
-        "robot": spec.robot,
-        "index": spec.index,
-        "law": law,
-        "plant": plant_kind,
-        "feasible": spec.feasible,
-        "draws": spec.draws,
-        "violated": not s["inside"],
-        "position_violation": pos_v,
-        "velocity_violation": vel_v,
-        "finite": bool(s["finite"]),
-        "completed": bool(s["completed"]),
-        "message": s["message"],
-        "rms": rms,
-        "peak_torque_ratio": float(max(s["peak_torque_ratio"])),
-        "saturated_fraction": float(s["saturated_fraction"]),
-        "step_time": step_time,
-    }
-
-
-def _time_steps(law: Any, res: Any, samples: int = 100) -> float:
-    """Median wall time of one controller step over ``samples`` recorded states."""
-    k = len(res.t)
-    if k == 0:
-        return math.nan
-    times = []
-    for i in np.linspace(0, k - 1, min(samples, k)).astype(int):
-        t0 = time.perf_counter()
-        try:
-            law.step(res.q[i], res.dq[i], res.q_des[i], res.dq_des[i], res.ddq_des[i], res.control_period)
-        except Exception:  # a law that raises here (paper outside its domain) still took the time
-            pass
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
-def jobs(
-    robots: Sequence[str], laws: Sequence[str], trials: dict[str, int], plant_kind: str = "pinocchio", **trial_kw: Any
-) -> list[tuple[TrialSpec, str, str]]:
-    """The job list: for each robot, trials ``0..trials[law]-1`` for each law (so a law on fewer trials
-    runs on the first ones of the same sequence)."""
-    out: list[tuple[TrialSpec, str, str]] = []
-    for r in robots:
-        n_max = max(trials[law] for law in laws)
-        specs = [make_trial(r, i, **trial_kw) for i in range(n_max)]
-        for law in laws:
-            out.extend((specs[i], law, plant_kind) for i in range(trials[law]))
-    return out
-
-
-def _pct(x: Sequence[float], p: float) -> float:
-    a = np.asarray([v for v in x if np.isfinite(v)], dtype=float)
-    return float(np.percentile(a, p)) if a.size else math.nan
-
-
-def aggregate(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per (plant, robot, law): the campaign table (see :func:`format_table` for columns)."""
-    keys = sorted(
-        {(r["plant"], r["robot"], r["law"]) for r in rows},
-        key=lambda k: (k[0], _ROBOT_ID[k[1]], LAWS.index(k[2]) if k[2] in LAWS else 99),
-    )
-    table = []
-    for plant, robot, law in keys:
-        rs = [r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, law)]
-        feas = [r for r in rs if r["feasible"]]
-        table.append(
-            {
-                "plant": plant,
-                "robot": robot,
-                "law": law,
-                "trials": len(rs),
-                "infeasible": len(rs) - len(feas),
-                "redrawn": sum(r["draws"] > 1 for r in rs),
-                "violations": sum(r["violated"] for r in feas),
-                "violations_infeasible": sum(r["violated"] for r in rs if not r["feasible"]),
-                "worst_position_violation": max((r["position_violation"] for r in rs), default=0.0),
-                "worst_velocity_violation": max((r["velocity_violation"] for r in rs), default=0.0),
-                "non_finite": sum(not r["finite"] for r in rs),
-                "rms_median": _pct([r["rms"] for r in feas], 50),
-                "rms_p95": _pct([r["rms"] for r in feas], 95),
-                "peak_torque_p95": _pct([r["peak_torque_ratio"] for r in rs], 95),
-                "peak_torque_max": max((r["peak_torque_ratio"] for r in rs), default=0.0),
-                "saturated_fraction": float(np.mean([r["saturated_fraction"] for r in rs])) if rs else 0.0,
-                "step_time_ms": 1e3 * float(np.mean([r["step_time"] for r in rs])) if rs else 0.0,
-            }
-        )
-    return table
-
-
-def rms_ratio(
-    rows: Sequence[dict[str, Any]], law: str = "barrier", reference: str = "slotine_li"
-) -> list[dict[str, Any]]:
-    """Per (plant, robot): ``law``'s tracking RMS against ``reference``'s on the feasible trials where
-    ``reference`` stayed inside and finite (median of each, and the 95th percentile of per-trial ratios)."""
-    out = []
-    for plant, robot in sorted({(r["plant"], r["robot"]) for r in rows}, key=lambda k: (k[0], _ROBOT_ID[k[1]])):
-        ref = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, reference)}
-        mine = {r["index"]: r for r in rows if (r["plant"], r["robot"], r["law"]) == (plant, robot, law)}
-        common = [i for i in ref if i in mine and ref[i]["feasible"] and not ref[i]["violated"] and ref[i]["finite"]]
-        a = [mine[i]["rms"] for i in common]
-        b = [ref[i]["rms"] for i in common]
-        ratios = [x / y for x, y in zip(a, b, strict=True) if y > 0]
-        out.append(
-            {
-                "plant": plant,
-                "robot": robot,
-                "trials": len(common),
-                "rms_law_median": _pct(a, 50),
-                "rms_reference_median": _pct(b, 50),
-                "median_ratio": (_pct(a, 50) / _pct(b, 50)) if common else math.nan,
-                "ratio_p95": _pct(ratios, 95),
-            }
-        )
-    return out
-
-
-def format_table(table: Sequence[dict[str, Any]]) -> str:
-    """Markdown table of :func:`aggregate`'s rows."""
-    head = (
-        "| plant | robot | law | trials | infeasible | trials violating (feasible) | worst q violation [rad] "
-        "| worst dq violation [rad/s] | non-finite | RMS median [rad] | RMS p95 [rad] | peak τ/effort p95 | "
-        "peak τ/effort max | saturated fraction | step time [ms] |"
-    )
-    sep = "|" + "---|" * 15
-    lines = [head, sep]
-    for r in table:
-        lines.append(
-            f"| {r['plant']} | {r['robot']} | {r['law']} | {r['trials']} | {r['infeasible']} | {r['violations']} | "
-            f"{r['worst_position_violation']:.3g} | {r['worst_velocity_violation']:.3g} | {r['non_finite']} | "
-            f"{r['rms_median']:.3g} | {r['rms_p95']:.3g} | {r['peak_torque_p95']:.3g} | {r['peak_torque_max']:.3g} | "
-            f"{r['saturated_fraction']:.3g} | {r['step_time_ms']:.3g} |"
-        )
-    return "\n".join(lines)
-
-
-def format_ratio(rows: Sequence[dict[str, Any]]) -> str:
-    """Markdown table of :func:`rms_ratio`'s rows."""
-    lines = [
-        "| plant | robot | trials (Slotine–Li inside) | barrier RMS median | Slotine–Li RMS median | ratio of medians "
-        "| per-trial ratio p95 |",
-        "|" + "---|" * 7,
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['plant']} | {r['robot']} | {r['trials']} | {r['rms_law_median']:.3g} | "
-            f"{r['rms_reference_median']:.3g} | {r['median_ratio']:.3g} | {r['ratio_p95']:.3g} |"
-        )
-    return "\n".join(lines)
-
-
-__all__ = [
-    "LAWS",
-    "ROBOTS",
-    "VARIANTS",
-    "TrialSpec",
-    "WarpedSine",
-    "aggregate",
-    "campaign_bounds",
-    "check_feasible",
-    "format_ratio",
-    "format_table",
-    "jobs",
-    "load_robot",
-    "make_trial",
-    "rms_ratio",
-    "run_trial",
-    "true_plant",
-]
