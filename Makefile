@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 venv install: $(STAMP)
 
 test: $(STAMP)
+	-$(BIN)/python tests/fetch_pybullet_data.py  # pybullet_data arms for tests/test_all_arms.py; never fails the build
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
 demo: $(STAMP)

@@ -33,7 +33,9 @@ EXAMPLE_ARMS: dict[str, ExampleArm] = {
     "kinova": ExampleArm("kinova_description/robots/kinova.urdf"),
     "xarm7": ExampleArm("xarm_description/urdf/xarm7.urdf"),
     "z1": ExampleArm("z1_description/urdf/z1.urdf"),
-    "so100": ExampleArm("so_arm_description/urdf/so100.urdf"),
+    # the gripper joint carries the jaw: locked, so a payload lands on the wrist, not on the jaw
+    "so100": ExampleArm("so_arm_description/urdf/so100.urdf", ("gripper",)),
+    "so101": ExampleArm("so_arm_description/urdf/so101.urdf", ("gripper",)),
     "double_pendulum": ExampleArm("double_pendulum_description/urdf/double_pendulum.urdf"),
 }
 """Serial arms shipped by example-robot-data that pinbarrier is tested on."""

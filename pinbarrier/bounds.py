@@ -36,7 +36,12 @@ class JointBounds:
         dq_upper: ArrayLike,
         joint_names: Sequence[str] | None = None,
     ) -> None:
-        arrays = [np.atleast_1d(np.asarray(x, dtype=float)).copy() for x in (q_lower, q_upper, dq_lower, dq_upper)]
+        arrays = []
+        for name, x in zip(("q_lower", "q_upper", "dq_lower", "dq_upper"), (q_lower, q_upper, dq_lower, dq_upper)):
+            try:
+                arrays.append(np.atleast_1d(np.asarray(x, dtype=float)).copy())
+            except (TypeError, ValueError):
+                raise BoundsError(f"JointBounds.{name} must be numbers (one per joint), got {x!r}") from None
         n = arrays[0].shape[0]
         for name, a in zip(("q_lower", "q_upper", "dq_lower", "dq_upper"), arrays, strict=True):
             if a.shape != (n,):

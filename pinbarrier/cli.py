@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from .bounds import JointBounds
-from .errors import ConfigError, PinbarrierError, URDFError
+from .errors import ConfigError, PinbarrierError
 from .results import TrackingResult
 from .robot import Robot
 
@@ -205,20 +205,7 @@ def bounds_for(robot: Robot, cfg: Config) -> JointBounds:
 # ================================================================================ robots and runs
 def load_robot(spec: str, lock: Sequence[str] = ()) -> Robot:
     """A URDF path, or the short name of a bundled or example arm (``two_link``, ``panda``, ...)."""
-    from .assets import BUNDLED_DIR, EXAMPLE_ARMS
-
-    path = Path(spec).expanduser()
-    name = spec.replace("-", "_")
-    if path.suffix.lower() in (".urdf", ".xml") or path.exists() or "/" in spec:
-        return Robot.from_urdf(path, tuple(lock))
-    if name in EXAMPLE_ARMS or (BUNDLED_DIR / f"{name}.urdf").is_file():
-        robot = Robot.from_example(name)
-        if lock and robot.urdf_path is not None:
-            robot = Robot.from_urdf(robot.urdf_path, tuple(robot.locked_joints) + tuple(lock), robot.package_dirs)
-            robot.name = name
-        return robot
-    known = sorted({*EXAMPLE_ARMS, *(p.stem for p in BUNDLED_DIR.glob("*.urdf"))})
-    raise URDFError(f"{spec!r} is neither a URDF file nor a known arm; known arms: {known}")
+    return Robot.load(spec, tuple(lock))
 
 
 class Progress:
@@ -307,7 +294,17 @@ def _view(result: TrackingResult, robot: Robot | None, seconds: float | None) ->
 
 
 # ================================================================================ commands
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output path writable, before the run (not after it)."""
+    from .validation import check_output_path
+
+    for key, kind, example in (("out", "file", "run.npz"), ("html", "file", "run.html"), ("plot", "dir", "")):
+        if getattr(args, key, None):
+            check_output_path(getattr(args, key), kind, f"--{key}", example)
+
+
 def cmd_track(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     cfg = load_config(args.config, {k: getattr(args, k) for k in ("controller", "trajectory", "duration")})
     robot = load_robot(args.urdf, [*cfg.lock, *(args.lock or [])])
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
@@ -324,6 +321,7 @@ def cmd_track(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     path = Path(args.run)
     if not path.is_file():
         raise ConfigError(f"run file not found: {path}")
@@ -386,12 +384,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .plots import write_plots
     from .simulation import track
     from .trajectories import SeedTrajectory
+    from .validation import check_output_path
     from .viz import export_html
 
-    out = Path(args.out or f"out/demo_{args.name.replace('-', '_')}")
+    out = check_output_path(args.out or f"out/demo_{args.name.replace('-', '_')}", "dir", "--out")
+    if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration must be > 0 s, got {args.duration:g}")
     if args.name == "two-link":
         robot = seed.robot()
-        duration = args.duration or 10.0
+        duration = 10.0 if args.duration is None else args.duration
         result = track(
             robot,
             SeedTrajectory(),
@@ -404,7 +405,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         )
     else:
         robot = Robot.from_example("panda")
-        cfg = Config(duration=args.duration or 5.0, fraction=0.8, margin=0.05)
+        cfg = Config(duration=5.0 if args.duration is None else args.duration, fraction=0.8, margin=0.05)
         # the true arm carries 20 % more mass on its last link than the model the controller starts from
         cfg.payload = 0.2 * float(robot.model.inertias[robot.model.njoints - 1].mass)
         result = run(robot, cfg, Progress("panda / barrier (payload error)", enabled=not args.quiet))
@@ -466,12 +467,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinbarrier`` console script; returns the exit code."""
+    import warnings
+
+    from .errors import PinbarrierWarning
+
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except PinbarrierError as exc:
-        print(f"pinbarrier: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+    with warnings.catch_warnings():
+        # a limit read as "none" (pinbarrier.validation): one line, not a warning's source excerpt
+        warnings.simplefilter("always", PinbarrierWarning)
+        warnings.showwarning = lambda message, *_: print(f"pinbarrier: note: {message}", file=sys.stderr)
+        try:
+            return int(args.func(args))
+        except PinbarrierError as exc:
+            print(f"pinbarrier: error: {exc}", file=sys.stderr)
+            return EXIT_INPUT
+        except OSError as exc:  # a write that failed after all (disk full, removed folder)
+            print(f"pinbarrier: error: {exc}", file=sys.stderr)
+            return EXIT_INPUT
 
 
 if __name__ == "__main__":

@@ -38,3 +38,19 @@ class NonFiniteError(PinbarrierError):
 
 class ConfigError(PinbarrierError):
     """A controller name, a gain or a configuration file entry is invalid."""
+
+
+class InertiaError(URDFError):
+    """A link's mass or inertia is not one a rigid body can have, or a joint moves no mass at all."""
+
+
+class ResultFileError(PinbarrierError):
+    """A saved run (``.npz``) is missing, truncated, or not a file written by :meth:`TrackingResult.save`."""
+
+
+class OutputPathError(PinbarrierError):
+    """An output path cannot be written (its folder is a file, it is a folder, or it is not writable)."""
+
+
+class PinbarrierWarning(UserWarning):
+    """Something was accepted but interpreted: e.g. a URDF limit of 0 read as "no limit"."""

@@ -209,12 +209,14 @@ PLOTS: dict[str, Callable[[TrackingResult], Figure]] = {
 
 def write_plots(result: TrackingResult, folder: str | Path, fmt: str = "png", dpi: int = 110) -> list[Path]:
     """Write every plot of :data:`PLOTS` as ``folder/<name>.<fmt>``; returns the paths written."""
+    from .validation import atomic_write
+
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, make in PLOTS.items():
         fig = make(result)
         path = folder / f"{name}.{fmt}"
-        fig.savefig(path, dpi=dpi)
+        atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi, format=fmt))  # nothing half-written
         paths.append(path)
     return paths

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import JointBounds
+from .errors import PinbarrierError, ResultFileError
 
 FloatArray = NDArray[np.float64]
 _ARRAYS = ("t", "q", "dq", "q_des", "dq_des", "ddq_des", "tau", "tau_cmd", "theta_hat", "theta_true", "fine_margins")
@@ -170,15 +171,33 @@ class TrackingResult:
 
     @classmethod
     def load(cls, path: str | Path) -> TrackingResult:
-        with np.load(Path(path), allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in _ARRAYS}
-            names = tuple(meta.pop("joint_names"))
-            bounds = JointBounds(
-                z["bounds_q_lower"], z["bounds_q_upper"], z["bounds_dq_lower"], z["bounds_dq_upper"], names
-            )
-            effort = z["effort_limit"]
-        return cls(**arrays, bounds=bounds, effort_limit=effort, joint_names=names, **meta)
+        """Read a file written by :meth:`save`; ResultFileError if it is missing, truncated or another file."""
+        import zipfile
+
+        path = Path(path)
+        if not path.is_file():
+            raise ResultFileError(f"run file not found: {path}" + (" (it is a folder)" if path.is_dir() else ""))
+        what = f"{path} is not a pinbarrier run (a .npz written by `pinbarrier track --out` or TrackingResult.save)"
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if not isinstance(z, np.lib.npyio.NpzFile):
+                    raise ResultFileError(f"{what}: it holds a single array, not a run")
+                missing = [k for k in ("meta", *_ARRAYS, "effort_limit") if k not in z.files]
+                if missing:
+                    raise ResultFileError(f"{what}: it has no {missing[:3]} entries")
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: z[k] for k in _ARRAYS}
+                names = tuple(meta.pop("joint_names"))
+                bounds = JointBounds(
+                    z["bounds_q_lower"], z["bounds_q_upper"], z["bounds_dq_lower"], z["bounds_dq_upper"], names
+                )
+                effort = z["effort_limit"]
+            return cls(**arrays, bounds=bounds, effort_limit=effort, joint_names=names, **meta)
+        except ResultFileError:
+            raise
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile, PinbarrierError) as exc:
+            # truncated zip (BadZipFile, EOFError), not a zip (ValueError/OSError), bad meta (JSONDecodeError, KeyError)
+            raise ResultFileError(f"{what}, or it is damaged (truncated?): {type(exc).__name__}: {exc}") from exc
 
 
 def _rms(x: FloatArray) -> FloatArray:

@@ -27,6 +27,8 @@ the second on a copy of the model without gravity (:math:`R_0`):
 
 from __future__ import annotations
 
+import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,7 +36,15 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import JointError, NonFiniteError, ShapeError, URDFError
+from .errors import ConfigError, JointError, NonFiniteError, PinbarrierWarning, ShapeError, URDFError
+from .validation import (
+    check_joint_names,
+    check_moves_mass,
+    check_number,
+    check_path_argument,
+    check_urdf_xml,
+    check_vector,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -50,8 +60,9 @@ def _as_vector(x: ArrayLike, n: int, what: str) -> FloatArray:
     return v
 
 
-def _validate_urdf(path: Path) -> None:
-    """Readable errors for a missing or malformed file before Pinocchio sees it."""
+def _validate_urdf(path: Path, locked: Sequence[str] = ()) -> list[str]:
+    """Readable errors for a missing or malformed file before Pinocchio sees it; returns the notes
+    of :func:`~pinbarrier.validation.check_urdf_xml` (limits read as "none")."""
     if not path.exists():
         raise URDFError(f"URDF file not found: {path}")
     if not path.is_file():
@@ -67,22 +78,41 @@ def _validate_urdf(path: Path) -> None:
     # The mistakes yourdfpy (without a scene graph) and Pinocchio report least readably.
     if root.get("name") is None:
         raise URDFError(f"{path}: <robot> has no name attribute")
-    links = {link.get("name") for link in root.findall("link")}
-    for joint in root.findall("joint"):
-        jname = joint.get("name")
-        if jname is None:
-            raise URDFError(f"{path}: a <joint> has no name attribute")
-        for tag in ("parent", "child"):
-            el = joint.find(tag)
-            if el is None or el.get("link") not in links:
-                got = None if el is None else el.get("link")
-                raise URDFError(f"{path}: joint {jname!r} names {tag} link {got!r}, which is not a <link> of the file")
+    notes = check_urdf_xml(path, root, locked)
     try:
         import yourdfpy
 
         yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, build_collision_scene_graph=False)
     except Exception as exc:  # yourdfpy raises many types; all mean "not a valid URDF"
         raise URDFError(f"{path} is not a valid URDF: {exc}") from exc
+    return notes
+
+
+def _reduce(model: pin.Model, locked: Sequence[str]) -> pin.Model:
+    """``model`` without the joints ``locked``, fixed at 0 (or the nearest limit).
+
+    Pinocchio finds a locked joint's frame by name, which fails when a link has the joint's name
+    (so100's ``gripper``): the joint and its frame are renamed for the call, then named back.
+    """
+    ids = [model.getJointId(n) for n in locked]
+    q_ref = np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit)
+    tmp = model.copy()
+    renamed: dict[str, str] = {}
+    for jid in ids:
+        name = tmp.names[jid]
+        alias = f"{name}__pinbarrier_locked"
+        renamed[alias] = name
+        tmp.names[jid] = alias
+        for i, frame in enumerate(tmp.frames):
+            if frame.type == pin.FrameType.JOINT and frame.parentJoint == jid:
+                frame.name = alias
+                tmp.frames[i] = frame
+    reduced = pin.buildReducedModel(tmp, ids, q_ref)
+    for i, frame in enumerate(reduced.frames):
+        if frame.name in renamed:
+            frame.name = renamed[frame.name]
+            reduced.frames[i] = frame
+    return reduced
 
 
 class Robot:
@@ -105,6 +135,7 @@ class Robot:
         self.urdf_path = urdf_path
         self.package_dirs = tuple(str(p) for p in package_dirs)
         self.locked_joints = tuple(locked_joints)
+        self.notes: tuple[str, ...] = ()  # limits of the URDF read as "none" (see from_urdf)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self.nq: int = int(model.nq)
         self.nv: int = int(model.nv)
@@ -148,49 +179,80 @@ class Robot:
         ``package_dirs`` resolve ``package://`` mesh paths for visualisation; by default the
         URDF's folder's ancestors and example-robot-data's ``share/`` are searched.
         """
-        path = Path(path).expanduser().resolve()
-        _validate_urdf(path)
+        path = check_path_argument(path, "Robot.from_urdf").expanduser().resolve()
+        locked = check_joint_names(locked_joints)
+        notes = _validate_urdf(path, locked)
         try:
             model = pin.buildModelFromUrdf(str(path))
         except Exception as exc:
             raise URDFError(f"Pinocchio could not build a model from {path}: {exc}") from exc
-        locked = tuple(locked_joints)
         if locked:
             names = list(model.names)
             unknown = [n for n in locked if n not in names]
             if unknown:
                 raise JointError(f"cannot lock unknown joint(s) {unknown} in {path.name}; joints are {names[1:]}")
-            q_ref = pin.neutral(model)
-            q_ref = np.clip(q_ref, model.lowerPositionLimit, model.upperPositionLimit)
-            model = pin.buildReducedModel(model, [model.getJointId(n) for n in locked], q_ref)
+            model = _reduce(model, locked)
         if model.nv == 0:
             raise URDFError(f"{path.name} has no movable joint left to control")
         dirs: list[str | Path] = list(package_dirs) if package_dirs is not None else _default_package_dirs(path)
-        return cls(model, name=path.stem, urdf_path=path, package_dirs=dirs, locked_joints=locked)
+        robot = cls(model, name=path.stem, urdf_path=path, package_dirs=dirs, locked_joints=locked)
+        check_moves_mass(robot)
+        robot.notes = tuple(notes)
+        for note in notes:  # accepted, but said out loud: the limit is not what a reader may assume
+            warnings.warn(note, PinbarrierWarning, stacklevel=2)
+        return robot
 
     @classmethod
-    def from_example(cls, name: str) -> Robot:
-        """An arm from example-robot-data by short name (``"panda"``, ``"ur5"``, ...), fingers locked."""
-        from .assets import EXAMPLE_ARMS, example_robot_data_share, example_urdf
+    def load(cls, spec: str | Path, locked_joints: Sequence[str] = ()) -> Robot:
+        """The one loader: a bundled name (``"two_link"``), an example-robot-data arm (``"panda"``,
+        ``"so100"``, ...: see :data:`pinbarrier.assets.EXAMPLE_ARMS`, its default locks applied) or a
+        URDF path. ``locked_joints`` are locked in addition."""
+        from .assets import BUNDLED_DIR, EXAMPLE_ARMS
 
-        arm = EXAMPLE_ARMS.get(name)
+        if isinstance(spec, Robot):
+            raise URDFError("Robot.load takes a name or a URDF path; you already have a Robot")
+        path = check_path_argument(spec, "Robot.load").expanduser()
+        locked = check_joint_names(locked_joints)
+        text = str(spec)
+        name = text.replace("-", "_")
+        if isinstance(spec, os.PathLike) or path.suffix.lower() in (".urdf", ".xml") or path.exists() or os.sep in text:
+            return cls.from_urdf(path, locked)
+        if name in EXAMPLE_ARMS:
+            return cls.from_example(name, locked)
+        if (BUNDLED_DIR / f"{name}.urdf").is_file():
+            robot = cls.from_urdf(BUNDLED_DIR / f"{name}.urdf", locked)
+            robot.name = name
+            return robot
+        raise URDFError(f"{spec!r} is neither a URDF file nor a known arm; known arms: {_known_arms()}")
+
+    @classmethod
+    def from_example(cls, name: str, locked_joints: Sequence[str] = ()) -> Robot:
+        """An arm from example-robot-data by short name (``"panda"``, ``"ur5"``, ...), fingers and
+        grippers locked, or a bundled URDF (``"two_link"``); ``locked_joints`` are locked in addition."""
+        from .assets import BUNDLED_DIR, EXAMPLE_ARMS, example_robot_data_share, example_urdf
+
+        extra = check_joint_names(locked_joints)
+        arm = EXAMPLE_ARMS.get(name) if isinstance(name, str) else None
         if arm is None:
-            from .assets import bundled_urdf
-
-            return cls.from_urdf(bundled_urdf(name))
-        robot = cls.from_urdf(example_urdf(name), arm.locked_joints, [example_robot_data_share()])
+            if not isinstance(name, str) or not (BUNDLED_DIR / f"{name}.urdf").is_file():
+                raise URDFError(f"unknown arm {name!r}; known arms: {_known_arms()}")
+            return cls.from_urdf(BUNDLED_DIR / f"{name}.urdf", extra)
+        locked = arm.locked_joints + tuple(j for j in extra if j not in arm.locked_joints)
+        robot = cls.from_urdf(example_urdf(name), locked, [example_robot_data_share()])
         robot.name = name
         return robot
 
     def copy(self) -> Robot:
         """An independent copy (own Pinocchio model and data)."""
-        return Robot(
+        out = Robot(
             self.model.copy(),
             name=self.name,
             urdf_path=self.urdf_path,
             package_dirs=self.package_dirs,
             locked_joints=self.locked_joints,
         )
+        out.notes = self.notes
+        return out
 
     def with_parameters(self, theta: ArrayLike) -> Robot:
         """A copy whose inertial parameters are ``theta`` (10 per body, Pinocchio order)."""
@@ -207,11 +269,13 @@ class Robot:
 
     def with_payload(self, mass: float, com: ArrayLike = (0.0, 0.0, 0.0), joint: str | None = None) -> Robot:
         """A copy carrying a point mass ``mass`` at ``com`` in the frame of ``joint`` (default: last)."""
-        if not np.isfinite(mass) or mass < 0:
-            raise ValueError(f"payload mass must be finite and >= 0, got {mass}")
+        m = check_number(mass, "payload mass")
+        if not (np.isfinite(m) and m >= 0):
+            raise ConfigError(f"payload mass must be finite and >= 0 kg, got {mass}")
+        c = check_vector(com, 3, "payload com (x, y, z in the joint's frame, m)")
         j = self.model.njoints - 1 if joint is None else self._joint_id(joint)
         theta = self.theta.copy()
-        extra = pin.Inertia(float(mass), np.asarray(com, dtype=float), np.zeros((3, 3)))
+        extra = pin.Inertia(m, c, np.zeros((3, 3)))
         theta[10 * (j - 1) : 10 * j] += extra.toDynamicParameters()
         return self.with_parameters(theta)
 
@@ -304,7 +368,7 @@ class Robot:
         dq, dq_r, ddq_r = _as_vector(dq, n, "dq"), _as_vector(dq_r, n, "dq_r"), _as_vector(ddq_r, n, "ddq_r")
         Y = pin.computeJointTorqueRegressor(self.model, self.data, qc, 0.5 * (dq + dq_r), ddq_r).copy()
         Y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qc, 0.5 * (dq - dq_r), self._zero)
-        return Y
+        return Y.reshape(n, self.n_parameters)  # Pinocchio (eigenpy) returns a 1-row matrix as (p,)
 
     def regressor_into(
         self, out: FloatArray, qc: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray
@@ -329,10 +393,19 @@ class Robot:
         if not self.model.existFrame(frame):
             raise JointError(f"unknown frame {frame!r}")
         pin.updateFramePlacements(self.model, self.data)
-        return self.data.oMf[self.model.getFrameId(frame)].translation.copy()
+        fid = self.model.getFrameId(frame, pin.FrameType.BODY)  # a link, when a joint has its name too
+        if fid >= self.model.nframes:
+            fid = self.model.getFrameId(frame)
+        return self.data.oMf[fid].translation.copy()
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, joints={list(self.joint_names)})"
+
+
+def _known_arms() -> list[str]:
+    from .assets import BUNDLED_DIR, EXAMPLE_ARMS
+
+    return sorted({*EXAMPLE_ARMS, *(p.stem for p in BUNDLED_DIR.glob("*.urdf"))})
 
 
 def _default_package_dirs(urdf: Path) -> list[str | Path]:

@@ -30,6 +30,7 @@ from .errors import ConfigError, NonFiniteError, PinbarrierError, ShapeError
 from .results import TrackingResult
 from .robot import Robot
 from .trajectories import Desired, SumOfSines
+from .validation import check_simulate_args, check_track_args, checked_desired
 
 FloatArray = NDArray[np.float64]
 
@@ -190,6 +191,10 @@ def simulate(
     sampled loop use the law's fast path (:mod:`pinbarrier.fast`: same torque and estimate to
     rounding, tested to 1e-12) where one exists; ``fast=False`` runs :meth:`Controller.step`.
     """
+    check_simulate_args(controller, plant, desired, duration, control_period, substeps, noise)
+    desired = checked_desired(desired)
+    # pinbarrier.fast's kernels take Y as (nv, p); Pinocchio returns (p,) for a 1-DoF arm
+    fast = fast and controller.robot.nv > 1
     robot, bounds = controller.robot, controller.bounds
     if mode == "continuous" and not isinstance(plant, Robot):
         raise ConfigError("continuous mode integrates a Robot's dynamics; pass a Robot as plant")
@@ -471,6 +476,7 @@ def track(
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
         fast: use the law's fast per-sample path (:mod:`pinbarrier.fast`) where one exists.
     """
+    check_track_args(robot, controller, gains, locked_joints)
     if not isinstance(robot, Robot):
         robot = Robot.from_urdf(robot, locked_joints)
     if isinstance(controller, Controller):

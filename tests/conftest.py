@@ -16,7 +16,6 @@ EXAMPLE_ARMS = tuple(pb.assets.EXAMPLE_ARMS)
 # More serial arms found in example-robot-data's robots/ folder ("any arm means any"): relative
 # path and joints to lock. Each is a fixed-base chain of 1-DoF joints once loaded by Pinocchio.
 EXTRA_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "so101": ("so_arm_description/urdf/so101.urdf", ()),
     "ur5_joint_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", ()),
     "ur3_gripper": ("ur_description/urdf/ur3_gripper.urdf", ()),
     "double_pendulum_continuous": ("double_pendulum_description/urdf/double_pendulum_continuous.urdf", ()),
@@ -37,12 +36,10 @@ def load_robot(name: str) -> pb.Robot:
 
     Cached: tests must not mutate the returned model (use ``robot.copy()`` / ``with_parameters``).
     """
-    if name == "two_link":
-        return pb.Robot.from_urdf(pb.bundled_urdf("two_link"))
     if name in EXTRA_ARMS:
         rel, locked = EXTRA_ARMS[name]
-        return pb.Robot.from_urdf(pb.example_robot_data_dir() / rel, locked)
-    return pb.Robot.from_example(name)
+        return pb.Robot.load(pb.example_robot_data_dir() / rel, locked)
+    return pb.Robot.load(name)
 
 
 def random_state(robot: pb.Robot, rng: np.random.Generator, speed: float = 2.0) -> tuple[np.ndarray, ...]:

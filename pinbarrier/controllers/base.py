@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..bounds import JointBounds
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..robot import Robot
+from ..validation import check_dt
 from .projection import ParameterBox
 
 if TYPE_CHECKING:
@@ -195,6 +196,7 @@ class Controller(abc.ABC):
         self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, dt: float
     ) -> FloatArray:
         """One sample: torque to hold for ``dt``; :math:`\\hat\\theta` advanced by ``dt`` (Euler, clipped)."""
+        check_dt(dt, self.name)
         terms = self.law(*self._inputs(q, dq, q_d, dq_d, ddq_d))
         tau = terms.Y @ self.theta_hat + terms.feedback
         self._check_torque(tau, q, dq)
@@ -208,6 +210,7 @@ class Controller(abc.ABC):
 
     def _advance_theta(self, terms: LawTerms, dt: float) -> None:
         """Sampled update: one Euler step of ``dt``, clipped to the box (in place)."""
+        check_dt(dt, self.name)  # again here: a law that overrides step() (BarrierLaw) comes through this
         self.theta_hat -= dt * self.gamma * (terms.Y.T @ terms.adapt_signal)
         self.box.clip(self.theta_hat)
 

@@ -1,0 +1,214 @@
+"""Every arm loads by path and tracks: each serial arm example-robot-data ships, the arms in the
+``pybullet`` wheel's ``pybullet_data/`` (fetched by tests/fetch_pybullet_data.py; skipped without
+it), and random 1-6 DoF arms written by the test. Each runs ``track()`` with the barrier law for
+1 s (0.3 s for the generated ones) and must finish inside its bounds."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pinbarrier as pb
+from pinbarrier.validation import TRIANGLE_TOLERANCE
+
+ROOT = Path(__file__).resolve().parent.parent
+PYBULLET_DATA = ROOT / ".cache" / "pybullet_data"
+FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+
+# Every serial (fixed-base, single-chain) arm of example-robot-data: path under robots/, joints to lock.
+EXAMPLE_ROBOT_DATA_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "panda": ("panda_description/urdf/panda.urdf", FINGERS),
+    "panda_collision": ("panda_description/urdf/panda_collision.urdf", FINGERS),
+    "ur3": ("ur_description/urdf/ur3_robot.urdf", ()),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", ()),
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", ()),
+    "ur3_joint_limited": ("ur_description/urdf/ur3_joint_limited_robot.urdf", ()),
+    "ur5_joint_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", ()),
+    "ur10_joint_limited": ("ur_description/urdf/ur10_joint_limited_robot.urdf", ()),
+    "ur3_gripper": ("ur_description/urdf/ur3_gripper.urdf", ()),
+    "ur5_gripper": ("ur_description/urdf/ur5_gripper.urdf", ()),
+    "kinova": ("kinova_description/robots/kinova.urdf", ()),
+    "z1": ("z1_description/urdf/z1.urdf", ()),
+    "xarm7": ("xarm_description/urdf/xarm7.urdf", ()),
+    "so100": ("so_arm_description/urdf/so100.urdf", ("gripper",)),
+    "so101": ("so_arm_description/urdf/so101.urdf", ("gripper",)),
+    "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", ()),
+    "double_pendulum_continuous": ("double_pendulum_description/urdf/double_pendulum_continuous.urdf", ()),
+    "double_pendulum_simple": ("double_pendulum_description/urdf/double_pendulum_simple.urdf", ()),
+    "asr_twodof": ("asr_twodof_description/urdf/TwoDofs.urdf", ()),
+    "finger_edu": ("finger_edu_description/robots/finger_edu.urdf", ()),
+    "talos_left_arm": ("talos_data/robots/talos_left_arm.urdf", ()),
+}
+
+PYBULLET_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "kuka_iiwa": ("kuka_iiwa/model.urdf", ()),
+    "xarm6": ("xarm/xarm6_robot.urdf", ()),
+    "franka_panda": ("franka_panda/panda.urdf", FINGERS),
+}
+
+
+# Arms on which the barrier law, run as every other arm here, crosses a bound: a known gap, not a
+# pass. pybullet_data's Panda gives every link an inertia of 0.1 kg m^2 (0.2 kg links included) and
+# 12 N m to the wrist joints, so the default trajectory asks joint5 for 30.9x its effort limit
+# (measured: `pytest tests/test_all_arms.py -k pybullet_franka -rx`): saturated 35 % of the time,
+# the velocity bound of panda_joint7 is crossed by 0.93 rad/s.
+KNOWN_CROSSINGS = {"pybullet:franka_panda": "effort-infeasible default trajectory (see KNOWN_CROSSINGS)"}
+
+
+def finite_bounds(robot: pb.Robot) -> pb.JointBounds:
+    """The URDF limits, with ±π where a joint has no position range (continuous joints, a range of
+    0 read as none) and ±3 rad/s (m/s) where it has no velocity limit: every barrier active."""
+    b = pb.JointBounds.from_robot(robot)
+    ql = np.where(np.isfinite(b.q_lower), b.q_lower, -np.pi)
+    qu = np.where(np.isfinite(b.q_upper), b.q_upper, np.pi)
+    vu = np.where(np.isfinite(b.dq_upper), b.dq_upper, 3.0)
+    return pb.JointBounds(ql, qu, -vu, vu, robot.joint_names)
+
+
+def run_barrier(robot: pb.Robot, duration: float, known_crossing: str | None = None) -> pb.TrackingResult:
+    result = pb.track(robot, duration=duration, controller="barrier", bounds=finite_bounds(robot))
+    assert result.completed and result.finite, result.message
+    assert len(result.t) == round(duration / result.control_period)
+    s = result.summary()
+    margins = (robot.name, s["worst_position_margin"], s["worst_velocity_margin"])
+    if known_crossing is not None:
+        assert not s["inside"], f"{margins}: now inside its bounds, remove it from KNOWN_CROSSINGS"
+        pytest.xfail(
+            f"{known_crossing}: worst velocity margin {s['worst_velocity_margin']:.3g}, "
+            f"peak |tau|/limit {max(s['peak_torque_ratio']):.3g}, saturated {100 * s['saturated_fraction']:.3g} %"
+        )
+    assert s["inside"], margins
+    return result
+
+
+def load_quietly(path: Path, locked: tuple[str, ...]) -> pb.Robot:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pb.PinbarrierWarning)  # limits read as "none" are checked below
+        return pb.Robot.load(path, locked)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        *(pytest.param(n, id=n) for n in EXAMPLE_ROBOT_DATA_ARMS),
+        *(pytest.param(f"pybullet:{n}", id=f"pybullet_{n}") for n in PYBULLET_ARMS),
+    ],
+)
+def test_arm_loads_by_path_and_tracks_one_second(name: str) -> None:
+    if name.startswith("pybullet:"):
+        rel, locked = PYBULLET_ARMS[name.split(":", 1)[1]]
+        path = PYBULLET_DATA / rel
+        if not path.is_file():
+            pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py` (downloads the pybullet wheel)")
+    else:
+        rel, locked = EXAMPLE_ROBOT_DATA_ARMS[name]
+        path = pb.example_robot_data_dir() / rel
+    robot = load_quietly(path, locked)
+    assert robot.nv >= 2 and robot.locked_joints == locked
+    assert not set(locked) & set(robot.joint_names)
+    run_barrier(robot, 1.0, KNOWN_CROSSINGS.get(name))
+
+
+def test_short_names_lock_the_grippers() -> None:
+    """The loader everything uses gives so100/so101 without their gripper (payload on the wrist)."""
+    for name in ("so100", "so101"):
+        robot = pb.Robot.load(name)
+        assert robot.locked_joints == ("gripper",) and "gripper" not in robot.joint_names
+        assert robot.nv == 5
+        assert robot.with_payload(0.5).theta[-10] == pytest.approx(robot.theta[-10] + 0.5)
+
+
+def test_notes_name_the_limits_read_as_none() -> None:
+    """double_pendulum's joints say lower = upper = 0, velocity = 0, effort = 0: loaded, and said so."""
+    with pytest.warns(pb.PinbarrierWarning) as record:
+        robot = pb.Robot.load("double_pendulum")
+    said = "\n".join(str(w.message) for w in record)
+    for joint in ("joint1", "joint2"):
+        assert f"joint {joint!r}: <limit> gives lower = upper = 0" in said
+        assert f"joint {joint!r}: <limit velocity> is 0, read as no velocity limit" in said
+        assert f"joint {joint!r}: <limit effort> is 0, read as no effort limit" in said
+    assert len(robot.notes) == 6
+    assert np.isinf(robot.lower).all() and np.isinf(robot.velocity_limit).all()
+
+
+def test_triangle_inequality_tolerance_admits_shipped_arms() -> None:
+    """The only shipped arm whose inertias break the triangle inequality is pybullet_data's xarm6
+    (by 0.37 % and 7.2 %, under the 10 % tolerance): noted, not refused."""
+    for name, (rel, locked) in EXAMPLE_ROBOT_DATA_ARMS.items():
+        robot = load_quietly(pb.example_robot_data_dir() / rel, locked)
+        assert not [n for n in robot.notes if "triangle" in n], name
+    path = PYBULLET_DATA / PYBULLET_ARMS["xarm6"][0]
+    if not path.is_file():
+        pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py`")
+    robot = load_quietly(path, ())
+    triangle = [n for n in robot.notes if "triangle" in n]
+    assert len(triangle) == 2 and "link 'link2'" in triangle[0] and "link 'link3'" in triangle[1]
+    assert "by 0.37 %" in triangle[0] and "by 7.2 %" in triangle[1]
+    assert TRIANGLE_TOLERANCE == 0.1
+
+
+# ---------------------------------------------------------------- arms the test writes
+def random_arm_urdf(rng: np.random.Generator, dof: int) -> str:
+    """A serial chain of ``dof`` joints (revolute, prismatic or continuous, random axes, offsets,
+    limits) whose links are random solid boxes (so every inertia is a physical one)."""
+    links = ['<link name="base"/>']
+    joints = []
+    for i in range(dof):
+        size = rng.uniform(0.03, 0.4, 3)
+        mass = rng.uniform(0.2, 5.0)
+        ixx, iyy, izz = (mass / 12.0 * (size[[1, 0, 0]] ** 2 + size[[2, 2, 1]] ** 2)).tolist()
+        com = rng.uniform(-0.1, 0.1, 3)
+        links.append(
+            f'<link name="link{i}"><inertial><origin xyz="{com[0]} {com[1]} {com[2]}" rpy="0 0 0"/>'
+            f'<mass value="{mass}"/><inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/>'
+            "</inertial></link>"
+        )
+        kind = rng.choice(["revolute", "revolute", "prismatic", "continuous"])
+        axis = rng.standard_normal(3)
+        axis /= np.linalg.norm(axis)
+        xyz = rng.uniform(-0.3, 0.3, 3)
+        rpy = rng.uniform(-np.pi, np.pi, 3)
+        if kind == "prismatic":
+            lo, up = -rng.uniform(0.05, 0.5), rng.uniform(0.05, 0.5)
+        else:
+            lo, up = -rng.uniform(0.5, 3.0), rng.uniform(0.5, 3.0)
+        effort, velocity = rng.uniform(50.0, 300.0), rng.uniform(1.0, 4.0)
+        limit = (
+            f'<limit effort="{effort}" velocity="{velocity}"/>'
+            if kind == "continuous"
+            else f'<limit lower="{lo}" upper="{up}" effort="{effort}" velocity="{velocity}"/>'
+        )
+        parent = "base" if i == 0 else f"link{i - 1}"
+        joints.append(
+            f'<joint name="j{i}" type="{kind}"><parent link="{parent}"/><child link="link{i}"/>'
+            f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
+            f'<axis xyz="{axis[0]} {axis[1]} {axis[2]}"/>{limit}</joint>'
+        )
+    return f'<?xml version="1.0"?><robot name="random{dof}">{"".join(links)}{"".join(joints)}</robot>'
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_generated_arm_tracks(tmp_path: Path, seed: int) -> None:
+    rng = np.random.default_rng(1000 + seed)
+    dof = 1 + seed % 6  # every size from 1 to 6 joints, twice
+    path = tmp_path / f"random_{seed}.urdf"
+    path.write_text(random_arm_urdf(rng, dof))
+    robot = pb.Robot.load(path)
+    assert robot.nv == dof and robot.notes == ()
+    run_barrier(robot, 0.3)
+
+
+def test_one_joint_arm_from_a_locked_two_link() -> None:
+    """two_link with joint1 locked is a 1-DoF arm: regressor (1, 10), every law runs."""
+    robot = pb.Robot.load("two_link", ("joint1",))
+    assert robot.joint_names == ("joint2",)
+    Y = robot.regressor(np.zeros(1), np.ones(1), np.ones(1), np.ones(1))
+    assert Y.shape == (1, 10)
+    np.testing.assert_allclose(Y @ robot.theta, robot.inverse_dynamics(np.zeros(1), np.ones(1), np.ones(1)))
+    run_barrier(robot, 1.0)
+    for law in ("paper", "slotine_li"):
+        result = pb.track(robot, duration=0.2, controller=law, gains={"gamma": 0.5})
+        assert result.completed, (law, result.message)
