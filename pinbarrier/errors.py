@@ -44,7 +44,7 @@ class InertiaError(URDFError):
     """A link's mass or inertia is not one a rigid body can have, or a joint moves no mass at all."""
 
 
-class ResultFileError(PinbarrierError):
+class ResultFileError(PinbarrierError, ValueError):
     """A saved run (``.npz``) is missing, truncated, or not a file written by :meth:`TrackingResult.save`."""
 
 

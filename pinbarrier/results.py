@@ -179,13 +179,16 @@ class TrackingResult:
             raise ResultFileError(f"run file not found: {path}" + (" (it is a folder)" if path.is_dir() else ""))
         what = f"{path} is not a pinbarrier run (a .npz written by `pinbarrier track --out` or TrackingResult.save)"
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if not isinstance(z, np.lib.npyio.NpzFile):
-                    raise ResultFileError(f"{what}: it holds a single array, not a run")
-                missing = [k for k in ("meta", *_ARRAYS, "effort_limit") if k not in z.files]
+            z = np.load(path, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise ResultFileError(f"{what}: it holds a single array, not a run")
+            with z:
+                if "meta" not in z.files:
+                    raise ResultFileError(f"{what}: it has no 'meta' entry")
+                meta = json.loads(str(z["meta"]))  # allow_pickle=False: an object array raises here
+                missing = [k for k in (*_ARRAYS, "effort_limit") if k not in z.files]
                 if missing:
                     raise ResultFileError(f"{what}: it has no {missing[:3]} entries")
-                meta = json.loads(str(z["meta"]))
                 arrays = {k: z[k] for k in _ARRAYS}
                 names = tuple(meta.pop("joint_names"))
                 bounds = JointBounds(

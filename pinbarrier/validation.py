@@ -92,6 +92,10 @@ def check_urdf_xml(path: Path, root: ET.Element, locked: Sequence[str] = ()) -> 
                 "a URDF is a tree: each link has at most one parent joint"
             )
         seen[str(child)] = jname
+    movable = [j.get("name") for j in joints if j.get("type") != "fixed"]
+    unknown = [n for n in locked if n not in movable]
+    if unknown:
+        raise JointError(f"cannot lock unknown joint(s) {unknown} in {name}; joints are {movable}")
     roots = [link for link in links if link not in seen]
     if links and len(roots) != 1:
         if not roots:
@@ -129,10 +133,11 @@ def _check_joint(file: str, joint: ET.Element, locked: bool) -> list[str]:
     notes: list[str] = []
     mimic = joint.find("mimic")
     if mimic is not None and not locked:
-        raise JointError(
+        # stated, not refused: the full model stays loadable (e.g. to compare with a locked one)
+        notes.append(
             f"{where} mimics joint {mimic.get('joint')!r} (multiplier {mimic.get('multiplier', '1')}, "
-            f"offset {mimic.get('offset', '0')}); pinbarrier would control it as an independent joint: "
-            f"lock it (locked_joints=[{jname!r}], or --lock {jname})"
+            f"offset {mimic.get('offset', '0')}) in the URDF, but is controlled as an independent joint; "
+            f"lock it if the mechanism couples them (locked_joints=[{jname!r}], or --lock {jname})"
         )
     if jtype in ("revolute", "prismatic") and not locked:
         lo, up = values.get("lower") or 0.0, values.get("upper") or 0.0
@@ -176,7 +181,7 @@ TRIANGLE_TOLERANCE = 0.1
 """A triangle-inequality excess up to this fraction of the principal moments' sum is accepted with a
 note, beyond it refused. Shipped arm URDFs are not exact: pybullet_data's xarm6 exceeds it by 0.37 %
 (``link2``) and 7.2 % (``link3``), every other serial arm of example-robot-data and pybullet_data
-by less than 1e-6 (tests/test_inputs.py::test_triangle_inequality_tolerance_admits_shipped_arms)."""
+by less than 1e-6 (tests/test_all_arms.py::test_triangle_inequality_tolerance_admits_shipped_arms)."""
 
 
 def check_rotational_inertia(inertia: np.ndarray, where: str) -> list[str]:
