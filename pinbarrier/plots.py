@@ -17,6 +17,7 @@ infinite bound has no margin (NaN). :func:`margin_color` maps :math:`\mu` to gre
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -207,6 +208,10 @@ PLOTS: dict[str, Callable[[TrackingResult], Figure]] = {
 """Every plot by the file stem :func:`write_plots` gives it."""
 
 
+def _savefig(fig: Figure, path: Path, *, dpi: int, fmt: str) -> None:
+    fig.savefig(path, dpi=dpi, format=fmt)
+
+
 def write_plots(result: TrackingResult, folder: str | Path, fmt: str = "png", dpi: int = 110) -> list[Path]:
     """Write every plot of :data:`PLOTS` as ``folder/<name>.<fmt>``; returns the paths written."""
     from .validation import atomic_write
@@ -217,6 +222,6 @@ def write_plots(result: TrackingResult, folder: str | Path, fmt: str = "png", dp
     for name, make in PLOTS.items():
         fig = make(result)
         path = folder / f"{name}.{fmt}"
-        atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=dpi, format=fmt))  # nothing half-written
+        atomic_write(path, functools.partial(_savefig, fig, dpi=dpi, fmt=fmt))  # nothing half-written
         paths.append(path)
     return paths

@@ -185,11 +185,11 @@ class TrackingResult:
             with z:
                 if "meta" not in z.files:
                     raise ResultFileError(f"{what}: it has no 'meta' entry")
-                meta = json.loads(str(z["meta"]))  # allow_pickle=False: an object array raises here
+                meta: dict[str, Any] = json.loads(str(z["meta"]))  # allow_pickle=False: an object array raises here
                 missing = [k for k in (*_ARRAYS, "effort_limit") if k not in z.files]
                 if missing:
                     raise ResultFileError(f"{what}: it has no {missing[:3]} entries")
-                arrays = {k: z[k] for k in _ARRAYS}
+                arrays: dict[str, Any] = {k: z[k] for k in _ARRAYS}
                 names = tuple(meta.pop("joint_names"))
                 bounds = JointBounds(
                     z["bounds_q_lower"], z["bounds_q_upper"], z["bounds_dq_lower"], z["bounds_dq_upper"], names

@@ -105,10 +105,10 @@ def check_urdf_xml(path: Path, root: ET.Element, locked: Sequence[str] = ()) -> 
             "connect the others to the tree with a joint, or remove them"
         )
     notes: list[str] = []
-    for joint in joints:
-        notes += _check_joint(name, joint, joint.get("name") in locked)
-    for link in root.findall("link"):
-        notes += _check_inertial(name, link)
+    for el in joints:
+        notes += _check_joint(name, el, el.get("name") in locked)
+    for el in root.findall("link"):
+        notes += _check_inertial(name, el)
     return notes
 
 
