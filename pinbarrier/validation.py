@@ -119,6 +119,14 @@ def _check_joint(file: str, joint: ET.Element, locked: bool) -> list[str]:
         raise URDFError(f"{where} has type {jtype!r}; URDF joint types are {list(_JOINT_TYPES)}")
     if jtype == "fixed":
         return []
+    axis = joint.find("axis")
+    if axis is not None and axis.get("xyz") is not None:
+        try:
+            xyz = [float(v) for v in str(axis.get("xyz")).split()]
+        except ValueError:
+            xyz = []
+        if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz) or not any(xyz):
+            raise URDFError(f"{where}: <axis xyz={axis.get('xyz')!r}> must be 3 finite numbers, not all 0")
     limit = joint.find("limit")
     if limit is None:
         if jtype in ("revolute", "prismatic"):

@@ -115,6 +115,7 @@ def test_arm_loads_by_path_and_tracks_one_second(name: str) -> None:
 def test_short_names_lock_the_grippers() -> None:
     """The loader everything uses gives so100/so101 without their gripper (payload on the wrist)."""
     for name in ("so100", "so101"):
+        assert pb.Robot.from_example(name).locked_joints == ("gripper",)
         robot = pb.Robot.load(name)
         assert robot.locked_joints == ("gripper",) and "gripper" not in robot.joint_names
         assert robot.nv == 5

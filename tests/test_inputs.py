@@ -168,6 +168,11 @@ def test_unknown_joint_to_lock_named_before_anything_else(tmp_path: Path) -> Non
         ),
         (joint("j1", "base", "a"), None, r"2 root links \['base', 'b'\]"),
         (joint("j1", "base", "b") + joint("j2", "a", "b"), None, r"link 'b' is the child of two joints"),
+        (
+            joint("j1", "base", "a") + joint("j2", "a", "b").replace('xyz="0 1 0"', 'xyz="0 0 0"'),
+            None,
+            r"joint 'j2': <axis xyz='0 0 0'> must be 3 finite numbers, not all 0",
+        ),
         (joint("j1", "base", "a", kind="hinge") + joint("j2", "a", "b"), None, r"joint 'j1' has type 'hinge'"),
     ],
 )
