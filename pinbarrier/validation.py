@@ -420,6 +420,11 @@ def check_track_args(
         )
     check_joint_names(locked_joints)
     if isinstance(controller, Controller):
+        built = controller.robot.urdf_path
+        if not isinstance(robot, Robot) and built is not None and Path(robot).expanduser().resolve() != built:
+            raise ConfigError(
+                f"the controller was built for {built}, not for {robot}; pass its robot, or build it for this URDF"
+            )
         if isinstance(robot, Robot) and controller.robot is not robot and not _same_robot(controller.robot, robot):
             raise ConfigError(
                 f"the controller was built for robot {controller.robot.name!r} (joints {list(controller.robot.joint_names)}), "

@@ -293,6 +293,8 @@ def test_controller_built_for_another_robot(two_link: pb.Robot) -> None:
     ctrl = pb.make_controller("barrier", panda)
     with pytest.raises(pb.ConfigError, match=r"controller was built for robot 'panda' .* not for 'two_link'"):
         pb.track(two_link, duration=0.1, controller=ctrl)
+    with pytest.raises(pb.ConfigError, match=r"controller was built for .*panda\.urdf, not for .*two_link\.urdf"):
+        pb.track(pb.bundled_urdf("two_link"), duration=0.1, controller=ctrl)
     same = pb.make_controller("slotine_li", two_link.copy())  # a copy of the same robot is fine
     assert pb.track(two_link, duration=0.05, controller=same).completed
 
