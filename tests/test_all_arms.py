@@ -54,7 +54,8 @@ PYBULLET_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {
 # pass. pybullet_data's Panda gives every link an inertia of 0.1 kg m^2 (0.2 kg links included) and
 # 12 N m to the wrist joints, so the default trajectory asks joint5 for 30.9x its effort limit
 # (measured: `pytest tests/test_all_arms.py -k pybullet_franka -rx`): saturated 35 % of the time,
-# the velocity bound of panda_joint7 is crossed by 0.93 rad/s.
+# the velocity bound of panda_joint7 is crossed by 0.93 rad/s. At 50 % of each range it stays inside
+# (test_pybullet_panda_crossing_is_the_infeasible_trajectory).
 KNOWN_CROSSINGS = {"pybullet:franka_panda": "effort-infeasible default trajectory (see KNOWN_CROSSINGS)"}
 
 
@@ -213,3 +214,16 @@ def test_one_joint_arm_from_a_locked_two_link() -> None:
     for law in ("paper", "slotine_li"):
         result = pb.track(robot, duration=0.2, controller=law, gains={"gamma": 0.5})
         assert result.completed, (law, result.message)
+
+
+def test_pybullet_panda_crossing_is_the_infeasible_trajectory() -> None:
+    """The KNOWN_CROSSINGS entry is the trajectory's doing: at half of each range (instead of 80 %)
+    the same arm needs at most 0.92 of its effort limit, is never saturated and stays inside."""
+    rel, locked = PYBULLET_ARMS["franka_panda"]
+    path = PYBULLET_DATA / rel
+    if not path.is_file():
+        pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py`")
+    robot = load_quietly(path, locked)
+    bounds = finite_bounds(robot)
+    s = pb.track(robot, pb.SumOfSines.within(bounds, fraction=0.5), duration=1.0, bounds=bounds).summary()
+    assert s["inside"] and s["saturated_fraction"] == 0.0 and max(s["peak_torque_ratio"]) < 1.0, s
