@@ -191,7 +191,10 @@ def simulate(
     sampled loop use the law's fast path (:mod:`pinbarrier.fast`: same torque and estimate to
     rounding, tested to 1e-12) where one exists; ``fast=False`` runs :meth:`Controller.step`.
     """
-    check_simulate_args(controller, plant, desired, duration, control_period, substeps, noise)
+    check_simulate_args(
+        controller, plant, desired, duration, control_period, substeps, noise,
+        q0=q0, dq0=dq0, seed=seed, progress=progress, saturate=saturate, fast=fast,
+    )  # fmt: skip
     desired = checked_desired(desired)
     # pinbarrier.fast's kernels take Y as (nv, p); Pinocchio returns (p,) for a 1-DoF arm
     fast = fast and controller.robot.nv > 1
@@ -476,7 +479,9 @@ def track(
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
         fast: use the law's fast per-sample path (:mod:`pinbarrier.fast`) where one exists.
     """
-    check_track_args(robot, controller, gains, locked_joints)
+    check_track_args(
+        robot, controller, gains, locked_joints, bounds=bounds, theta0=theta0, control_period=control_period
+    )
     if not isinstance(robot, Robot):
         robot = Robot.from_urdf(robot, locked_joints)
     if isinstance(controller, Controller):

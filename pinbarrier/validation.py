@@ -335,8 +335,10 @@ def check_simulate_args(
     control_period: Any,
     substeps: Any,
     noise: Any,
+    **options: Any,
 ) -> None:
-    """Types and values of :func:`pinbarrier.simulate`'s arguments, before anything is sampled."""
+    """Types and values of :func:`pinbarrier.simulate`'s arguments, before anything is sampled;
+    ``options`` are the others by name (``q0``, ``dq0``, ``seed``, ``progress``, ``saturate``, ``fast``)."""
     from .controllers import Controller
     from .robot import Robot
 
@@ -389,6 +391,18 @@ def check_simulate_args(
     nz = check_number(noise, "noise")
     if not (math.isfinite(nz) and nz >= 0):
         raise ConfigError(f"noise must be finite and >= 0, got {noise}")
+    for key in ("q0", "dq0"):
+        if options.get(key) is not None:
+            check_vector(options[key], n, key, robot.joint_names)
+    seed = options.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
+        raise ConfigError(f"seed must be a whole number or None, got {type(seed).__name__} {seed!r}")
+    progress = options.get("progress")
+    if progress is not None and not callable(progress):
+        raise ConfigError(f"progress must be a callable fraction -> None, got {type(progress).__name__} {progress!r}")
+    for key in ("saturate", "fast"):
+        if key in options and not isinstance(options[key], bool | np.bool_):
+            raise ConfigError(f"{key} must be True or False, got {type(options[key]).__name__} {options[key]!r}")
     # The run keeps q, dq, tau, tau_cmd (n each), theta_hat (p) and the desired q, dq, ddq (n each)
     # per sample, plus the time: what np.empty would be asked for.
     per_sample = 8 * (7 * n + p + 1)
@@ -408,10 +422,24 @@ def check_track_args(
     controller: Any,
     gains: Any,
     locked_joints: Any,
+    *,
+    bounds: Any = None,
+    theta0: Any = None,
+    control_period: Any = 1e-3,
 ) -> None:
     """Types of :func:`pinbarrier.track`'s arguments, and a controller built for another robot."""
+    from .bounds import JointBounds
     from .controllers import Controller
     from .robot import Robot
+
+    check_number(control_period, "control_period")
+    if bounds is not None and not isinstance(bounds, JointBounds):
+        raise ConfigError(f"bounds must be a pb.JointBounds, got {type(bounds).__name__} {bounds!r}")
+    if theta0 is not None:
+        try:
+            np.asarray(theta0, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(f"theta0 must be numbers (10 per body), got {theta0!r}") from None
 
     if not isinstance(robot, Robot | str | os.PathLike):
         raise ConfigError(

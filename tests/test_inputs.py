@@ -215,6 +215,17 @@ def two_link() -> pb.Robot:
         ),
         (lambda r: r.with_payload(1.0, com=(0, 0, np.nan)), pb.NonFiniteError, r"payload com .* is nan"),
         (lambda r: pb.simulate("barrier", r, pb.SeedTrajectory(), duration=0.1), pb.ConfigError, r"needs a Controller"),
+        (lambda r: pb.track(r, duration=0.1, q0="ab"), pb.ConfigError, r"q0 must be 2 numbers, got 'ab'"),
+        (lambda r: pb.track(r, duration=0.1, dq0=["a", "b"]), pb.ConfigError, r"dq0 must be 2 numbers"),
+        (lambda r: pb.track(r, duration=0.1, theta0="x"), pb.ConfigError, r"theta0 must be numbers"),
+        (lambda r: pb.track(r, duration=0.1, control_period="x"), pb.ConfigError, r"control_period must be a number"),
+        (lambda r: pb.track(r, duration=0.1, noise="x"), pb.ConfigError, r"noise must be a number"),
+        (lambda r: pb.track(r, duration=0.1, seed="x"), pb.ConfigError, r"seed must be a whole number or None"),
+        (lambda r: pb.track(r, duration=0.1, bounds="x"), pb.ConfigError, r"bounds must be a pb.JointBounds"),
+        (lambda r: pb.track(r, duration=0.1, plant="x"), pb.ConfigError, r"plant must be a Robot or have nv"),
+        (lambda r: pb.track(r, duration=0.1, saturate="x"), pb.ConfigError, r"saturate must be True or False"),
+        (lambda r: pb.track(r, duration=0.1, progress=3), pb.ConfigError, r"progress must be a callable"),
+        (lambda r: pb.track(r, 5, duration=0.1), pb.ConfigError, r"desired must be a callable"),
     ],
 )
 def test_type_errors_are_wrapped(two_link: pb.Robot, call, error: type, match: str) -> None:  # type: ignore[no-untyped-def]
