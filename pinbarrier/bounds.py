@@ -82,6 +82,9 @@ class JointBounds:
 
         ``margin=0.05`` keeps 5 % of each half-range clear (position and velocity).
         """
+        from .validation import check_number
+
+        margin = check_number(margin, "margin")
         if not 0.0 <= margin < 1.0:
             raise BoundsError(f"margin must be in [0, 1), got {margin}")
         with np.errstate(invalid="ignore"):  # -inf + inf for joints without a range, masked below

@@ -191,6 +191,7 @@ def two_link() -> pb.Robot:
     ("call", "error", "match"),
     [
         (lambda r: pb.JointBounds(["a", "b"], [1, 1], [-1, -1], [1, 1]), pb.BoundsError, r"q_lower must be numbers"),
+        (lambda r: pb.JointBounds.from_robot(r, margin="5%"), pb.ConfigError, r"margin must be a number, got str"),
         (lambda r: pb.track(r, duration="0.2"), pb.ConfigError, r"duration must be a number, got str '0.2'"),
         (lambda r: pb.track(r, duration=0.1, gains={"kd": "high"}), pb.ConfigError, r"gains\['kd'\] .* got str 'high'"),
         (lambda r: pb.track(r, duration=0.1, gains={"kd": [1, "x"]}), pb.ConfigError, r"gains\['kd'\]"),
