@@ -17,6 +17,7 @@ infinite bound has no margin (NaN). :func:`margin_color` maps :math:`\mu` to gre
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -207,14 +208,20 @@ PLOTS: dict[str, Callable[[TrackingResult], Figure]] = {
 """Every plot by the file stem :func:`write_plots` gives it."""
 
 
+def _savefig(fig: Figure, path: Path, *, dpi: int, fmt: str) -> None:
+    fig.savefig(path, dpi=dpi, format=fmt)
+
+
 def write_plots(result: TrackingResult, folder: str | Path, fmt: str = "png", dpi: int = 110) -> list[Path]:
     """Write every plot of :data:`PLOTS` as ``folder/<name>.<fmt>``; returns the paths written."""
+    from .validation import atomic_write
+
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, make in PLOTS.items():
         fig = make(result)
         path = folder / f"{name}.{fmt}"
-        fig.savefig(path, dpi=dpi)
+        atomic_write(path, functools.partial(_savefig, fig, dpi=dpi, fmt=fmt))  # nothing half-written
         paths.append(path)
     return paths

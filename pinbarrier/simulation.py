@@ -33,7 +33,9 @@ from .kernels import jit
 from .plant import Plant, RigidBodyPlant, saturate
 from .results import RunStatus, TrackingResult
 from .robot import Robot
+from .run_checks import check_simulate_args, check_track_args, checked_desired
 from .trajectories import Desired, SumOfSines
+from .validation import check_run_timing
 
 FloatArray = NDArray[np.float64]
 
@@ -120,16 +122,9 @@ class RunConfig:
     check: bool = True
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ConfigError(f"duration must be finite and > 0, got {self.duration}")
-        if not (np.isfinite(self.control_period) and 0 < self.control_period <= self.duration):
-            raise ConfigError(f"control_period must be in (0, duration], got {self.control_period}")
+        check_run_timing(self.duration, self.control_period, self.substeps, self.noise, self.seed, self.saturate)
         if self.mode not in ("sampled", "continuous"):
             raise ConfigError(f"mode must be 'sampled' or 'continuous', got {self.mode!r}")
-        if int(self.substeps) < 1:
-            raise ConfigError(f"substeps must be >= 1, got {self.substeps}")
-        if not (np.isfinite(self.noise) and self.noise >= 0):
-            raise ConfigError(f"noise must be finite and >= 0, got {self.noise}")
 
     @property
     def steps(self) -> int:
@@ -173,9 +168,14 @@ def simulate(
     progress: Callable[[float], None] | None = None,
 ) -> TrackingResult:
     """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`~pinbarrier.plant.Plant`);
-    see the module docstring. Inputs are all checked first (:class:`RunConfig`). Continuous mode
-    needs a :class:`Robot` plant."""
+    see the module docstring. Inputs are all checked first (:class:`RunConfig` and
+    :func:`pinbarrier.validation.check_simulate_args`). Continuous mode needs a :class:`Robot` plant."""
+    check_simulate_args(
+        controller, plant, desired, duration, control_period, substeps, noise,
+        q0=q0, dq0=dq0, seed=seed, progress=progress, saturate=saturate,
+    )  # fmt: skip
     config = RunConfig(duration, control_period, mode, substeps, saturate, noise, seed, check)
+    desired = checked_desired(desired)
     robot, bounds = controller.robot, controller.bounds
     if mode == "continuous" and not isinstance(plant, Robot):
         raise ConfigError("continuous mode integrates a Robot's dynamics; pass a Robot as plant")
@@ -401,6 +401,9 @@ def track(
         saturate: clip torques at the plant's effort limits.
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
     """
+    check_track_args(
+        robot, controller, gains, locked_joints, bounds=bounds, theta0=theta0, control_period=control_period
+    )
     if not isinstance(robot, Robot):
         robot = Robot.from_urdf(robot, locked_joints)
     if isinstance(controller, Controller):

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import abc
 import math
-import numbers
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -37,6 +36,7 @@ from ..bounds import JointBounds
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W
 from ..robot import Robot
+from ..validation import check_dt
 from .projection import ParameterBox
 
 FloatArray = NDArray[np.float64]
@@ -226,7 +226,7 @@ class Controller(abc.ABC):
     ) -> FloatArray:
         """One sample: torque to hold for ``dt``; :math:`\\hat\\theta` advanced by ``dt`` (Euler, clipped)."""
         if not (type(dt) is float and 0.0 < dt < math.inf):
-            dt = _period(dt)
+            dt = check_dt(dt, self.name)
         x = self._inputs(q, dq, q_d, dq_d, ddq_d)
         Y, qc = self._evaluate(x)
         tau, finite = self._command(Y, self._theta, self._aux, qc)
@@ -334,14 +334,3 @@ class Controller(abc.ABC):
             f"{self.name}: torque at joint {self.robot.joint_names[i]!r} is {tau[i]} "
             f"(q = {x[0][i]:.6g}, dq = {x[1][i]:.6g}); the law left its domain"
         )
-
-
-def _period(dt: Any) -> float:
-    """The sample period as a float, or a ConfigError: a zero, negative or non-finite period would
-    move the estimate backwards or make it NaN."""
-    if not isinstance(dt, numbers.Real):
-        raise ConfigError(f"dt must be a number of seconds, got {dt!r}")
-    v = float(dt)
-    if not (0.0 < v < math.inf):
-        raise ConfigError(f"dt must be finite and > 0 (the period the torque is held), got {dt!r}")
-    return v
