@@ -38,3 +38,7 @@ class NonFiniteError(PinbarrierError):
 
 class ConfigError(PinbarrierError):
     """A controller name, a gain or a configuration file entry is invalid."""
+
+
+class VizError(PinbarrierError):
+    """The scene cannot be built (geometry missing, viewer server failed to start, no browser for a screenshot)."""
