@@ -31,15 +31,29 @@ def _label_texture(text: str, fontsize: int = 28) -> mg.ImageTexture:
 
     fig = Figure(figsize=(4.0, 0.5), dpi=160)
     FigureCanvasAgg(fig)
-    fig.patch.set_alpha(0.0)
-    fig.text(0.0, 0.5, text, fontsize=fontsize, va="center", ha="left", color="black", family="DejaVu Sans")
+    fig.patch.set_facecolor((1.0, 1.0, 1.0, 0.75))  # light backing: black text stays readable on the dark floor
+    fig.text(0.02, 0.5, text, fontsize=fontsize, va="center", ha="left", color="black", family="DejaVu Sans")
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", transparent=True)
+    fig.savefig(buf, format="png", facecolor=fig.get_facecolor())
     return mg.ImageTexture(image=mg.PngImage(buf.getvalue()))
 
 
-_FACING = mtf.rotation_matrix(np.pi, [1.0, 0.0, 0.0])
-"""Turns a label box so the camera sees its +y face, on which the texture reads left to right."""
+class _Plane(mg.Geometry):  # type: ignore[misc]
+    """three.js ``PlaneGeometry`` (in its x-y plane, seen from +z), which meshcat-python does not wrap."""
+
+    def __init__(self, width: float, height: float) -> None:
+        super().__init__()
+        self.width, self.height = float(width), float(height)
+
+    def lower(self, object_data: object) -> dict[str, object]:
+        return {"uuid": self.uuid, "type": "PlaneGeometry", "width": self.width, "height": self.height}
+
+
+_FACING = mtf.rotation_matrix(np.pi / 2, [1.0, 0.0, 0.0])
+"""Turns a label plane (x right, y up, seen from +z) upright in the panel, facing the camera (the panel's -y side).
+
+A label is a one-sided plane: a thin box showed its texture on both faces, one of them mirrored,
+and the two read through each other."""
 
 
 def frame_matrix(origin: FloatArray, right: FloatArray, up: FloatArray) -> FloatArray:
@@ -74,11 +88,11 @@ def draw_gauges(
     """
     n = result.nv
     b = result.bounds
-    L = 0.55 * radius  # bar length
-    w = 0.035 * radius  # bar thickness
-    row = 0.13 * radius  # row spacing
-    col = 0.75 * radius  # column spacing (position | velocity)
-    label_w = 0.5 * radius
+    L = 0.4 * radius  # bar length
+    w = 0.03 * radius  # bar thickness
+    row = 0.11 * radius  # row spacing
+    col = 0.52 * radius  # column spacing (position | velocity)
+    label_w = 0.45 * radius
     start = half_w + 0.1 * radius + label_w  # panel origin, along ``right`` from ``center``
     origin = center + right * start + up * (0.5 * (n - 1) * row)
     panel = frame_matrix(origin, right, up)
@@ -94,7 +108,7 @@ def draw_gauges(
         mu = normalized_margin(x, lo, up_b)
         header = vis[f"gauges/{kind}_label"]
         header.set_object(
-            mg.Box([0.9 * L, 0.001, 0.11 * L]), mg.MeshBasicMaterial(map=_label_texture(kind), transparent=True)
+            _Plane(0.9 * L, 0.9 * L / 8), mg.MeshBasicMaterial(map=_label_texture(kind), transparent=True)
         )
         header.set_transform(mtf.translation_matrix([offset + 0.5 * L, 0.0, row * 0.9]) @ _FACING)
         for i in range(n):
@@ -131,7 +145,7 @@ def draw_gauges(
     for i, name in enumerate(result.joint_names):
         lab = vis[f"gauges/names/{i:02d}"]
         lab.set_object(
-            mg.Box([0.95 * label_w, 0.001, 0.95 * label_w / 8]),
+            _Plane(0.95 * label_w, 0.95 * label_w / 8),
             mg.MeshBasicMaterial(map=_label_texture(name), transparent=True),
         )
         lab.set_transform(mtf.translation_matrix([-0.5 * label_w, 0.0, -i * row]) @ _FACING)

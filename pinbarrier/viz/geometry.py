@@ -81,27 +81,31 @@ def _local_corners(geom: pin.GeometryModel) -> list[FloatArray | None]:
     return out
 
 
-def bounding_box(
-    model: pin.Model, geom: pin.GeometryModel, configurations: Iterable[FloatArray]
-) -> tuple[FloatArray, FloatArray]:
-    """Axis-aligned box (lower, upper corner) holding every geometry of ``geom`` at every configuration.
+def geometry_points(model: pin.Model, geom: pin.GeometryModel, configurations: Iterable[FloatArray]) -> FloatArray:
+    """Points (N x 3, world frame) that every geometry of ``geom`` lies within, at every configuration.
 
-    Each geometry's local box (coal's ``aabb_local``, the mesh already scaled) is placed at the
-    geometry's pose; a geometry coal cannot bound counts by its origin.
+    Each geometry's local box (coal's ``aabb_local``, the mesh already scaled) gives its 8 corners
+    placed at the geometry's pose; a geometry coal cannot bound counts by its origin; every joint
+    origin is added, for a robot with few or no geometries.
     """
     data, gdata = model.createData(), pin.GeometryData(geom)
     corners = _local_corners(geom)
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    pts: list[FloatArray] = []
     for q in configurations:
         pin.forwardKinematics(model, data, q)
         pin.updateGeometryPlacements(model, data, geom, gdata)
         for k, c in enumerate(corners):
             M = gdata.oMg[k]
-            pts = M.translation[:, None] if c is None else M.rotation @ c + M.translation[:, None]
-            lo, hi = np.minimum(lo, pts.min(axis=1)), np.maximum(hi, pts.max(axis=1))
-        for j in range(model.njoints):  # joints too, for a robot with few or no geometries
-            p = data.oMi[j].translation
-            lo, hi = np.minimum(lo, p), np.maximum(hi, p)
-    if not np.all(np.isfinite(lo)):
+            pts.append((M.translation[:, None] if c is None else M.rotation @ c + M.translation[:, None]).T)
+        pts.append(np.array([data.oMi[j].translation for j in range(model.njoints)]))
+    if not pts:
         raise VizError("no configuration to frame: the result has no samples")
-    return lo, hi
+    return np.vstack(pts)
+
+
+def bounding_box(
+    model: pin.Model, geom: pin.GeometryModel, configurations: Iterable[FloatArray]
+) -> tuple[FloatArray, FloatArray]:
+    """Axis-aligned box (lower, upper corner) holding every geometry of ``geom`` at every configuration."""
+    pts = geometry_points(model, geom, configurations)
+    return pts.min(axis=0), pts.max(axis=0)

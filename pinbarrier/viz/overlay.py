@@ -121,12 +121,13 @@ CSS = """
 .pb-mark { position: absolute; top: -3px; width: 8px; height: 18px; margin-left: -4px; border-radius: 2px;
   box-shadow: 0 0 0 1px #333; }
 .pb-des { position: absolute; top: -4px; width: 2px; height: 20px; margin-left: -1px; background: #333; }
-.pb-num { font-size: 12px; font-variant-numeric: tabular-nums; white-space: nowrap; }
+.pb-num { font-size: 12px; font-variant-numeric: tabular-nums; }
+.pb-num span { white-space: nowrap; }
 .pb-num.pb-near { color: #b00000; font-weight: bold; }
 #pb-plot { display: block; margin-top: 6px; cursor: crosshair; }
 #pb-plot text { font: 11px "DejaVu Sans", Arial, sans-serif; fill: #444; }
 #pb-legend { font-size: 12px; }
-#pb-legend span { margin-right: 10px; white-space: nowrap; }
+#pb-legend span { display: inline-block; margin-right: 10px; white-space: nowrap; }
 #pb-note { font-size: 11px; color: #666; margin-top: 6px; }
 """
 
@@ -169,7 +170,9 @@ var pinbarrierOverlay = %(data)s;
       mark.className = "pb-mark"; des.className = "pb-des"; num.className = "pb-num pb-" + k;
       bar.appendChild(des); bar.appendChild(mark); td.appendChild(bar); td.appendChild(num);
       td.title = "bounds [" + fmt(D.bounds[k][i][0]) + ", " + fmt(D.bounds[k][i][1]) + "]";
-      tr.appendChild(td); cells[k] = {mark: mark, des: des, num: num};
+      var val = document.createElement("span"), mrg = document.createElement("span");
+      val.className = "pb-val"; mrg.className = "pb-mrg"; num.appendChild(val); num.appendChild(mrg);
+      tr.appendChild(td); cells[k] = {mark: mark, des: des, num: num, val: val, mrg: mrg};
     });
     body.appendChild(tr); rows.push({tr: tr, cells: cells});
   }
@@ -225,7 +228,7 @@ var pinbarrierOverlay = %(data)s;
         cell.mark.style.left = (100 * frac(v, D.bounds[k][i])).toFixed(2) + "%%";
         cell.des.style.left = (100 * frac(D[k + "_des"][f][i], D.bounds[k][i])).toFixed(2) + "%%";
         cell.mark.style.background = D[k + "_color"][f][i];
-        cell.num.textContent = fmt(v) + " · " + fmt(m) + " to " + side;
+        cell.val.textContent = fmt(v) + " · "; cell.mrg.textContent = fmt(m) + " to " + side;
         cell.num.className = "pb-num pb-" + k + ((c && c[0] === i && c[1] === k) ? " pb-near" : "");
         row.tr.setAttribute("data-" + k, v);
         row.tr.setAttribute("data-" + k + "-margin", m);
@@ -245,7 +248,8 @@ var pinbarrierOverlay = %(data)s;
     cursor.setAttribute("x1", X(D.t[f])); cursor.setAttribute("x2", X(D.t[f]));
   }
   function tick() {
-    var f = Math.round(pinbarrierTime() * D.fps);
+    var clock = pinbarrierTime(), f = Math.round(clock * D.fps);
+    panel.setAttribute("data-clock", clock);
     f = Math.max(0, Math.min(N - 1, isFinite(f) ? f : 0));
     if (f !== last) { show(f); last = f; }
     window.requestAnimationFrame(tick);

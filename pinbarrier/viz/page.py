@@ -2,17 +2,22 @@
 
 The commands are stored once each as msgpack bytes, cut into pieces so that a large value met
 twice (the same mesh file under two nodes) is stored once, then zlib-compressed and
-base64-encoded; the page inflates them with the browser's ``DecompressionStream`` and hands them
+base64-encoded; the page inflates them with the browser's ``DecompressionStream`` (and meshcat's
+viewer script, stored the same way) and hands them
 to the viewer *synchronously in order*: meshcat's own ``static_html()`` needs a running server and
 re-issues the commands through asynchronous ``fetch()`` calls in scene-tree order, which can bind
-the animation before the objects exist. The animation keys are stored as 32-bit floats (what
-three.js keeps anyway). ``file.html#t=1.5`` opens paused at 1.5 s; ``#nogui`` hides the controls.
+the animation before the objects exist. Two roundings that cannot be seen: the animation keys are
+stored as 32-bit floats (what three.js keeps anyway), and Collada meshes keep vertex positions to
+0.1 mm and normals to 1e-3 (:func:`quantise_collada`; the Panda's meshes are written with 7
+significant digits). ``file.html#t=1.5`` opens paused at 1.5 s; ``#nogui`` hides the controls.
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import math
+import re
 import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -28,6 +33,40 @@ BLOB_MIN = 2048
 def _viewer_js() -> str:
     path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
     return path.read_text(encoding="utf-8")
+
+
+def _zipped(data: bytes) -> str:
+    """zlib-compressed (what ``DecompressionStream("deflate")`` inflates), base64-encoded."""
+    return base64.b64encode(zlib.compress(data, 9)).decode("ascii")
+
+
+POSITION_STEP = 1e-4
+"""Collada vertex positions are rounded to this many metres (the file's ``<unit meter>`` honoured)."""
+NORMAL_DECIMALS = 3
+
+_FLOAT_ARRAY = re.compile(r"(<float_array[^>]*\bid=\"[^\"]*-(positions|normals)-array\"[^>]*>)([^<]*)(</float_array>)")
+
+
+def quantise_collada(text: str) -> str:
+    """A Collada file with its position and normal arrays rounded (:data:`POSITION_STEP`, :data:`NORMAL_DECIMALS`)."""
+    unit = re.search(r"<unit[^>]*\bmeter=\"([0-9.eE+-]+)\"", text)
+    meter = float(unit.group(1)) if unit else 1.0
+    pos_decimals = max(0, math.ceil(-math.log10(POSITION_STEP / meter))) if meter > 0 else 6
+
+    def rounded(m: re.Match[str]) -> str:
+        decimals = pos_decimals if m.group(2) == "positions" else NORMAL_DECIMALS
+        try:
+            values = [float(v) for v in m.group(3).split()]
+        except ValueError:  # not a plain list of numbers: leave it as it is
+            return m.group(0)
+        body = " ".join(f"{v:.{decimals}f}".rstrip("0").rstrip(".") or "0" for v in values)
+        return m.group(1) + body + m.group(4)
+
+    return _FLOAT_ARRAY.sub(rounded, text)
+
+
+def _is_collada(value: str | bytes) -> bool:
+    return isinstance(value, str) and "<COLLADA" in value[:1000]
 
 
 def _large_values(obj: Any) -> Iterator[str | bytes]:
@@ -68,16 +107,15 @@ def encode_commands(packed: Sequence[bytes]) -> dict[str, Any]:
             enc = umsgpack.packb(value)
             at = raw.find(enc, cuts[-1][1] if cuts else 0)
             if at >= 0:
-                cuts.append((at, at + len(enc)))
+                cuts.append((at, at + len(enc), value))
         parts, start = [], 0
-        for a, b in cuts:
-            parts += [raw[start:a], raw[a:b]]
+        for a, b, value in cuts:
+            parts += [raw[start:a], umsgpack.packb(quantise_collada(value)) if _is_collada(value) else raw[a:b]]
             start = b
         parts.append(raw[start:])
         commands.append([piece(p) for p in parts if p])
-    blob = zlib.compress(b"".join(pieces), 9)
     return {
-        "data": base64.b64encode(blob).decode("ascii"),
+        "data": _zipped(b"".join(pieces)),
         "sizes": [len(p) for p in pieces],
         "commands": commands,
     }
@@ -89,15 +127,16 @@ _HTML = """<!DOCTYPE html>
 <style>
 html, body {{ margin: 0; height: 100%; overflow: hidden; }}
 #pb-layout {{ display: flex; width: 100vw; height: 100vh; }}
-#meshcat-pane {{ flex: 1 1 auto; min-width: 0; height: 100%; overflow: hidden; position: relative; }}
+#pb-view {{ flex: 1 1 auto; min-width: 0; height: 100%; position: relative; }}
+#meshcat-pane {{ width: 100%; height: 100%; overflow: hidden; }}
 {overlay_css}
 </style>
 </head>
 <body>
-<div id="pb-layout"><div id="meshcat-pane"></div>{overlay_html}</div>
-<script>{viewer_js}</script>
+<div id="pb-layout"><div id="pb-view"><div id="meshcat-pane"></div></div>{overlay_html}</div>
 <script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var viewer = null;
+var pinbarrierViewerJs = "{viewer_js}";
 var pinbarrierCommands = {payload};
 function pinbarrierDecode(s) {{
   var bin = atob(s), a = new Uint8Array(bin.length);
@@ -113,10 +152,18 @@ function pinbarrierTime() {{
 function pinbarrierSeek(t) {{
   viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t);
 }}
+async function pinbarrierInflate(s) {{
+  var stream = new Blob([pinbarrierDecode(s)]).stream().pipeThrough(new DecompressionStream("deflate"));
+  return new Uint8Array(await new Response(stream).arrayBuffer());
+}}
 async function pinbarrierLoad() {{
-  var p = pinbarrierCommands, zipped = pinbarrierDecode(p.data);
-  var stream = new Blob([zipped]).stream().pipeThrough(new DecompressionStream("deflate"));
-  var all = new Uint8Array(await new Response(stream).arrayBuffer()), pieces = [], off = 0;
+  // meshcat's viewer script, then the viewer in the pane
+  var js = document.createElement("script");
+  js.textContent = new TextDecoder().decode(await pinbarrierInflate(pinbarrierViewerJs));
+  document.head.appendChild(js);
+  pinbarrierViewerJs = null;
+  viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  var p = pinbarrierCommands, all = await pinbarrierInflate(p.data), pieces = [], off = 0;
   for (var i = 0; i < p.sizes.length; i++) {{ pieces.push(all.subarray(off, off + p.sizes[i])); off += p.sizes[i]; }}
   // in order and synchronously: objects first, then the animation that binds to them
   for (var k = 0; k < p.commands.length; k++) {{
@@ -157,7 +204,7 @@ def standalone_html(
     payload = json.dumps(encode_commands(packed), separators=(",", ":"))
     return _HTML.format(
         title=title,
-        viewer_js=_viewer_js(),
+        viewer_js=_zipped(_viewer_js().encode("utf-8")),
         payload=payload,
         overlay_html=overlay_html,
         overlay_css=overlay_css,

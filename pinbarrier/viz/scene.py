@@ -9,7 +9,7 @@ A :class:`~pinbarrier.results.TrackingResult` becomes a meshcat *animation* that
   when the visuals are Collada files, whose own materials meshcat keeps and cannot make translucent);
 * the **end-effector paths**, actual (blue) and desired (grey), as lines;
 * optionally the 3D limit gauges of :mod:`pinbarrier.viz.gauges`;
-* a camera framed on the robot's bounding box over the run (:func:`frame_camera`).
+* a floor grid sized to the robot, and a camera framed on the robot over the whole run (:func:`frame_camera`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from ..errors import VizError
 from ..results import TrackingResult
 from ..robot import Robot
 from .gauges import draw_gauges
-from .geometry import bounding_box, end_effector_frame, has_collada, robot_geometry
+from .geometry import end_effector_frame, geometry_points, has_collada, robot_geometry
 from .robot_lookup import robot_for_result
 
 FloatArray = NDArray[np.float64]
@@ -118,19 +118,20 @@ def _placements(
     return out
 
 
-def view_direction(path: FloatArray, extent: FloatArray) -> FloatArray:
+def view_direction(path: FloatArray, extent: FloatArray, azimuth: float = 35.0) -> FloatArray:
     """Unit vector from the target towards the camera, chosen from the end-effector path.
 
-    A path in a vertical plane is seen across that plane from 20 deg above; a path in a horizontal
-    plane from 55 deg above; a path in 3D from 25 deg above and 35 deg round from the side on which
-    the box is widest, so that the arm's depth reads too.
+    A path that covers an area of a vertical plane is seen across that plane from 20 deg above, one
+    in a horizontal plane from 55 deg above; a path in 3D from 25 deg above and 35 deg round from the side on which
+    the box is widest (``azimuth``), so that the arm's depth reads too.
     """
     up = np.array([0.0, 0.0, 1.0])
     side = np.array([1.0, 0.0, 0.0]) if extent[0] < extent[1] else np.array([0.0, -1.0, 0.0])
-    azimuth, elevation = 35.0, 25.0
+    elevation = 25.0
     if len(path) >= 3:
         s, vt = np.linalg.svd(path - path.mean(axis=0), full_matrices=False)[1:]
-        if s[0] > 0 and s[-1] < 0.05 * s[0]:  # planar motion: look along the plane's normal
+        # planar motion (an area, not a short arc): look along the plane's normal
+        if s[0] > 0 and s[1] > 0.25 * s[0] and s[-1] < 0.05 * s[0]:
             n = vt[-1]
             if abs(n[2]) > 0.7:
                 elevation = 55.0
@@ -145,13 +146,14 @@ def view_direction(path: FloatArray, extent: FloatArray) -> FloatArray:
 
 
 def frame_camera(
-    lo: FloatArray, hi: FloatArray, back: FloatArray, aspect: float, fov: float = CAMERA_FOV, pad: float = 1.1
+    points: FloatArray, target: FloatArray, back: FloatArray, aspect: float, fov: float = CAMERA_FOV, pad: float = 1.04
 ) -> tuple[FloatArray, float]:
-    """Camera offset from the box centre along ``back`` at which the whole box ``[lo, hi]`` is in view.
+    """Camera offset from ``target`` along ``back`` at which every one of ``points`` (N x 3) is in view.
 
-    Every corner ``p`` (from the centre) must satisfy ``|p . r| <= tan(h) (d - p . b)`` and the same
-    for the up axis, with ``h`` the half field of view on that axis; ``d`` is the smallest such
-    distance times ``pad``. Returns the offset and ``d``.
+    With ``b`` the unit ``back``, ``r`` the horizontal right axis and ``u`` the camera's up, a point
+    ``p`` (from the target) is in view at distance ``d`` when ``|p . r| <= tan(h) (d - p . b)`` and
+    ``|p . u| <= tan(v) (d - p . b)``, ``v`` half the vertical field of view and ``tan(h) = aspect tan(v)``;
+    ``d`` is the smallest such distance times ``pad``. Returns the offset and ``d``.
     """
     b = back / np.linalg.norm(back)
     r = np.cross(np.array([0.0, 0.0, 1.0]), b)
@@ -159,11 +161,21 @@ def frame_camera(
     u = np.cross(b, r)
     tan_v = np.tan(np.radians(fov) / 2)
     tan_h = tan_v * aspect
-    c = 0.5 * (lo + hi)
-    corners = np.array([[(hi if (k >> a) & 1 else lo)[a] for a in range(3)] for k in range(8)]) - c
-    d = max(float(p @ b + max(abs(p @ r) / tan_h, abs(p @ u) / tan_v)) for p in corners)
+    p = np.asarray(points, dtype=float) - target
+    d = float(np.max(p @ b + np.maximum(np.abs(p @ r) / tan_h, np.abs(p @ u) / tan_v)))
     d = max(d, 1e-3) * pad
     return b * d, d
+
+
+def _floor_grid(lo: FloatArray, hi: FloatArray, z: float) -> FloatArray:
+    """Endpoints (3 x 2k) of floor lines at height ``z`` under the box ``[lo, hi]``, 10 to 20 cells across."""
+    span = float(max(hi[0] - lo[0], hi[1] - lo[1], 1e-3))
+    step = next(s for s in (0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0) if 2 * span / s <= 20)
+    x0, x1 = np.floor((lo[0] - 0.5 * span) / step) * step, np.ceil((hi[0] + 0.5 * span) / step) * step
+    y0, y1 = np.floor((lo[1] - 0.5 * span) / step) * step, np.ceil((hi[1] + 0.5 * span) / step) * step
+    segs = [((x, y0, z), (x, y1, z)) for x in np.arange(x0, x1 + 0.5 * step, step)]
+    segs += [((x0, y, z), (x1, y, z)) for y in np.arange(y0, y1 + 0.5 * step, step)]
+    return np.array([pt for seg in segs for pt in seg], dtype=float).T
 
 
 def build_scene(
@@ -249,14 +261,12 @@ def build_scene(
     # ---- the robot's bounding box over the run (actual and desired, at up to 60 frames each)
     sub = idx[:: max(1, n_frames // 60)]
     configs = [robot.configuration(q) for q in np.vstack([result.q[sub], result.q_des[sub]])]
-    lo_pt, hi_pt = bounding_box(geo.model, robot_geom, configs)
-    lo_pt, hi_pt = (
-        np.minimum(lo_pt, np.vstack([p_act, p_des]).min(axis=0)),
-        np.maximum(hi_pt, np.vstack([p_act, p_des]).max(axis=0)),
-    )
+    cloud = np.vstack([geometry_points(geo.model, robot_geom, configs), p_act, p_des])
+    lo_pt, hi_pt = cloud.min(axis=0), cloud.max(axis=0)
     center = 0.5 * (lo_pt + hi_pt)
     radius = max(0.05, 0.5 * float(np.linalg.norm(hi_pt - lo_pt)))
-    back = view_direction(np.vstack([p_act, p_des]), hi_pt - lo_pt)
+    # with 3D gauges beside the robot, look straight from the side: the panel then stands beside the arm
+    back = view_direction(np.vstack([p_act, p_des]), hi_pt - lo_pt, azimuth=0.0 if gauges else 35.0)
     up = np.array([0.0, 0.0, 1.0])
     right = np.cross(up, back)
     right /= np.linalg.norm(right)
@@ -264,21 +274,27 @@ def build_scene(
     # ---- gauges: a panel to the right of the robot, one row per joint, position then velocity
     anim = Animation(default_framerate=fps_eff)
     gauge_nodes: list[str] = []
-    frame_lo, frame_hi = lo_pt, hi_pt
+    framed = cloud
     if gauges:
-        corners = np.array([[(hi_pt if (k >> a) & 1 else lo_pt)[a] for a in range(3)] for k in range(8)])
-        half_w = float(np.max(np.abs((corners - center) @ right)))
+        half_w = float(np.max(np.abs((cloud - center) @ right)))
         gauge_nodes, panel_right = draw_gauges(vis, anim, result, idx, center, radius, half_w, right, up)
+        height = 0.11 * radius * result.nv
         edge = center + right * panel_right
-        frame_lo, frame_hi = np.minimum(lo_pt, edge), np.maximum(hi_pt, edge)
+        framed = np.vstack([cloud, edge + 0.6 * height * up, edge - 0.6 * height * up])
+
+    # ---- a floor sized to the robot, at its base (or under its lowest point); meshcat's 20 m grid hidden
+    floor_z = min(0.0, float(lo_pt[2]))
+    vis["floor"].set_object(
+        mg.LineSegments(mg.PointsGeometry(_floor_grid(lo_pt, hi_pt, floor_z)), mg.LineBasicMaterial(color=0x9A9A9A))
+    )
+    top_vis["/Grid"].set_property("visible", False)
 
     # ---- camera framing what is shown; the root shift puts its middle at the origin (the orbit target)
-    mid = 0.5 * (frame_lo + frame_hi)
+    mid = 0.5 * (framed.min(axis=0) + framed.max(axis=0))
     shift = mtf.translation_matrix(-mid)
     vis.set_transform(shift)
-    top_vis["/Grid"].set_transform(mtf.translation_matrix([-mid[0], -mid[1], -mid[2] + min(0.0, lo_pt[2])]))
     top_vis["/Axes"].set_transform(shift)
-    offset, _ = frame_camera(frame_lo, frame_hi, back, aspect)
+    offset, _ = frame_camera(framed, mid, back, aspect)
     cam = mid + offset
     # meshcat's camera node is y-up: world (x, y, z) is (x, z, -y) there
     top_vis["/Cameras/default/rotated/<object>"].set_property(
