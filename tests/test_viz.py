@@ -295,3 +295,190 @@ def test_live_view_serves_the_scene_to_a_real_browser(
     assert got["meshes"] == len(live.scene.robot_nodes)
     span = two_link_run.t[-1] - two_link_run.t[0]
     assert float(got["duration"]) == pytest.approx(span, rel=0.05)
+
+
+# ---------------------------------------------------------------------------------------------- overlay
+def test_overlay_data_are_the_run_at_the_frames_shown(two_link: pb.Robot, two_link_run: pb.TrackingResult):
+    _window, scene = recorded(two_link_run, two_link, fps=20, gauges=False)
+    data = viz.overlay_data(two_link_run, scene.frame_index, scene.fps)
+    r, b = two_link_run, two_link_run.bounds
+    idx = scene.frame_index
+    assert len(data["t"]) == scene.n_frames and data["joints"] == list(r.joint_names)
+    np.testing.assert_allclose(data["t"], r.t[idx] - r.t[0], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(data["q"], r.q[idx], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(data["dq"], r.dq[idx], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(data["e"], r.q[idx] - r.q_des[idx], rtol=1e-5, atol=1e-9)
+    # margins written out here, not through the module's helpers
+    lo_gap, up_gap = r.q[idx] - b.q_lower, b.q_upper - r.q[idx]
+    np.testing.assert_allclose(data["q_margin"], np.minimum(lo_gap, up_gap), rtol=1e-5, atol=1e-9)
+    assert np.array_equal(np.array(data["q_side"]), (up_gap < lo_gap).astype(int))
+    half_q, half_dq = 0.5 * (b.q_upper - b.q_lower), 0.5 * (b.dq_upper - b.dq_lower)
+    mu_q = np.minimum(lo_gap, up_gap) / half_q
+    mu_dq = np.minimum(r.dq[idx] - b.dq_lower, b.dq_upper - r.dq[idx]) / half_dq
+    both = np.concatenate([mu_q, mu_dq], axis=1)
+    for f, c in enumerate(data["closest"]):
+        k = int(np.argmin(both[f]))
+        assert c == [k % r.nv, "q" if k < r.nv else "dq"]
+    # the seed run takes joint 1 close to its lower bound: it is the closest joint at some frame
+    assert [0, "q"] in data["closest"]
+
+
+class _Dom(__import__("html.parser").parser.HTMLParser):
+    """Attributes (and text) of the overlay's rows, panel and closest-joint line in a dumped DOM."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rows: dict[str, dict[str, str]] = {}
+        self.ids: dict[str, dict[str, str]] = {}
+        self.text: dict[str, str] = {}
+        self._in: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = {k: v or "" for k, v in attrs}
+        if tag == "tr" and "data-joint" in a:
+            self.rows[a["data-joint"]] = a
+        if "id" in a:
+            self.ids[a["id"]] = a
+        self._in.append(a.get("id", "") if tag != "br" else "")
+
+    def handle_endtag(self, tag: str) -> None:
+        if self._in:
+            self._in.pop()
+
+    def handle_data(self, data: str) -> None:
+        for i in self._in:
+            if i:
+                self.text[i] = self.text.get(i, "") + data
+
+
+@pytest.mark.browser
+def test_overlay_shows_the_runs_numbers_at_two_times_in_a_real_browser(
+    two_link: pb.Robot, two_link_run: pb.TrackingResult, tmp_path: Path
+):
+    need_chromium()
+    path, scene = viz.export_html(two_link_run, tmp_path / "run.html", two_link, fps=20)
+    r, b = two_link_run, two_link_run.bounds
+    seen_closest = set()
+    for when in (0.53, 1.47):  # between frames: the nearest frame is shown
+        dom = _Dom()
+        dom.feed(viz.dump_dom(path, time=when))
+        panel = dom.ids["pb-overlay"]
+        # the replay's clock is where the URL put it, and the panel shows the frame of that clock
+        assert float(panel["data-clock"]) == pytest.approx(when, abs=1e-9)
+        f = int(panel["data-frame"])
+        assert f == round(when * scene.fps)
+        k = int(scene.frame_index[f])  # the sample shown
+        assert float(panel["data-t"]) == pytest.approx(r.t[k] - r.t[0], abs=1e-6)
+        assert abs(float(panel["data-t"]) - when) <= 0.5 / scene.fps + 1e-3
+        assert f"t = {r.t[k] - r.t[0]:.3f} s" in dom.text["pb-time"]
+        mus = {}
+        for i, name in enumerate(r.joint_names):
+            row = dom.rows[name]
+            for kind, x, lo, up in (("q", r.q, b.q_lower, b.q_upper), ("dq", r.dq, b.dq_lower, b.dq_upper)):
+                v = x[k, i]
+                gap_lo, gap_up = v - lo[i], up[i] - v
+                assert float(row[f"data-{kind}"]) == pytest.approx(v, rel=1e-5, abs=1e-9)
+                assert float(row[f"data-{kind}-margin"]) == pytest.approx(min(gap_lo, gap_up), rel=1e-5, abs=1e-9)
+                assert row[f"data-{kind}-side"] == ("upper" if gap_up < gap_lo else "lower")
+                mus[(i, kind)] = min(gap_lo, gap_up) / (0.5 * (up[i] - lo[i]))
+            assert float(row["data-e"]) == pytest.approx(r.q[k, i] - r.q_des[k, i], rel=1e-5, abs=1e-9)
+        # the highlighted row and the closest-joint line name the smallest normalised margin
+        i_min, kind_min = min(mus, key=mus.get)
+        highlighted = [n for n, row in dom.rows.items() if "pb-closest" in row.get("class", "")]
+        assert highlighted == [r.joint_names[i_min]]
+        closest = dom.ids["pb-closest"]
+        assert closest["data-joint"] == r.joint_names[i_min] and closest["data-kind"] == kind_min
+        x = (r.q if kind_min == "q" else r.dq)[k, i_min]
+        lo, up = (b.q_lower, b.q_upper) if kind_min == "q" else (b.dq_lower, b.dq_upper)
+        margin = min(x - lo[i_min], up[i_min] - x)
+        assert f"{margin:.3f}" in dom.text["pb-closest"]
+        seen_closest.add((i_min, kind_min, f))
+    assert len(seen_closest) == 2  # two different frames were read
+
+
+def test_replay_payload_stores_a_mesh_once_and_decodes_to_the_recorded_commands(
+    panda: pb.Robot, panda_run: pb.TrackingResult
+):
+    import base64
+    import zlib
+
+    from pinbarrier.viz import page
+
+    window, _scene = recorded(panda_run, panda, gauges=False)
+    packed = window.packed()
+    payload = page.encode_commands(packed)
+    blob = zlib.decompress(base64.b64decode(payload["data"]))
+    assert len(blob) == sum(payload["sizes"])
+    offsets = np.concatenate([[0], np.cumsum(payload["sizes"])])
+    pieces = [blob[offsets[i] : offsets[i + 1]] for i in range(len(payload["sizes"]))]
+    assert len(set(pieces)) == len(pieces)  # every piece stored once
+    decoded = [b"".join(pieces[i] for i in ids) for ids in payload["commands"]]
+    assert len(decoded) == len(packed)
+    n_collada = 0
+    for raw, back in zip(packed, decoded):
+        a, c = umsgpack.unpackb(raw), umsgpack.unpackb(back)
+        assert a["type"] == c["type"] and a.get("path") == c.get("path")
+        if a["type"] == "set_animation":  # 32-bit floats
+            for ta, tc in zip(a["animations"], c["animations"]):
+                for x, y in zip(ta["clip"]["tracks"], tc["clip"]["tracks"]):
+                    va, vc = (np.array([k["value"] for k in t["keys"]], float) for t in (x, y))
+                    np.testing.assert_allclose(vc, va, rtol=1e-6, atol=1e-7)
+        elif "<COLLADA" in str(raw[:5000]):
+            n_collada += 1
+        else:
+            assert raw == back  # everything else byte for byte
+    assert n_collada >= 10
+    # the two Panda fingers share one Collada file: its text is stored once
+    finger = [p for p in pieces if b"<COLLADA" in p[:64] and b"finger" in p]
+    assert len(finger) <= 1
+
+
+def test_quantised_collada_rounds_positions_to_a_tenth_of_a_millimetre():
+    from pinbarrier.viz import page
+
+    doc = (
+        '<COLLADA><asset><unit name="millimeter" meter="0.001"/></asset>'
+        '<float_array id="m-positions-array" count="3">12.34567 -0.0004 1e3</float_array>'
+        '<float_array id="m-normals-array" count="3">0.70710678 -0.70710678 0</float_array>'
+        '<float_array id="m-map-0-array" count="2">0.123456789 0.5</float_array></COLLADA>'
+    )
+    out = page.quantise_collada(doc)
+    pos = [float(v) for v in out.split('"m-positions-array" count="3">')[1].split("<")[0].split()]
+    nor = [float(v) for v in out.split('"m-normals-array" count="3">')[1].split("<")[0].split()]
+    np.testing.assert_allclose(pos, [12.35, 0.0, 1000.0], atol=0.05)  # 0.1 mm in a file in millimetres
+    np.testing.assert_allclose(nor, [0.707, -0.707, 0.0], atol=5e-4)
+    assert "0.123456789" in out  # texture coordinates untouched
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=st.lists(st.tuples(*[st.floats(-2, 2)] * 3), min_size=2, max_size=30),
+    azimuth=st.floats(0, 2 * np.pi),
+    elevation=st.floats(-1.2, 1.2),
+    aspect=st.floats(0.5, 2.5),
+)
+def test_framed_camera_sees_every_point_and_one_on_the_edge(pts, azimuth, elevation, aspect):
+    from pinbarrier.viz.scene import CAMERA_FOV, frame_camera
+
+    p = np.array(pts)
+    target = 0.5 * (p.min(axis=0) + p.max(axis=0))
+    back = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    offset, d = frame_camera(p, target, back, aspect, pad=1.0)
+    b = offset / d
+    r = np.cross([0.0, 0.0, 1.0], b)
+    r /= np.linalg.norm(r)
+    u = np.cross(b, r)
+    rel = p - (target + offset)  # from the camera
+    depth = -(rel @ b)
+    tan_v = np.tan(np.radians(CAMERA_FOV) / 2)
+    near = 0.01 + 0.05 * np.linalg.norm(p - target, axis=1).max()
+    slack_h = tan_v * aspect * depth - np.abs(rel @ r)
+    slack_v = tan_v * depth - np.abs(rel @ u)
+    slack_near = depth - near
+    assert np.all(slack_near >= -1e-9)  # every point in front of the near plane
+    assert np.all(slack_h >= -1e-9) and np.all(slack_v >= -1e-9)  # and inside the field of view
+    assert min(slack_h.min(), slack_v.min(), slack_near.min()) <= 1e-9  # tight: no closer camera would do

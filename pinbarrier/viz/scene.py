@@ -153,7 +153,9 @@ def frame_camera(
     With ``b`` the unit ``back``, ``r`` the horizontal right axis and ``u`` the camera's up, a point
     ``p`` (from the target) is in view at distance ``d`` when ``|p . r| <= tan(h) (d - p . b)`` and
     ``|p . u| <= tan(v) (d - p . b)``, ``v`` half the vertical field of view and ``tan(h) = aspect tan(v)``;
-    ``d`` is the smallest such distance times ``pad``. Returns the offset and ``d``.
+    ``d`` is the smallest such distance that also keeps every point ``near`` (meshcat's near plane,
+    0.01 m, plus 5 % of the size of the cloud) in front of the camera, times ``pad``. Returns the
+    offset and ``d``.
     """
     b = back / np.linalg.norm(back)
     r = np.cross(np.array([0.0, 0.0, 1.0]), b)
@@ -162,8 +164,9 @@ def frame_camera(
     tan_v = np.tan(np.radians(fov) / 2)
     tan_h = tan_v * aspect
     p = np.asarray(points, dtype=float) - target
-    d = float(np.max(p @ b + np.maximum(np.abs(p @ r) / tan_h, np.abs(p @ u) / tan_v)))
-    d = max(d, 1e-3) * pad
+    near = 0.01 + 0.05 * float(np.max(np.linalg.norm(p, axis=1)))
+    d = float(np.max(p @ b + np.maximum(np.maximum(np.abs(p @ r) / tan_h, np.abs(p @ u) / tan_v), near)))
+    d *= pad
     return b * d, d
 
 
