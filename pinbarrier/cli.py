@@ -354,7 +354,8 @@ def cmd_limits(args: argparse.Namespace) -> int:
         + (f", overrides from {cfg.source}" if cfg.joints else "")
     )
     head = ("joint", "URDF lower", "URDF upper", "q lower", "q upper", "dq lower", "dq upper", "effort", "barrier")
-    print(" | ".join(f"{h:>12}" for h in head))
+    width = max([12, *(len(n) for n in robot.joint_names)])  # joint names whole, never cut
+    print(" | ".join([f"{head[0]:>{width}}", *(f"{h:>12}" for h in head[1:])]))
     for i, name in enumerate(robot.joint_names):
         barrier = (
             ("q+dq" if np.isfinite(b.q_lower[i]) else "dq")
@@ -362,7 +363,7 @@ def cmd_limits(args: argparse.Namespace) -> int:
             else ("q" if np.isfinite(b.q_lower[i]) else "none")
         )
         cells = [
-            f"{name[-12:]:>12}",
+            f"{name:>{width}}",
             *(
                 f"{v:12.5g}"
                 for v in (

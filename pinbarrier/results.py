@@ -121,7 +121,8 @@ class TrackingResult:
             f"rms>{s['settle_time']:.3g}s",
             "peak|tau|/lim",
         )
-        rows = [" | ".join(f"{c:>12}" for c in cols)]
+        width = max([12, *(len(n) for n in s["joints"])])  # joint names whole (lbr_iiwa_joint_1), never cut
+        rows = [" | ".join([f"{cols[0]:>{width}}", *(f"{c:>12}" for c in cols[1:])])]
         for i, name in enumerate(s["joints"]):
             vals = (
                 s["position_margin_lower"][i],
@@ -130,7 +131,7 @@ class TrackingResult:
                 s["velocity_margin_upper"][i],
             )
             cells = [
-                f"{name[-12:]:>12}",
+                f"{name:>{width}}",
                 *(f"{v:12.4g}" for v in vals),
                 f"{s['samples_outside'][i]:12d}",
                 f"{s['rms_error'][i]:12.4g}",

@@ -135,6 +135,16 @@ def test_format_summary_has_every_joint_and_the_verdict() -> None:
     assert "-0.25" in text
 
 
+def test_format_summary_keeps_long_joint_names_whole() -> None:
+    import dataclasses
+
+    names = ("lbr_iiwa_joint_1", "a_rather_long_wrist_joint_name")
+    text = dataclasses.replace(synthetic(), joint_names=names).format_summary()
+    rows = text.splitlines()[1:-1]
+    assert [r.split(" | ")[0].strip() for r in rows[1:]] == list(names)
+    assert len({r.index(" | ") for r in rows}) == 1  # the columns still line up
+
+
 def assert_same(a: pb.TrackingResult, b: pb.TrackingResult) -> None:
     for k in ("t", "q", "dq", "q_des", "dq_des", "ddq_des", "tau", "tau_cmd", "theta_hat", "theta_true"):
         x, y = getattr(a, k), getattr(b, k)
