@@ -391,7 +391,8 @@ def test_overlay_shows_the_runs_numbers_at_two_times_in_a_real_browser(
         x = (r.q if kind_min == "q" else r.dq)[k, i_min]
         lo, up = (b.q_lower, b.q_upper) if kind_min == "q" else (b.dq_lower, b.dq_upper)
         margin = min(x - lo[i_min], up[i_min] - x)
-        assert f"{margin:.3f}" in dom.text["pb-closest"]
+        shown = f"{margin:.3f}" if abs(margin) >= 0.01 else f"{margin:.2e}".replace("e-0", "e-")
+        assert shown in dom.text["pb-closest"]
         seen_closest.add((i_min, kind_min, f))
     assert len(seen_closest) == 2  # two different frames were read
 

@@ -153,7 +153,8 @@ var pinbarrierOverlay = %(data)s;
   var COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
                 "#bcbd22", "#17becf"];
   var SIDE = ["lower", "upper"], KIND = {q: "position", dq: "velocity"};
-  function fmt(v) { return v === null ? "∞" : (Math.abs(v) >= 1e-3 || v === 0 ? v.toFixed(3) : v.toExponential(2)); }
+  // 3 decimals, or 3 significant digits below 0.01 (a margin of 0.004 must not read 0.004 or 0.000 alike)
+  function fmt(v) { return v === null ? "∞" : (Math.abs(v) >= 0.01 || v === 0 ? v.toFixed(3) : v.toExponential(2)); }
   function frac(v, b) { return (b[0] === null || b[1] === null) ? 0.5 : Math.min(1.04, Math.max(-0.04, (v - b[0]) / (b[1] - b[0]))); }
   var body = document.querySelector("#pb-joints tbody"), rows = [];
   for (var i = 0; i < n; i++) {
@@ -171,7 +172,8 @@ var pinbarrierOverlay = %(data)s;
       bar.appendChild(des); bar.appendChild(mark); td.appendChild(bar); td.appendChild(num);
       td.title = "bounds [" + fmt(D.bounds[k][i][0]) + ", " + fmt(D.bounds[k][i][1]) + "]";
       var val = document.createElement("span"), mrg = document.createElement("span");
-      val.className = "pb-val"; mrg.className = "pb-mrg"; num.appendChild(val); num.appendChild(mrg);
+      val.className = "pb-val"; mrg.className = "pb-mrg";
+      num.appendChild(val); num.appendChild(document.createTextNode(" ")); num.appendChild(mrg);
       tr.appendChild(td); cells[k] = {mark: mark, des: des, num: num, val: val, mrg: mrg};
     });
     body.appendChild(tr); rows.push({tr: tr, cells: cells});
@@ -228,7 +230,7 @@ var pinbarrierOverlay = %(data)s;
         cell.mark.style.left = (100 * frac(v, D.bounds[k][i])).toFixed(2) + "%%";
         cell.des.style.left = (100 * frac(D[k + "_des"][f][i], D.bounds[k][i])).toFixed(2) + "%%";
         cell.mark.style.background = D[k + "_color"][f][i];
-        cell.val.textContent = fmt(v) + " · "; cell.mrg.textContent = fmt(m) + " to " + side;
+        cell.val.textContent = fmt(v) + " ·"; cell.mrg.textContent = fmt(m) + " to " + side;
         cell.num.className = "pb-num pb-" + k + ((c && c[0] === i && c[1] === k) ? " pb-near" : "");
         row.tr.setAttribute("data-" + k, v);
         row.tr.setAttribute("data-" + k + "-margin", m);

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -70,10 +72,15 @@ def _run_chromium(
             *args,
             _replay_url(html, time, gui),
         ]
+        # its own session, so that a timeout stops chromium's helper processes too, not only the first one
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         try:
-            out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+            stdout, stderr = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired as exc:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
             raise VizError(f"chromium did not finish with {html} within {timeout:g} s") from exc
+        out = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
     if out.returncode != 0:
         tail = "\n".join(out.stderr.splitlines()[-5:])
         raise VizError(f"chromium failed on {html} (exit code {out.returncode}): {tail}")
@@ -88,7 +95,7 @@ def screenshot(
     size: tuple[int, int] = (1280, 800),
     gui: bool = False,
     budget_ms: int = 10000,
-    timeout: float = 90.0,
+    timeout: float = 180.0,
 ) -> Path:
     """Screenshot a standalone replay with headless Chromium, paused at ``time`` (s) when given."""
     png = Path(png).resolve()
@@ -107,7 +114,7 @@ def dump_dom(
     time: float | None = None,
     size: tuple[int, int] = (1280, 800),
     budget_ms: int = 10000,
-    timeout: float = 90.0,
+    timeout: float = 180.0,
 ) -> str:
     """The replay's DOM (``--dump-dom``) once its scripts ran, paused at ``time`` (s) when given."""
     return _run_chromium(html, ["--dump-dom"], time, size, False, budget_ms, timeout).stdout
