@@ -102,15 +102,19 @@ def encode_commands(packed: Sequence[bytes]) -> dict[str, Any]:
     commands: list[list[int]] = []
     for raw in packed:
         raw = _single_precision(raw)
-        cuts: list[tuple[int, int]] = []
+        cuts: list[tuple[int, int, str | bytes]] = []
         for value in _large_values(umsgpack.unpackb(raw)):
             enc = umsgpack.packb(value)
             at = raw.find(enc, cuts[-1][1] if cuts else 0)
             if at >= 0:
                 cuts.append((at, at + len(enc), value))
-        parts, start = [], 0
+        parts: list[bytes] = []
+        start = 0
         for a, b, value in cuts:
-            parts += [raw[start:a], umsgpack.packb(quantise_collada(value)) if _is_collada(value) else raw[a:b]]
+            kept = (
+                umsgpack.packb(quantise_collada(value)) if isinstance(value, str) and _is_collada(value) else raw[a:b]
+            )
+            parts += [raw[start:a], kept]
             start = b
         parts.append(raw[start:])
         commands.append([piece(p) for p in parts if p])
