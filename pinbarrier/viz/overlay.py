@@ -160,7 +160,11 @@ var pinbarrierOverlay = %(data)s;
   for (var i = 0; i < n; i++) {
     var tr = document.createElement("tr");
     tr.setAttribute("data-joint", D.joints[i]);
-    var name = document.createElement("td"); name.className = "pb-name"; name.textContent = D.joints[i];
+    var name = document.createElement("td"); name.className = "pb-name";
+    D.joints[i].split("_").forEach(function (part, j, all) {  // long names wrap after an underscore
+      name.appendChild(document.createTextNode(part + (j < all.length - 1 ? "_" : "")));
+      if (j < all.length - 1) name.appendChild(document.createElement("wbr"));
+    });
     name.style.borderLeft = "4px solid " + COLORS[i %% COLORS.length];
     tr.appendChild(name);
     var cells = {};
