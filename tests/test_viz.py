@@ -483,3 +483,43 @@ def test_framed_camera_sees_every_point_and_one_on_the_edge(pts, azimuth, elevat
     assert np.all(slack_near >= -1e-9)  # every point in front of the near plane
     assert np.all(slack_h >= -1e-9) and np.all(slack_v >= -1e-9)  # and inside the field of view
     assert min(slack_h.min(), slack_v.min(), slack_near.min()) <= 1e-9  # tight: no closer camera would do
+
+
+def test_export_without_overlay_draws_the_gauges_in_3d(
+    two_link: pb.Robot, two_link_run: pb.TrackingResult, tmp_path: Path
+):
+    path, scene = viz.export_html(two_link_run, tmp_path / "g.html", two_link, overlay=False)
+    assert len(scene.gauge_nodes) == 2 * two_link.nv
+    assert 'id="pb-overlay"' not in path.read_text()
+    path, scene = viz.export_html(two_link_run, tmp_path / "o.html", two_link)
+    assert scene.gauge_nodes == [] and 'id="pb-overlay"' in path.read_text()
+
+
+def test_viewer_imports_point_one_way():
+    """viz uses robot, results, plots, errors and assets; none of those (nor the laws) imports viz."""
+    import ast
+
+    root = Path(pb.__file__).parent
+
+    def imported(path: Path) -> set[str]:
+        pkg = path.relative_to(root.parent).with_suffix("").parts[:-1]
+        out = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = list(pkg[: len(pkg) - node.level + 1])
+                mod = ".".join(base + ([node.module] if node.module else []))
+                out |= {mod} if node.module else {f"{mod}.{a.name}" for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("pinbarrier"):
+                out.add(node.module)
+            elif isinstance(node, ast.Import):
+                out |= {a.name for a in node.names if a.name.startswith("pinbarrier")}
+        return out
+
+    allowed = {"pinbarrier.errors", "pinbarrier.plots", "pinbarrier.results", "pinbarrier.robot", "pinbarrier.assets"}
+    for path in (root / "viz").glob("*.py"):
+        outside = {m for m in imported(path) if not m.startswith("pinbarrier.viz")}
+        assert outside <= allowed, (path.name, outside - allowed)
+    for path in root.rglob("*.py"):
+        if "viz" in path.relative_to(root).parts or path.name == "cli.py":  # the CLI is the top layer
+            continue
+        assert not any(m.startswith("pinbarrier.viz") for m in imported(path)), path
