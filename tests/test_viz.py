@@ -136,6 +136,17 @@ def test_standalone_html_needs_no_server(two_link: pb.Robot, two_link_run: pb.Tr
     assert not list(tmp_path.glob("*.tmp"))
 
 
+def test_replay_onto_a_directory_or_under_a_file_is_refused_and_leaves_nothing(
+    two_link: pb.Robot, two_link_run: pb.TrackingResult, tmp_path: Path
+):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    for target in (tmp_path / "adir", tmp_path / "afile" / "run.html"):
+        with pytest.raises(viz.VizError, match="cannot write the replay to"):
+            viz.export_html(two_link_run, target, two_link)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["adir", "afile"]
+
+
 def test_scene_rejects_a_result_of_another_robot(panda: pb.Robot, two_link_run: pb.TrackingResult):
     with pytest.raises(viz.VizError, match="differ"):
         viz.build_scene(meshcat.Visualizer(window=viz.RecordingWindow()), two_link_run, panda)

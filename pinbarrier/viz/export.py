@@ -7,6 +7,7 @@ from pathlib import Path
 
 import meshcat
 
+from ..errors import VizError
 from ..results import TrackingResult
 from ..robot import Robot
 from .overlay import overlay_parts
@@ -39,12 +40,17 @@ def export_html(
     )
     parts = overlay_parts(result, scene.frame_index, scene.fps) if overlay else {}
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     title = html.escape(f"pinbarrier: {result.robot_name} / {result.controller}")
     tmp = path.with_name(path.name + ".tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_text(standalone_html(window.packed(), title=title, **parts), encoding="utf-8")
         tmp.replace(path)  # nothing half-written under the real name
+    except OSError as exc:
+        raise VizError(
+            f"cannot write the replay to {path}: {exc.strerror or exc}; choose a writable file path"
+        ) from exc
     finally:
-        tmp.unlink(missing_ok=True)
+        if tmp.parent.is_dir():
+            tmp.unlink(missing_ok=True)
     return path, scene
