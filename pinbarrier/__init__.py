@@ -3,7 +3,7 @@
 Quick start::
 
     import pinbarrier as pb
-    robot = pb.Robot.from_example("panda")
+    robot = pb.Robot.load("panda")
     result = pb.track(robot, duration=5.0)          # recommended "barrier" law, 1 kHz loop
     print(result.format_summary())
 """

@@ -352,7 +352,8 @@ def cmd_limits(args: argparse.Namespace) -> int:
         + (f", overrides from {cfg.source}" if cfg.joints else "")
     )
     head = ("joint", "URDF lower", "URDF upper", "q lower", "q upper", "dq lower", "dq upper", "effort", "barrier")
-    print(" | ".join(f"{h:>12}" for h in head))
+    width = max([12, *(len(n) for n in robot.joint_names)])  # joint names whole, never cut
+    print(" | ".join([f"{head[0]:>{width}}", *(f"{h:>12}" for h in head[1:])]))
     for i, name in enumerate(robot.joint_names):
         barrier = (
             ("q+dq" if np.isfinite(b.q_lower[i]) else "dq")
@@ -360,7 +361,7 @@ def cmd_limits(args: argparse.Namespace) -> int:
             else ("q" if np.isfinite(b.q_lower[i]) else "none")
         )
         cells = [
-            f"{name[-12:]:>12}",
+            f"{name:>{width}}",
             *(
                 f"{v:12.5g}"
                 for v in (
@@ -404,7 +405,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             progress=Progress("two_link / barrier (seed scenario)", enabled=not args.quiet),
         )
     else:
-        robot = Robot.from_example("panda")
+        robot = Robot.load("panda")
         cfg = Config(duration=5.0 if args.duration is None else args.duration, fraction=0.8, margin=0.05)
         # the true arm carries 20 % more mass on its last link than the model the controller starts from
         cfg.payload = 0.2 * float(robot.model.inertias[robot.model.njoints - 1].mass)

@@ -54,3 +54,7 @@ class OutputPathError(PinbarrierError):
 
 class PinbarrierWarning(UserWarning):
     """Something was accepted but interpreted: e.g. a URDF limit of 0 read as "no limit"."""
+
+
+class VizError(PinbarrierError):
+    """The scene cannot be built (geometry missing, viewer server failed to start, no browser for a screenshot)."""

@@ -32,7 +32,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .assets import bundled_urdf
 from .bounds import JointBounds
 from .controllers.paper import PaperLaw
 from .controllers.projection import ParameterBox
@@ -83,7 +82,7 @@ DEFAULTS: dict[str, str] = {"initial_state": "rest_offset", "theta0": "half", "g
 
 def robot() -> Robot:
     """The bundled 2-link arm (the true plant of the seed scenario)."""
-    return Robot.from_urdf(bundled_urdf("two_link"))
+    return Robot.load("two_link")
 
 
 def bounds(joint_names: tuple[str, ...] = ("joint1", "joint2")) -> JointBounds:

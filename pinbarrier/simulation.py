@@ -405,7 +405,7 @@ def track(
         robot, controller, gains, locked_joints, bounds=bounds, theta0=theta0, control_period=control_period
     )
     if not isinstance(robot, Robot):
-        robot = Robot.from_urdf(robot, locked_joints)
+        robot = Robot.load(robot, locked_joints)
     if isinstance(controller, Controller):
         if gains or theta0 is not None or bounds is not None:
             raise ConfigError("pass gains, theta0 and bounds to the Controller you built, not to track()")

@@ -20,6 +20,13 @@ from pinbarrier.simulation import record_state
 ROBOTS = ("two_link", "ur5", "panda")
 LAWS = tuple(CONTROLLERS)
 RTOL = 1e-12
+RTOL_QP = 1e-8
+"""cbf_qp: OSQP (tolerance 1e-5) maps nominal torques equal to 1e-16 to filtered ones equal to ~1e-12
+(measured 2.3e-12 on a Panda state); the nominal torque itself is held to RTOL like every law."""
+
+
+def _rtol(law: str) -> float:
+    return RTOL_QP if law == "cbf_qp" else RTOL
 
 
 def _bounds(robot: pb.Robot) -> pb.JointBounds:
@@ -74,7 +81,7 @@ def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
     scales = set()
     for i in range(40):
         x = _state(ctrl.bounds, rng) if i % 3 == 0 else _near_state(ctrl.bounds, rng)
-        assert _close(ref.step(*x, 1e-3), ctrl.step(*x, 1e-3)) < RTOL
+        assert _close(ref.step(*x, 1e-3), ctrl.step(*x, 1e-3)) < _rtol(law)
         assert _close(ref.theta_hat, ctrl.theta_hat) < RTOL
         if law == "barrier":
             assert _close(ref.d_hat, ctrl.d_hat) < RTOL or not ref.d_hat.any()
@@ -94,7 +101,7 @@ def test_compute_is_the_continuous_form(law: str, panda: pb.Robot) -> None:
         theta = ctrl.theta_hat * rng.uniform(0.9, 1.1, ctrl.theta_hat.shape)
         tau, rate = ctrl.compute(*x, theta_hat=theta)
         tau_ref, rate_ref = ref.compute(*x, theta)
-        assert _close(tau_ref, tau) < RTOL
+        assert _close(tau_ref, tau) < _rtol(law)
         assert np.max(np.abs(rate - rate_ref)) <= RTOL * max(np.max(np.abs(rate_ref)), 1e-300) * 10
 
 
@@ -106,7 +113,7 @@ def test_one_step_equivalence_property(seed: int, law: str, name: str) -> None:
     ctrl, ref = _pair(law, robot, gamma=2.0)
     x = _state(ctrl.bounds, np.random.default_rng(seed), reach=0.999)
     dt = 10 ** np.random.default_rng(seed + 1).uniform(-4, -2)
-    assert _close(ref.step(*x, dt), ctrl.step(*x, dt)) < RTOL
+    assert _close(ref.step(*x, dt), ctrl.step(*x, dt)) < _rtol(law)
     assert _close(ref.theta_hat, ctrl.theta_hat) < RTOL
 
 
@@ -122,7 +129,7 @@ def test_continuous_joints_use_the_configuration(law: str) -> None:
     for _ in range(10):
         x = (rng.uniform(-6, 6, n), rng.uniform(-0.9, 0.9, n), rng.uniform(-6, 6, n), rng.uniform(-0.9, 0.9, n))
         x = (*x, rng.standard_normal(n))
-        assert _close(ref.step(*x, 1e-3), ctrl.step(*x, 1e-3)) < RTOL
+        assert _close(ref.step(*x, 1e-3), ctrl.step(*x, 1e-3)) < _rtol(law)
         assert _close(ref.theta_hat, ctrl.theta_hat) < RTOL
 
 
@@ -132,7 +139,7 @@ def test_frozen_estimate_and_changing_period(law: str, panda: pb.Robot) -> None:
     rng = np.random.default_rng(11)
     for dt in (1e-3, 2e-3, 1e-3, 5e-4):
         x = _state(ctrl.bounds, rng)
-        assert _close(ref.step(*x, dt), ctrl.step(*x, dt)) < RTOL
+        assert _close(ref.step(*x, dt), ctrl.step(*x, dt)) < _rtol(law)
     np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta0)
     ctrl, ref = _pair(law, panda, gamma=3.0)
     for dt in (1e-3, 2e-3, 1e-3, 5e-4):  # the cached T·Γ must follow dt
@@ -160,9 +167,9 @@ def test_bad_inputs_raise_and_leave_the_estimate(law: str, two_link: pb.Robot) -
             ctrl.step(*x, dt)
     np.testing.assert_array_equal(ctrl.theta_hat, theta)  # untouched by a failed step
     # Lists, ints and strided views are converted (same numbers)
-    assert _close(ref.step(*x, 1e-3), ctrl.step(*[v.tolist() for v in x], 1e-3)) < RTOL
+    assert _close(ref.step(*x, 1e-3), ctrl.step(*[v.tolist() for v in x], 1e-3)) < _rtol(law)
     wide = np.repeat(x[1], 2)[::2]
-    assert _close(ref.step(x[0], wide, *x[2:], 1e-3), ctrl.step(x[0], wide, *x[2:], 1e-3)) < RTOL
+    assert _close(ref.step(x[0], wide, *x[2:], 1e-3), ctrl.step(x[0], wide, *x[2:], 1e-3)) < _rtol(law)
 
 
 def test_paper_outside_its_interval_names_the_joint(two_link: pb.Robot) -> None:

@@ -121,14 +121,9 @@ def load_robot(name: str) -> Robot:
     """The campaign's robots, cached per process: ``"two_link"`` (bundled), ``"ur5"``, ``"panda"``
     (the issue's three), or any other arm of :data:`pinbarrier.assets.EXAMPLE_ARMS`."""
     if name not in _ROBOT_CACHE:
-        if name == "two_link":
-            from .. import seed
-
-            _ROBOT_CACHE[name] = seed.robot()
-        elif name in EXAMPLE_ARMS:
-            _ROBOT_CACHE[name] = Robot.from_example(name)
-        else:
+        if name != "two_link" and name not in EXAMPLE_ARMS:
             raise ConfigError(f"unknown campaign robot {name!r}; choose two_link or one of {sorted(EXAMPLE_ARMS)}")
+        _ROBOT_CACHE[name] = Robot.load(name)
     return _ROBOT_CACHE[name]
 
 
