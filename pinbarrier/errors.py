@@ -38,3 +38,11 @@ class NonFiniteError(PinbarrierError):
 
 class ConfigError(PinbarrierError):
     """A controller name, a gain or a configuration file entry is invalid."""
+
+
+class UncertaintyError(ConfigError):
+    """A declared uncertainty (parameter scale, payload, push, sensor error) is malformed."""
+
+
+class NotCertifiedError(PinbarrierError):
+    """The safety certificate refused a run: the bounds cannot be guaranteed for the declared set."""

@@ -1,0 +1,151 @@
+r"""Design constants of the safety layer, computed once per arm (``docs/theory.md`` §8.3, §8.6).
+
+None of these is a bound the guarantee rests on except :func:`drift_constants`, which is the
+*Assumption A2* constant (sampled, with a safety factor, and checked by the tests); the rest
+(acceleration box :math:`A`, braking deceleration :math:`b`) are choices: Theorem 1 holds for any
+:math:`A > 0`, :math:`b > 0`, and the filter checks at every sample that its interval is not empty.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..errors import BoundsError
+
+if TYPE_CHECKING:
+    from ..bounds import JointBounds
+    from .plant_set import PlantSet
+
+FloatArray = NDArray[np.float64]
+
+DRIFT_SAFETY_FACTOR = 2.0
+_UNLIMITED_ACCEL = 50.0  # rad/s²: acceleration box of a joint without an effort limit
+
+
+class Design(NamedTuple):
+    """Per-joint design constants of :class:`~pinbarrier.safety.SafetyFilter`."""
+
+    accel_limit: FloatArray  # A: half-width of the commanded-acceleration box before the effort scale c
+    brake: FloatArray  # b: braking deceleration of the viability condition
+    margin: FloatArray  # min over the design states of c·A_j − ε_j (rad/s²); <= 0: joint j cannot brake
+    worst_state: NDArray[np.int64]  # index of the design state where the margin is smallest
+    G_q: FloatArray  # Assumption A2: |∂a_j/∂q_k| <= G_q[j, k]
+    G_v: FloatArray  # Assumption A2: |∂a_j/∂dq_k| <= G_v[j, k]
+
+
+def state_box(bounds: JointBounds) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Finite sampling box of the bounds (±π for a joint without a position range); velocity bounds must be finite."""
+    if not (np.isfinite(bounds.dq_lower).all() and np.isfinite(bounds.dq_upper).all()):
+        j = int(np.flatnonzero(~(np.isfinite(bounds.dq_lower) & np.isfinite(bounds.dq_upper)))[0])
+        raise BoundsError(
+            f"joint {bounds.joint_names[j]!r} has no finite velocity bound; the safety layer needs one: "
+            "set it in the URDF or in the bounds"
+        )
+    ql = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
+    qu = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
+    return ql, qu, np.asarray(bounds.dq_lower), np.asarray(bounds.dq_upper)
+
+
+def design_states(bounds: JointBounds, n: int, seed: int = 0) -> tuple[FloatArray, FloatArray]:
+    """``n`` fixed pseudo-random states in the bounds (a design sample, not a bound)."""
+    rng = np.random.default_rng(seed)
+    ql, qu, vl, vu = state_box(bounds)
+    q = ql + (qu - ql) * rng.random((n, bounds.nv))
+    v = vl + (vu - vl) * rng.random((n, bounds.nv))
+    return q, v
+
+
+def drift_constants(
+    plant_set: PlantSet,
+    bounds: JointBounds,
+    accel_limit: FloatArray | None = None,
+    samples: int = 48,
+    seed: int = 1,
+) -> tuple[FloatArray, FloatArray]:
+    r""":math:`G_q, G_v` of Assumption A2: ``DRIFT_SAFETY_FACTOR`` times the largest :math:`|\partial a/\partial q|`,
+    :math:`|\partial a/\partial\dot q|` of the forward dynamics over sampled states, plants at corners of the set
+    and torques the filter can output plus the push: :math:`\hat M a + \hat h` (centre model) with
+    :math:`|a| \le` ``accel_limit``, or any torque within the effort limits if it is None. A sampled estimate,
+    not a bound."""
+    robot, u = plant_set.robot, plant_set.uncertainty
+    rng = np.random.default_rng(seed)
+    q_s, v_s = design_states(bounds, samples, seed)
+    eff = np.where(np.isfinite(robot.effort_limit), robot.effort_limit, 100.0) + u.push
+    plants = [robot.with_parameters(u.sample_plant(robot, rng, corner=True)) for _ in range(4)]
+    plants.append(robot.with_parameters(u.plant_theta(robot, np.full(robot.n_parameters // 10, u.scale[0]))))
+    G_q = np.zeros((robot.nv, robot.nv))
+    G_v = np.zeros((robot.nv, robot.nv))
+    for i in range(samples):
+        p = plants[i % len(plants)]
+        if accel_limit is None:
+            tau = eff * rng.uniform(-1.0, 1.0, robot.nv)
+        else:
+            a = accel_limit * rng.uniform(-1.0, 1.0, robot.nv)
+            tau = plant_set.center_robot.inverse_dynamics(q_s[i], v_s[i], a)
+            tau = np.clip(tau, -robot.effort_limit, robot.effort_limit) + u.push * rng.uniform(-1.0, 1.0, robot.nv)
+        qc = p.configuration(q_s[i])
+        pin.computeABADerivatives(p.model, p.data, qc, v_s[i], tau)
+        G_q = np.maximum(G_q, np.abs(p.data.ddq_dq))
+        G_v = np.maximum(G_v, np.abs(p.data.ddq_dv))
+    return DRIFT_SAFETY_FACTOR * G_q, DRIFT_SAFETY_FACTOR * G_v
+
+
+def choose_design(
+    plant_set: PlantSet,
+    bounds: JointBounds,
+    control_period: float,
+    brake: float = 0.5,
+    samples: int = 32,
+    seed: int = 0,
+) -> Design:
+    r"""Acceleration box :math:`A = \alpha\,a_{ref}` (:math:`a_{ref,j} = \tau_{\max,j}/M_{jj}` at the middle of the
+    range) with :math:`\alpha` on a grid maximising the smallest braking margin :math:`(cA_j - \varepsilon_j)/a_{ref,j}`
+    over design states, with the set's centre as model; :math:`b_j = ` ``brake`` × that margin."""
+    robot = plant_set.robot
+    M0 = robot.mass_matrix(robot.neutral())
+    a_ref = np.where(np.isfinite(robot.effort_limit), robot.effort_limit / np.diag(M0), _UNLIMITED_ACCEL)
+    q_s, v_s = design_states(bounds, samples, seed)
+    terms = [plant_set.terms(q, v) for q, v in zip(q_s, v_s, strict=True)]
+    theta_c = plant_set.theta_center
+    # two passes: G from any torque within the effort limits, then from the torques of the chosen box
+    G_q, G_v = drift_constants(plant_set, bounds)
+    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period)
+    G_q, G_v = drift_constants(plant_set, bounds, A)
+    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period)
+    m = margins.min(axis=0)
+    return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
+
+
+def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2):  # type: ignore[no-untyped-def]
+    """A common scale on a grid, then per-joint scales by coordinate search, maximising the smallest margin."""
+
+    def evaluate(A):  # type: ignore[no-untyped-def]
+        margins = np.array(
+            [_margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period) for t, v in zip(terms, v_s, strict=True)]
+        )
+        return float(np.min(margins.min(axis=0) / a_ref)), margins
+
+    best = max(((*evaluate(alpha * a_ref), alpha * a_ref) for alpha in np.geomspace(0.02, 1.0, 10)), key=lambda b: b[0])
+    score, margins, A = best
+    for _ in range(rounds):
+        for j in range(A.shape[0]):
+            for f in (0.5, 0.7, 1.4, 2.0):
+                A2 = A.copy()
+                A2[j] *= f
+                s2, m2 = evaluate(A2)
+                if s2 > score:
+                    score, margins, A = s2, m2, A2
+    return A, margins
+
+
+def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T) -> FloatArray:  # type: ignore[no-untyped-def]
+    from .plant_set import drift_bound
+
+    u = plant_set.uncertainty
+    eb = plant_set.model_error(terms, theta, A)
+    eta, ok = drift_bound(G_q, G_v, dq, eb.a_box, eb.eps_model, u.q_error, u.dq_error, T)
+    return np.where(ok, eb.a_box - eb.eps_model - eta, -np.inf)

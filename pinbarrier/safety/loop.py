@@ -1,0 +1,105 @@
+r"""A small sampled loop for the safety layer: nominal law → filter → torque held for :math:`T` → true plant.
+
+The true plant is integrated with RK4 substeps and every substep is checked against the bounds, so a
+crossing between samples is seen. Used by the tests and ``benchmarks/certified_campaign.py``; the lead's
+:func:`pinbarrier.track` wiring replaces it for normal use.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from ..bounds import JointBounds
+    from ..robot import Robot
+    from .filter import SafetyFilter
+
+FloatArray = NDArray[np.float64]
+
+
+class LoopResult(NamedTuple):
+    t: FloatArray
+    q: FloatArray  # (steps+1, n) at the samples
+    dq: FloatArray
+    q_d: FloatArray
+    crossings: int  # substeps with some joint outside its bounds
+    worst_margin: float  # smallest signed margin seen at any substep (negative = crossed)
+    uncertified: int  # samples where the filter's interval was empty
+    clipped: int  # samples where the filter changed the nominal command
+    finite: bool
+
+
+def rk4_hold(plant: Robot, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    def f(x: FloatArray, v: FloatArray) -> FloatArray:
+        return np.asarray(plant.forward_dynamics(x, v, tau))
+
+    k1q, k1v = dq, f(q, dq)
+    k2q, k2v = dq + 0.5 * h * k1v, f(q + 0.5 * h * k1q, dq + 0.5 * h * k1v)
+    k3q, k3v = dq + 0.5 * h * k2v, f(q + 0.5 * h * k2q, dq + 0.5 * h * k2v)
+    k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v)
+    return q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+
+def run_loop(
+    law,  # type: ignore[no-untyped-def]
+    safety: SafetyFilter | None,
+    plant_at: Callable[[float], Robot],
+    bounds: JointBounds,
+    desired: Callable[[float], tuple[FloatArray, FloatArray, FloatArray]],
+    q0: ArrayLike,
+    dq0: ArrayLike,
+    duration: float,
+    T: float,
+    substeps: int = 4,
+    push: Callable[[float], FloatArray] | None = None,
+    noise: tuple[FloatArray, FloatArray] | None = None,
+    rng: np.random.Generator | None = None,
+) -> LoopResult:
+    """Run ``duration`` s; ``plant_at(t)`` gives the true plant (pick-up/drop), ``push(t)`` the external torque
+    (held per substep), ``noise = (eps_q, eps_v)`` uniform sensor errors."""
+    rng = rng or np.random.default_rng(0)
+    q, dq = np.array(q0, dtype=float), np.array(dq0, dtype=float)
+    steps = int(round(duration / T))
+    n = q.shape[0]
+    Q, V, QD = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
+    Q[0], V[0] = q, dq
+    crossings = uncertified = clipped = 0
+    worst = np.inf
+    finite = True
+    h = T / substeps
+    for k in range(steps):
+        t = k * T
+        q_d, dq_d, ddq_d = desired(t)
+        QD[k] = q_d
+        qm, vm = q.copy(), dq.copy()
+        if noise is not None:
+            qm += noise[0] * rng.uniform(-1, 1, n)
+            vm += noise[1] * rng.uniform(-1, 1, n)
+        tau_nom = law.step(qm, vm, q_d, dq_d, ddq_d, T)
+        if safety is not None:
+            st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom)
+            tau = st.tau
+            uncertified += not st.certified
+            clipped += st.clipped
+        else:
+            tau = tau_nom
+        for i in range(substeps):
+            ti = t + i * h
+            plant = plant_at(ti)
+            ext = push(ti) if push is not None else 0.0
+            q, dq = rk4_hold(plant, q, dq, tau + ext, h)
+            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+                finite = False
+                break
+            m = min(np.min(x) for x in bounds.margins(q, dq))
+            worst = min(worst, float(m))
+            crossings += m < 0
+        if not finite:
+            break
+        Q[k + 1], V[k + 1] = q, dq
+    QD[-1] = desired(steps * T)[0]
+    return LoopResult(np.arange(steps + 1) * T, Q, V, QD, int(crossings), worst, uncertified, clipped, finite)

@@ -1,0 +1,282 @@
+r"""Bounds on the acceleration error over the declared plant set (``docs/theory.md`` §8.2–8.3).
+
+At the measured state :math:`x_m = (q_m, \dot q_m)` the layer applies
+:math:`\tau = Y(x_m, a^*)\hat\theta = \hat M(q_m)a^* + \hat h(x_m)` (``Y`` the regressor with
+:math:`\dot q_r = \dot q`, i.e. :math:`Y\theta = ` RNEA). The acceleration a plant :math:`\theta_p` of
+the set would have at :math:`x_m` under :math:`\tau + \tau_{ext}` is
+
+.. math:: a^{(m)} = a^* + M_p(q_m)^{-1}\big(\underbrace{Y(x_m, a^*)(\hat\theta - \theta_p)}_{r} + \tau_{ext}\big).
+
+:func:`residual_bound` bounds :math:`|r_i| + e_i \le \rho_i` over every :math:`s_l`, payload mass and
+centre of the set and every :math:`|a^*_k| \le \bar A_k` (exact per link, interval arithmetic for the
+payload's centre); :func:`model_error` turns it into
+:math:`|a^{(m)}_j - a^*_j| \le \varepsilon^m_j = \sigma^{-1}\sqrt{N_{jj}\,\rho^T|N|\rho}` with
+:math:`N = M(q_m)^{-1}` of the URDF model, using :math:`M_p \succeq \sigma M` (each body's
+contribution :math:`J_l^T I_l J_l` is PSD and is scaled by :math:`s_l \ge \sigma`; the payload's is PSD).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+    from .uncertainty import Uncertainty
+
+FloatArray = NDArray[np.float64]
+
+
+def _square_interval(lo: FloatArray, hi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    sq_lo = np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(lo**2, hi**2))
+    return sq_lo, np.maximum(lo**2, hi**2)
+
+
+def _product_interval(a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    p = [a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]]
+    return min(p), max(p)
+
+
+def payload_monomials(com_lower: ArrayLike, com_upper: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    r"""Intervals of the 10 components of :math:`\varphi(c)` over the box, :math:`\theta_{pay} = m\,\varphi(c)`:
+    :math:`\varphi = (1, c_x, c_y, c_z, c_y^2 + c_z^2, -c_xc_y, c_x^2 + c_z^2, -c_xc_z, -c_yc_z, c_x^2 + c_y^2)`
+    (Pinocchio's order; inertia of a point mass about the frame origin)."""
+    lo, hi = np.asarray(com_lower, dtype=float), np.asarray(com_upper, dtype=float)
+    s_lo, s_hi = _square_interval(lo, hi)
+    ivl = [(1.0, 1.0), (lo[0], hi[0]), (lo[1], hi[1]), (lo[2], hi[2])]
+
+    def neg(p: tuple[float, float]) -> tuple[float, float]:
+        return -p[1], -p[0]
+
+    x, y, z = ivl[1], ivl[2], ivl[3]
+    ivl += [
+        (s_lo[1] + s_lo[2], s_hi[1] + s_hi[2]),
+        neg(_product_interval(x, y)),
+        (s_lo[0] + s_lo[2], s_hi[0] + s_hi[2]),
+        neg(_product_interval(x, z)),
+        neg(_product_interval(y, z)),
+        (s_lo[0] + s_lo[1], s_hi[0] + s_hi[1]),
+    ]
+    arr = np.array(ivl, dtype=float)
+    return arr[:, 0].copy(), arr[:, 1].copy()
+
+
+def interval_abs_bound(w: FloatArray, phi_lo: FloatArray, phi_hi: FloatArray) -> FloatArray:
+    r""":math:`\max |w\cdot\varphi|` over :math:`\varphi` in the box ``[phi_lo, phi_hi]`` (last axis of ``w``)."""
+    a, b = w * phi_lo, w * phi_hi
+    lo = np.minimum(a, b).sum(axis=-1)
+    hi = np.maximum(a, b).sum(axis=-1)
+    return np.maximum(np.abs(lo), np.abs(hi))
+
+
+def scale_abs_bound(c: FloatArray, contrib: FloatArray, s_lo: float, s_hi: float) -> FloatArray:
+    r""":math:`\max_{s_l \in [s_{lo}, s_{hi}]} |c - \sum_l s_l b_l|` with ``contrib`` = :math:`b` on the last axis (exact:
+    the expression is affine in each :math:`s_l`)."""
+    lo = np.minimum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
+    hi = np.maximum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
+    return np.maximum(np.abs(c - lo), np.abs(c - hi))
+
+
+class StateTerms(NamedTuple):
+    """Regressor pieces at one measured state, computed once and shared by every candidate model."""
+
+    Y0: FloatArray  # (n, 10 nb): Y(x_m, 0), i.e. the bias h = C(q, dq) dq + g per parameter
+    YM: FloatArray  # (n_k, n_i, 10 nb): column k of M per parameter (no gravity, no velocity)
+    h_link: FloatArray  # (n, nb): URDF body l's contribution to h_i
+    M_link: FloatArray  # (n_i, n_k, nb): URDF body l's contribution to M_ik
+    N: FloatArray  # (n, n): M(q_m)^{-1} of the URDF model (armature included)
+    kappa: float  # payload mass matrix <= kappa * M(q_m) (Lemma 1)
+
+
+class ErrorBound(NamedTuple):
+    """Result of :func:`model_error` for one candidate model :math:`\\hat\\theta`."""
+
+    M_hat: FloatArray
+    h_hat: FloatArray
+    a_box: FloatArray  # \bar A: the effort-feasible half-width used, c·A
+    scale: float  # c
+    rho: FloatArray  # torque residual bound incl. the push, per joint
+    eps_model: FloatArray  # ε^m
+
+
+class PlantSet:
+    """The declared set of :class:`~pinbarrier.safety.Uncertainty` on one robot, with the per-state bounds."""
+
+    def __init__(self, robot: Robot, uncertainty: Uncertainty) -> None:
+        self.robot = robot
+        self.uncertainty = uncertainty
+        self.nb = robot.n_parameters // 10
+        self.theta_blocks = robot.theta.reshape(self.nb, 10)
+        self.armature = np.asarray(robot.model.armature, dtype=float).copy()
+        self.phi_lo, self.phi_hi = payload_monomials(uncertainty.com_lower, uncertainty.com_upper)
+        self.L = uncertainty.payload_body
+        self.theta_center = uncertainty.center_theta(robot)
+        self.center_robot = robot.with_parameters(self.theta_center)
+        lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
+        self._corners = [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
+        self._eye = np.eye(robot.nv)
+        self._zero = np.zeros(robot.nv)
+
+    def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
+        """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
+        r, n = self.robot, self.robot.nv
+        qc = r.configuration(np.asarray(q, dtype=float))
+        Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, np.asarray(dq, dtype=float), self._zero).copy()
+        YM = np.empty((n, n, 10 * self.nb))
+        for k in range(n):
+            YM[k] = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, self._zero, self._eye[k])
+        tb = self.theta_blocks
+        h_link = np.einsum("ilp,lp->il", Y0.reshape(n, self.nb, 10), tb)
+        M_link = np.einsum("kilp,lp->ikl", YM.reshape(n, n, self.nb, 10), tb)
+        M = M_link.sum(axis=2) + np.diag(self.armature)
+        N = np.linalg.inv(0.5 * (M + M.T))
+        return StateTerms(Y0, YM, h_link, M_link, N, self.payload_kappa(qc, N))
+
+    def preconditioned_error(
+        self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray, a_box: FloatArray
+    ) -> FloatArray:
+        r""":math:`\varepsilon^m \le (I - K)^{-1}\bar y` (§8.2, Lemma 3): with :math:`R = (s_cM(q_m))^{-1}`, every plant's
+        error :math:`x = M_p^{-1}w` solves :math:`x = Rw - (RM_p - I)x`; :math:`|RM_p - I| \le K` and
+        :math:`|Rw| \le \bar y` entrywise, both exact in the scales (affine) and interval-bounded in the
+        payload's centre. ``inf`` where the spectral radius of :math:`K` is not below 1."""
+        u = self.uncertainty
+        s_lo, s_hi = u.scale
+        M_c = np.einsum("kip,p->ik", terms.YM, self.theta_center) + np.diag(self.armature)
+        R = np.linalg.inv(0.5 * (M_c + M_c.T))
+        m_max, phi, L = u.payload_mass, (self.phi_lo, self.phi_hi), self.L
+        arm = np.diag(self.armature)
+        RM_l = np.einsum("ji,ikl->jkl", R, terms.M_link)
+        RW_M = np.einsum("ji,kip->jkp", R, terms.YM[:, :, 10 * L : 10 * L + 10])
+        lo, hi = _plant_interval(RM_l, s_lo, s_hi, RW_M, m_max, phi)
+        lo, hi = lo + R @ arm, hi + R @ arm
+        eye = np.eye(R.shape[0])
+        K = np.maximum(np.abs(hi - eye), np.abs(lo - eye))
+        RMh = R @ M_hat
+        D_M = np.maximum(np.abs(RMh - lo), np.abs(RMh - hi))
+        Rh_l = R @ terms.h_link
+        RW_h = R @ terms.Y0[:, 10 * L : 10 * L + 10]
+        h_lo, h_hi = _plant_interval(Rh_l, s_lo, s_hi, RW_h, m_max, phi)
+        Rhh = R @ h_hat
+        D_h = np.maximum(np.abs(Rhh - h_lo), np.abs(Rhh - h_hi))
+        y = D_M @ a_box + D_h + np.abs(R) @ u.push
+        if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
+            return np.full_like(y, np.inf)
+        x = np.linalg.solve(eye - K, y)
+        return np.where(x >= 0, x, np.inf)  # (I - K)^{-1} >= 0 when rho(K) < 1; a negative entry is round-off trouble
+
+    def payload_kappa(self, qc: FloatArray, N: FloatArray) -> float:
+        r""":math:`\kappa` with :math:`M_{pay}(q) \preceq \kappa M(q)` for every payload of the set (§8.2, Lemma 1):
+        :math:`m_{\max}\max_c \lambda_{\max}(J_c N J_c^T)`, :math:`J_c` the point's translational Jacobian; the
+        maximum over the centre box is at a corner (the map is convex in :math:`c`)."""
+        u, r = self.uncertainty, self.robot
+        if u.payload_mass == 0:
+            return 0.0
+        jid = self.L + 1
+        pin.computeJointJacobians(r.model, r.data, qc)
+        J = pin.getJointJacobian(r.model, r.data, jid, pin.LOCAL)
+        best = 0.0
+        for c in self._corners:
+            Jc = J[:3] - pin.skew(c) @ J[3:]
+            best = max(best, float(np.linalg.eigvalsh(Jc @ N @ Jc.T)[-1]))
+        return u.payload_mass * best
+
+    def model(self, terms: StateTerms, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        r""":math:`(\hat M(q_m), \hat h(x_m))` of the parameters ``theta`` from the shared regressor pieces."""
+        th = np.asarray(theta, dtype=float)
+        return np.einsum("kip,p->ik", terms.YM, th) + np.diag(self.armature), terms.Y0 @ th
+
+    def model_error(self, terms: StateTerms, theta_model: ArrayLike, accel_limit: ArrayLike) -> ErrorBound:
+        r"""Torque residual and acceleration error bounds for the model ``theta_model`` (§8.2, Lemma 2).
+
+        The effort-feasible half-width is :math:`\bar A = cA` with the largest :math:`c \le 1` such that
+        :math:`\sum_k |\hat M_{ik}|\bar A_k + |\hat h_i| \le \tau_{\max,i}` for every joint.
+        """
+        u = self.uncertainty
+        M_hat, h_hat = self.model(terms, theta_model)
+        A = np.asarray(accel_limit, dtype=float)
+        eff = self.robot.effort_limit
+        with np.errstate(divide="ignore", invalid="ignore"):
+            need = np.abs(M_hat) @ A
+            room = eff - np.abs(h_hat)
+            c_i = np.where(np.isfinite(eff), room / need, np.inf)
+        scale = float(np.clip(np.min(c_i), 0.0, 1.0)) if np.isfinite(np.min(c_i)) else 1.0
+        a_box = scale * A
+        s_lo, s_hi = u.scale
+        rho_h = scale_abs_bound(h_hat, terms.h_link, s_lo, s_hi)
+        W = scale_abs_bound(M_hat - np.diag(self.armature), terms.M_link, s_lo, s_hi)  # (n_i, n_k)
+        rho = rho_h + W @ a_box + u.push
+        if u.payload_mass > 0:
+            L = self.L
+            w_h = terms.Y0[:, 10 * L : 10 * L + 10]  # (n, 10)
+            w_M = terms.YM[:, :, 10 * L : 10 * L + 10]  # (k, i, 10)
+            pay = interval_abs_bound(w_h, self.phi_lo, self.phi_hi)
+            pay = pay + interval_abs_bound(w_M, self.phi_lo, self.phi_hi).T @ a_box
+            rho = rho + u.payload_mass * pay
+        eps_cs = acceleration_error(terms.N, rho, u.sigma, max(u.scale[1], 1.0) + terms.kappa)
+        eps = np.minimum(eps_cs, self.preconditioned_error(terms, M_hat, h_hat, a_box))
+        return ErrorBound(M_hat, h_hat, a_box, scale, rho, eps)
+
+
+def _plant_interval(
+    contrib: FloatArray,
+    s_lo: float,
+    s_hi: float,
+    pay_w: FloatArray | None,
+    m_max: float,
+    phi: tuple[FloatArray, FloatArray],
+) -> tuple[FloatArray, FloatArray]:
+    r"""Interval of :math:`\sum_l s_l b_l + m\,w\cdot\varphi(c)` over the set (``contrib`` = :math:`b` on the last axis)."""
+    lo = np.minimum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
+    hi = np.maximum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
+    if pay_w is not None and m_max > 0:
+        a, b = pay_w * phi[0], pay_w * phi[1]
+        p_lo, p_hi = np.minimum(a, b).sum(axis=-1), np.maximum(a, b).sum(axis=-1)
+        lo = lo + np.minimum(0.0, m_max * p_lo)
+        hi = hi + np.maximum(0.0, m_max * p_hi)
+    return lo, hi
+
+
+def acceleration_error(N: FloatArray, rho: FloatArray, sigma: float, upper: float) -> FloatArray:
+    r""":math:`\varepsilon^m_j`, a bound on :math:`|(M_p^{-1}w)_j|` for every :math:`|w| \le \rho` and every
+    :math:`\sigma M \preceq M_p \preceq \bar s M` (§8.2, Lemma 2), :math:`N = M^{-1}`: the smaller of
+
+    * :math:`\sigma^{-1}\sqrt{N_{jj}\,\rho^T|N|\rho}` (Cauchy–Schwarz in the :math:`M_p^{-1}` inner product), and
+    * :math:`\gamma^{-1}\big((|N|\rho)_j + \tfrac{\delta}{1-\delta}\sqrt{N_{jj}\,\rho^T|N|\rho}\big)` with
+      :math:`\gamma = (\sigma + \bar s)/2`, :math:`\delta = (\bar s - \sigma)/(\bar s + \sigma)` (expansion about
+      :math:`\gamma M`).
+    """
+    absN = np.abs(N)
+    cs = np.sqrt(np.diag(N) * (rho @ absN @ rho))
+    gamma = 0.5 * (sigma + upper)
+    delta = (upper - sigma) / (upper + sigma)
+    around = (absN @ rho + delta / (1.0 - delta) * cs) / gamma
+    return np.minimum(cs / sigma, around)
+
+
+def drift_bound(
+    G_q: FloatArray,
+    G_v: FloatArray,
+    dq: FloatArray,
+    a_box: FloatArray,
+    eps_model: FloatArray,
+    eps_q: FloatArray,
+    eps_v: FloatArray,
+    T: float,
+    beta: float = 0.5,
+) -> tuple[FloatArray, FloatArray]:
+    r"""Drift :math:`\eta = G_q\Delta q + G_v\Delta v` of the acceleration within one period (§8.3, Assumption A2).
+
+    The excursion radii are taken for :math:`|a_j| \le \bar a_j = (1 + \beta)(\bar A_j + \varepsilon^m_j)`:
+    :math:`\Delta q = \varepsilon_q + (|\dot q_m| + \varepsilon_v)T + \bar aT^2/2`,
+    :math:`\Delta v = \varepsilon_v + \bar aT`. Returns ``(eta, consistent)`` where ``consistent`` is
+    :math:`\eta_j < \beta(\bar A_j + \varepsilon^m_j)` (then :math:`|a_j| < \bar a_j` indeed; otherwise the
+    state is not certified).
+    """
+    a_bar = (1.0 + beta) * (a_box + eps_model)
+    dQ = eps_q + (np.abs(dq) + eps_v) * T + 0.5 * a_bar * T**2
+    dV = eps_v + a_bar * T
+    eta = G_q @ dQ + G_v @ dV
+    return eta, eta < beta * (a_box + eps_model)
