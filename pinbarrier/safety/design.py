@@ -99,7 +99,7 @@ def choose_design(
     bounds: JointBounds,
     control_period: float,
     brake: float = 0.5,
-    samples: int = 32,
+    samples: int = 24,
     seed: int = 0,
 ) -> Design:
     r"""Acceleration box :math:`A = \alpha\,a_{ref}` (:math:`a_{ref,j} = \tau_{\max,j}/M_{jj}` at the middle of the
@@ -113,9 +113,9 @@ def choose_design(
     theta_c = plant_set.theta_center
     # two passes: G from any torque within the effort limits, then from the torques of the chosen box
     G_q, G_v = drift_constants(plant_set, bounds)
-    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period)
+    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=0)
     G_q, G_v = drift_constants(plant_set, bounds, A)
-    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period)
+    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=1)
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
 
@@ -129,11 +129,11 @@ def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, r
         )
         return float(np.min(margins.min(axis=0) / a_ref)), margins
 
-    best = max(((*evaluate(alpha * a_ref), alpha * a_ref) for alpha in np.geomspace(0.02, 1.0, 10)), key=lambda b: b[0])
+    best = max(((*evaluate(alpha * a_ref), alpha * a_ref) for alpha in np.geomspace(0.02, 1.0, 8)), key=lambda b: b[0])
     score, margins, A = best
     for _ in range(rounds):
         for j in range(A.shape[0]):
-            for f in (0.5, 0.7, 1.4, 2.0):
+            for f in (0.5, 2.0):
                 A2 = A.copy()
                 A2[j] *= f
                 s2, m2 = evaluate(A2)

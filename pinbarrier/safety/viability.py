@@ -36,7 +36,7 @@ def position_limit(d: ArrayLike, v: ArrayLike, T: float) -> FloatArray:
     or (:math:`d = 0`, :math:`v > 0`): no acceleration keeps the joint inside.
     """
     d, v = np.broadcast_arrays(np.asarray(d, dtype=float), np.asarray(v, dtype=float))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         end = 2.0 * (d - v * T) / T**2
         interior = (v > 0) & (2.0 * d < v * T)
         out = np.where(interior, -(v**2) / (2.0 * d), end)

@@ -1,0 +1,27 @@
+"""Certified safety layer: a declared plant set, per-sample acceleration intervals that keep every joint inside its
+bounds at every instant for every plant of the set, and a certificate before the run (``docs/theory.md`` §8)."""
+
+from __future__ import annotations
+
+from .certificate import Certificate, Finding, certify, holding_bound
+from .design import Design, choose_design
+from .filter import FilterStep, SafetyFilter
+from .plant_set import PlantSet
+from .uncertainty import Uncertainty, moving_mass
+from .viability import AccelerationBox, acceleration_box
+
+__all__ = [
+    "AccelerationBox",
+    "Certificate",
+    "Design",
+    "FilterStep",
+    "Finding",
+    "PlantSet",
+    "SafetyFilter",
+    "Uncertainty",
+    "acceleration_box",
+    "certify",
+    "choose_design",
+    "holding_bound",
+    "moving_mass",
+]

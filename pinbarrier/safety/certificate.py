@@ -1,0 +1,271 @@
+r"""The certificate before the run: can the bounds be guaranteed for every plant of the declared set?
+
+``certify`` answers before anything runs (``docs/theory.md`` §8.6). Each failed check is a
+:class:`Finding` naming the joint, the time (for checks along the desired motion), the number and its
+bound, why it matters and what would pass. Checks, and what each one is:
+
+1. **bounds** — every bound inside the URDF limits (unless ``allow_wider_bounds``), velocity bounds finite.
+2. **holding** (a *bound*, not a sample): the heaviest plant holds itself against gravity everywhere:
+   :math:`\bar g_i = g_0\big(\sum_{l \succeq i} s_{hi}\,m_l\,r_{il} + m_{\max}\,r_{i,pay}\big) \le (1 - \mu)\,\tau_{\max,i}`,
+   :math:`r_{il}` = the sum of the joint offsets from joint :math:`i` to body :math:`l` plus
+   :math:`|c_l|` (triangle inequality: it bounds the distance of the centre of mass from the axis at every
+   :math:`q`); for a prismatic joint :math:`r = 1`.
+3. **braking** (design sample): the braking margin :math:`\min(c A_j - \varepsilon_j) > 0` on every joint over the
+   design states (:func:`~pinbarrier.safety.design.choose_design`), so that :math:`b_j > 0` exists.
+4. **start**: the true start (within the sensor errors of ``q0, dq0``) is inside the bounds and viable for
+   :math:`b`, and the filter's interval is not empty there (Theorem 1 applies to the first sample).
+5. **path** (sampled every ``check_every`` s): the filter's interval is not empty at the desired states.
+   Where the desired acceleration lies outside it the layer will slow the arm: reported as a note, not a failure.
+
+What the certificate does not establish: that the interval stays non-empty at every state the closed
+loop visits (recursive feasibility); checks 3 and 5 sample it, and the filter checks it online (§8.7).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..bounds import JointBounds
+from ..errors import BoundsError
+from .design import Design
+from .filter import SafetyFilter
+from .uncertainty import Uncertainty
+from .viability import viable
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+
+FloatArray = NDArray[np.float64]
+G0 = 9.81
+
+
+class Finding(NamedTuple):
+    check: str  # "bounds", "holding", "braking", "start", "path"
+    joint: str
+    time: float | None
+    value: float
+    bound: float
+    message: str
+    remedy: str
+
+    def __str__(self) -> str:
+        when = "" if self.time is None else f" at t = {self.time:.3f} s"
+        return f"[{self.check}] joint {self.joint!r}{when}: {self.message}; remedy: {self.remedy}"
+
+
+class Certificate(NamedTuple):
+    ok: bool
+    findings: tuple[Finding, ...]
+    notes: tuple[str, ...]
+    holding: FloatArray  # \bar g_i, the gravity bound per joint (N·m)
+    design: Design | None
+    safety_filter: SafetyFilter | None
+    elapsed: float  # s
+
+    def format(self) -> str:
+        head = "CERTIFIED" if self.ok else "NOT CERTIFIED"
+        lines = [f"{head} ({self.elapsed:.2f} s)"]
+        lines += [f"  {f}" for f in self.findings]
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
+    r""":math:`r_{il}` (n × n_b) and :math:`r_{i,pay}` (n): upper bounds of the distance from joint i's axis to body l's
+    centre of mass (to the payload) over every configuration; 0 where joint i does not move body l."""
+    model = robot.model
+    n = robot.nv
+    R = np.zeros((n, n))
+    R_pay = np.zeros(n)
+    offsets = [float(np.linalg.norm(model.jointPlacements[k].translation)) for k in range(model.njoints)]
+    corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
+    for body in range(1, model.njoints):
+        # walk from the body up to the root, accumulating the offsets
+        dist = 0.0
+        k = body
+        chain = []
+        while k > 0:
+            chain.append((k, dist))
+            dist += offsets[k]
+            k = model.parents[k]
+        for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
+            prismatic = "P" in model.joints[i].shortname().replace("JointModel", "")[:1]
+            R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
+            if body - 1 == uncertainty.payload_body:
+                R_pay[i - 1] = 1.0 if prismatic else d + corner
+    return R, R_pay
+
+
+def _corners(u: Uncertainty) -> list[FloatArray]:
+    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
+    return [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
+
+
+def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
+    r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (check 2)."""
+    R, R_pay = lever_arms(robot, uncertainty)
+    masses = np.array([robot.model.inertias[i].mass for i in range(1, robot.model.njoints)])
+    return G0 * (R @ (uncertainty.scale[1] * masses) + uncertainty.payload_mass * R_pay)
+
+
+def certify(
+    robot: Robot,
+    bounds: JointBounds | None,
+    uncertainty: Uncertainty,
+    desired: Callable[[float], tuple[FloatArray, FloatArray, FloatArray]],
+    q0: ArrayLike,
+    dq0: ArrayLike,
+    control_period: float,
+    *,
+    duration: float = 5.0,
+    check_every: float = 0.05,
+    allow_wider_bounds: bool = False,
+    effort_margin: float = 0.1,
+    design: Design | None = None,
+    remedies: bool = True,
+) -> Certificate:
+    """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter."""
+    t_start = time.perf_counter()
+    bounds = bounds if bounds is not None else JointBounds.from_robot(robot)
+    names = robot.joint_names
+    findings: list[Finding] = []
+    notes: list[str] = []
+    u = uncertainty
+    # 1. bounds
+    if not allow_wider_bounds:
+        for kind, lo, hi, ulo, uhi in (
+            ("position", bounds.q_lower, bounds.q_upper, robot.lower, robot.upper),
+            ("velocity", bounds.dq_lower, bounds.dq_upper, -robot.velocity_limit, robot.velocity_limit),
+        ):
+            for j in range(robot.nv):
+                if lo[j] < ulo[j] or hi[j] > uhi[j]:
+                    findings.append(
+                        Finding("bounds", names[j], None, float(max(ulo[j] - lo[j], hi[j] - uhi[j])), 0.0,
+                                f"{kind} bounds ({lo[j]:.4g}, {hi[j]:.4g}) are wider than the URDF's ({ulo[j]:.4g}, {uhi[j]:.4g})",
+                                "narrow them to the URDF limits, or pass allow_wider_bounds=True (--allow-wider-bounds)")
+                    )  # fmt: skip
+    try:
+        from .design import state_box
+
+        state_box(bounds)
+    except BoundsError as exc:
+        findings.append(
+            Finding("bounds", "-", None, float("inf"), 0.0, str(exc), "give every joint a finite velocity bound")
+        )
+        return Certificate(False, tuple(findings), (), np.zeros(robot.nv), None, None, time.perf_counter() - t_start)
+    # 2. holding
+    gbar = holding_bound(robot, u)
+    eff = robot.effort_limit
+    _, R_pay = lever_arms(robot, u)
+    for j in range(robot.nv):
+        room = (1.0 - effort_margin) * eff[j]
+        if gbar[j] > room:
+            base = gbar[j] - G0 * u.payload_mass * R_pay[j]
+            m_ok = max(0.0, (room - base) / (G0 * R_pay[j])) if R_pay[j] > 0 else 0.0
+            findings.append(
+                Finding("holding", names[j], None, float(gbar[j]), float(room),
+                        f"the heaviest plant may need {gbar[j]:.4g} N·m to hold itself against gravity (lever-arm bound), "
+                        f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}",
+                        f"declare a payload of at most {m_ok:.3g} kg, or a smaller upper scale, or a stronger actuator")
+            )  # fmt: skip
+    # 3. braking (design)
+    sf = SafetyFilter(robot, bounds, u, control_period, design=design)
+    d = sf.design
+    for j in range(robot.nv):
+        if not d.margin[j] > 0:
+            findings.append(
+                Finding("braking", names[j], None, float(d.margin[j]), 0.0,
+                        f"over the design states the acceleration error bound exceeds the effort-feasible acceleration by "
+                        f"{-d.margin[j]:.4g} rad/s² (no braking deceleration b > 0 is left)",
+                        "see the remedies below (smaller payload, narrower scale range, lower velocity bounds, smaller push)")
+            )  # fmt: skip
+    # 4. start
+    q0, dq0 = np.asarray(q0, dtype=float), np.asarray(dq0, dtype=float)
+    eq, ev = u.q_error, u.dq_error
+    ok = np.ones(robot.nv, dtype=bool)
+    for sq in (-1, 1):  # every corner of the sensor box
+        for sv in (-1, 1):
+            ok &= viable(
+                q0 + sq * eq, dq0 + sv * ev, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, sf.b
+            )
+    for j in np.flatnonzero(~ok):
+        findings.append(
+            Finding("start", names[j], 0.0, float(dq0[j]), 0.0,
+                    f"the start q = {q0[j]:.4g}, dq = {dq0[j]:.4g} (± sensor error) is outside the bounds or cannot "
+                    f"stop inside the range at b = {sf.b[j]:.3g} rad/s²",
+                    "start at rest further inside the bounds")
+        )  # fmt: skip
+    st = sf.step(q0, dq0, np.zeros(robot.nv), None)
+    if not st.certified:
+        for j in np.flatnonzero(st.box.empty | ~np.isfinite(st.epsilon)):
+            findings.append(
+                Finding("start", names[j], 0.0, float(st.box.lower[j]), float(st.box.upper[j]),
+                        "the filter's admissible acceleration interval is empty at the start",
+                        "start at rest further inside the bounds, or reduce the declared uncertainty")
+            )  # fmt: skip
+    # 5. path
+    slowed = 0
+    n_s = max(1, int(round(duration / check_every)))
+    reported: set[str] = set()
+    for k in range(n_s + 1):
+        t = k * duration / n_s
+        q_d, dq_d, ddq_d = desired(t)
+        try:
+            bounds.check(q_d, dq_d, "desired trajectory", t)
+        except BoundsError as exc:
+            findings.append(
+                Finding("path", "-", t, float("nan"), float("nan"), str(exc), "keep the desired motion inside")
+            )
+            break
+        st = sf.step(q_d, dq_d, ddq_d, None)
+        if not st.certified:
+            for j in np.flatnonzero(st.box.empty):
+                if names[j] not in reported:
+                    reported.add(names[j])
+                    findings.append(
+                        Finding("path", names[j], t, float(st.box.lower[j]), float(st.box.upper[j]),
+                                f"the filter's interval is empty at the desired state (q = {q_d[j]:.4g}, dq = {dq_d[j]:.4g})",
+                                "lower the velocity bound or the desired speed near this point, or reduce the uncertainty")
+                    )  # fmt: skip
+        slowed += st.clipped
+    if slowed:
+        notes.append(f"the layer will slow the desired motion at {slowed} of {n_s + 1} checked instants")
+    ok = not findings
+    if not ok and remedies and any(f.check == "braking" for f in findings):
+        notes.extend(_remedies(robot, bounds, u, control_period))
+    return Certificate(ok, tuple(findings), tuple(notes), gbar, d, sf, time.perf_counter() - t_start)
+
+
+def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> list[str]:
+    """Largest changes of one knob at a time that give positive braking margins (design only)."""
+    from dataclasses import replace
+
+    from .design import choose_design
+    from .plant_set import PlantSet
+
+    def passes(b: JointBounds, uu: Uncertainty) -> bool:
+        return bool((choose_design(PlantSet(robot, uu), b, T).margin > 0).all())
+
+    out = []
+    for f in (0.7, 0.5, 0.35, 0.25):
+        b2 = JointBounds(bounds.q_lower, bounds.q_upper, f * bounds.dq_lower, f * bounds.dq_upper, bounds.joint_names)
+        if passes(b2, u):
+            out.append(f"velocity bounds × {f} would pass the braking check")
+            break
+    if u.payload_mass > 0:
+        for f in (0.5, 0.25, 0.1, 0.0):
+            if passes(bounds, replace(u, payload_mass=f * u.payload_mass)):
+                out.append(f"a payload of at most {f * u.payload_mass:.3g} kg would pass the braking check")
+                break
+    s_lo, s_hi = u.scale
+    for f in (0.5, 0.25, 0.1):
+        uu = replace(u, scale=(1 - f * (1 - s_lo), 1 + f * (s_hi - 1)))
+        if passes(bounds, uu):
+            out.append(f"a scale range of {uu.scale[0]:.3g}–{uu.scale[1]:.3g} would pass the braking check")
+            break
+    return out or ["no single change tried (velocity × 0.25, payload 0, scale range × 0.1) passes the braking check"]

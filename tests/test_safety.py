@@ -1,0 +1,322 @@
+"""The certified safety layer (docs/theory.md §8): each inequality of the proof on random inputs, then closed loops."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import pinbarrier as pb
+from pinbarrier.errors import PinbarrierError, UncertaintyError
+from pinbarrier.safety import PlantSet, SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
+from pinbarrier.safety.loop import run_loop
+from pinbarrier.safety.plant_set import drift_bound, payload_monomials
+from pinbarrier.safety.viability import (
+    acceleration_box,
+    envelope_max,
+    position_limit,
+    viability_limit,
+    viable,
+)
+
+SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+T = 1e-3
+seeds = st.integers(0, 2**32 - 1)
+
+
+@functools.cache
+def robot(name: str) -> pb.Robot:
+    return pb.Robot.from_urdf(pb.bundled_urdf("two_link")) if name == "two_link" else pb.Robot.from_example(name)
+
+
+def slow_bounds(r: pb.Robot, velocity: float) -> pb.JointBounds:
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    return pb.JointBounds(b.q_lower, b.q_upper, velocity * b.dq_lower, velocity * b.dq_upper, b.joint_names)
+
+
+def exact_piecewise(q: float, v: float, accs: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Exact motion under a piecewise-constant acceleration: (max q, min q, final q, final v) including the
+    extremum inside each piece."""
+    h = T / len(accs)
+    qmax = qmin = q
+    for a in accs:
+        qmax = max(qmax, float(envelope_max(q, v, a, h)))
+        qmin = min(qmin, float(-envelope_max(-q, -v, -a, h)))
+        q, v = q + v * h + 0.5 * a * h * h, v + a * h
+    return np.array(qmax), np.array(qmin), q, v
+
+
+# ---------------------------------------------------------------------------------------------- uncertainty
+def test_uncertainty_validates_and_reads_toml_dict() -> None:
+    r = robot("two_link")
+    u = Uncertainty.from_dict(r, {"scale": [0.9, 1.1], "payload_fraction": 0.1, "push": [1.0, 0.5], "pickup": True})
+    assert u.payload_mass == pytest.approx(0.1 * moving_mass(r))
+    assert u.payload_joint == r.joint_names[-1] and u.pickup and u.push.tolist() == [1.0, 0.5]
+    with pytest.raises(UncertaintyError, match="0 < s_lo"):
+        Uncertainty.for_robot(r, scale=(0.0, 1.2))
+    with pytest.raises(UncertaintyError, match="joint1"):
+        Uncertainty.for_robot(r, push=[-1.0, 0.0])
+    with pytest.raises(UncertaintyError, match="not a joint"):
+        Uncertainty.for_robot(r, payload_joint="nope")
+    with pytest.raises(UncertaintyError, match="unknown"):
+        Uncertainty.for_robot(r, payload=1.0)
+    with pytest.raises(PinbarrierError, match="along y"):
+        Uncertainty.for_robot(r, com_lower=(0, 1, 0), com_upper=(0, 0, 0))
+
+
+@given(seeds)
+@SETTINGS
+def test_payload_monomials_contain_the_point_mass_parameters(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-0.2, 0.1, 3)
+    hi = lo + rng.uniform(0, 0.2, 3)
+    c = rng.uniform(lo, hi)
+    phi = pin.Inertia(1.0, c, np.zeros((3, 3))).toDynamicParameters()
+    p_lo, p_hi = payload_monomials(lo, hi)
+    assert (phi >= p_lo - 1e-12).all() and (phi <= p_hi + 1e-12).all()
+
+
+# ---------------------------------------------------------------------------------------------- Lemma 4 (per joint)
+@given(st.floats(0, 2), st.floats(-5, 5), st.floats(1e-4, 1e-2))
+@SETTINGS
+def test_position_limit_is_exact_including_the_interior_extremum(d: float, v: float, h: float) -> None:
+    a = float(position_limit(d, v, h))
+    if np.isfinite(a):
+        assert envelope_max(0.0, v, a, h) <= d + 1e-9 * (1 + d)
+        # tight: a little more acceleration crosses (at the end or at the interior maximum)
+        assert envelope_max(0.0, v, a + 1e-6 * (1 + abs(a)), h) > d - 1e-12
+    else:
+        assert v > 0 and 2 * d < v * h  # only when the interior maximum is unavoidable (d = 0, or v^2/2d overflows)
+
+
+@given(st.floats(0, 2), st.floats(-5, 5), st.floats(1e-4, 1e-2), st.floats(0.1, 100), seeds)
+@SETTINGS
+def test_viability_limit_holds_for_any_acceleration_signal_below_it(
+    d: float, v: float, h: float, b: float, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    a_bar = float(viability_limit(d, v, h, b))
+    accs = a_bar - rng.uniform(0, 50, rng.integers(1, 6))  # any signal a(t) <= a_bar
+    accs[0] = a_bar
+    _, _, qT, vT = exact_piecewise(0.0, v, accs, h)
+    assert vT <= 0 or vT**2 <= 2 * b * (d - qT) + 1e-9 * (1 + vT**2)
+
+
+@given(seeds)
+@SETTINGS
+def test_theorem1_one_period_every_instant_and_next_state_viable(seed: int) -> None:
+    """Theorem 1: measured state, true start within the sensor box, acceleration signal within eps of a* in the box."""
+    rng = np.random.default_rng(seed)
+    n = 3
+    q_lo, q_hi = -rng.uniform(0.05, 2, n), rng.uniform(0.05, 2, n)
+    dq_lo, dq_hi = -rng.uniform(0.5, 5, n), rng.uniform(0.5, 5, n)
+    b = rng.uniform(1, 50, n)
+    h = float(rng.uniform(2e-4, 5e-3))
+    eps_a, eps_q, eps_v = rng.uniform(0, 20, n), rng.uniform(0, 1e-3, n), rng.uniform(0, 1e-2, n)
+    # a true state in the viable set, near its edges half of the time
+    q = rng.uniform(q_lo, q_hi)
+    vmax = np.minimum(dq_hi, np.sqrt(2 * b * (q_hi - q)))
+    vmin = np.maximum(dq_lo, -np.sqrt(2 * b * (q - q_lo)))
+    dq = np.where(rng.random(n) < 0.5, rng.uniform(vmin, vmax), np.where(rng.random(n) < 0.5, vmin, vmax))
+    q_m = q + eps_q * rng.uniform(-1, 1, n)
+    dq_m = dq + eps_v * rng.uniform(-1, 1, n)
+    box = acceleration_box(q_m, dq_m, q_lo, q_hi, dq_lo, dq_hi, h, b, eps_a, eps_q, eps_v, rng.uniform(50, 500, n))
+    for j in range(n):
+        if box.empty[j]:
+            continue
+        a_star = rng.uniform(box.lower[j], box.upper[j])
+        accs = a_star + eps_a[j] * rng.choice([-1.0, 1.0, 0.3], rng.integers(1, 8))
+        qmax, qmin, qT, vT = exact_piecewise(q[j], dq[j], accs, h)
+        tol = 1e-9
+        assert q_lo[j] - tol <= qmin and qmax <= q_hi[j] + tol
+        vs = dq[j] + np.cumsum(accs) * h / len(accs)
+        assert (vs >= dq_lo[j] - tol).all() and (vs <= dq_hi[j] + tol).all()
+        assert viable(qT, vT + 0 * tol, q_lo[j], q_hi[j] + tol, dq_lo[j] - tol, dq_hi[j] + tol, b[j] * (1 + 1e-9))
+
+
+# ---------------------------------------------------------------------------------------------- Lemmas 1-3 (plant set)
+def _random_state(r: pb.Robot, bounds: pb.JointBounds, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
+    hi = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
+    return rng.uniform(lo, hi), rng.uniform(bounds.dq_lower, bounds.dq_upper)
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
+@SETTINGS
+def test_lemma1_mass_matrix_sandwich(name: str, seed: int) -> None:
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(r, payload_mass=0.05 * moving_mass(r))
+    ps = PlantSet(r, u)
+    q, dq = _random_state(r, pb.JointBounds.from_robot(r, 0.05), rng)
+    p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.random() < 0.5)))
+    Mp, M = p.mass_matrix(q), r.mass_matrix(q)
+    assert np.linalg.eigvalsh(Mp - u.sigma * M).min() >= -1e-9 * np.abs(M).max()
+    terms = ps.terms(q, dq)
+    # payload alone: M_pay <= kappa M
+    m = u.payload_mass * rng.random()
+    c = rng.uniform(u.com_lower, u.com_upper)
+    with_pay = r.with_payload(m, c, u.payload_joint)
+    Mpay = with_pay.mass_matrix(q) - M
+    assert np.linalg.eigvalsh(terms.kappa * M - Mpay).min() >= -1e-9 * np.abs(M).max()
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
+@SETTINGS
+def test_lemma2_3_acceleration_error_at_the_sample(name: str, seed: int) -> None:
+    """|M_p^{-1}(tau + tau_ext - h_p) - a*| <= eps^m for a plant of the set, any model, |a*| <= the box, any push."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(
+        r,
+        scale=(0.9, 1.1),
+        payload_mass=0.03 * moving_mass(r),
+        com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3,
+        push=0.01 * r.effort_limit,
+    )
+    ps = PlantSet(r, u)
+    bounds = slow_bounds(r, 0.5)
+    q, dq = _random_state(r, bounds, rng)
+    terms = ps.terms(q, dq)
+    theta_model = ps.theta_center if rng.random() < 0.5 else u.sample_plant(r, rng)
+    A = rng.uniform(0, 30, r.nv)
+    eb = ps.model_error(terms, theta_model, A)
+    p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.random() < 0.5)))
+    a_star = eb.a_box * rng.choice([-1.0, 1.0, rng.uniform(-1, 1)], r.nv)
+    tau = eb.M_hat @ a_star + eb.h_hat
+    assert np.allclose(tau, r.with_parameters(theta_model).inverse_dynamics(q, dq, a_star), atol=1e-8)
+    assert (np.abs(tau) <= r.effort_limit * (1 + 1e-9)).all()  # the effort scale c (Proposition 5)
+    ext = u.push * rng.choice([-1.0, 1.0], r.nv)
+    a = p.forward_dynamics(q, dq, tau + ext)
+    assert (np.abs(a - a_star) <= eb.eps_model * (1 + 1e-9) + 1e-9).all()
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5"])
+@given(seed=seeds)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_assumption_a2_drift_within_a_period(name: str, seed: int) -> None:
+    """Assumption A2 (sampled constant): over the period the acceleration moves from its value at the measured
+    state by at most eta. A check of the assumption on random samples, not a proof."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(r, scale=(0.9, 1.1), q_error=1e-4, dq_error=1e-3)
+    bounds = slow_bounds(r, 0.5)
+    f = SafetyFilter(r, bounds, u, T)
+    q, dq = _random_state(r, bounds, rng)
+    q_m, dq_m = q + u.q_error * rng.uniform(-1, 1, r.nv), dq + u.dq_error * rng.uniform(-1, 1, r.nv)
+    terms = f.plant_set.terms(q_m, dq_m)
+    eb = f.plant_set.model_error(terms, f.theta_center, f.design.accel_limit)
+    eta, _ = drift_bound(f.design.G_q, f.design.G_v, dq_m, eb.a_box, eb.eps_model, u.q_error, u.dq_error, T)
+    a_star = eb.a_box * rng.uniform(-1, 1, r.nv)
+    tau = eb.M_hat @ a_star + eb.h_hat
+    p = r.with_parameters(u.sample_plant(r, rng, corner=True))
+    a_m = p.forward_dynamics(q_m, dq_m, tau)
+    x, v = q.copy(), dq.copy()
+    for _ in range(20):  # sub-sample instants of the period
+        a = p.forward_dynamics(x, v, tau)
+        assert (np.abs(a - a_m) <= eta + 1e-9).all()
+        x, v = x + v * T / 20 + 0.5 * a * (T / 20) ** 2, v + a * T / 20
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
+@SETTINGS
+def test_holding_bound_is_above_gravity_of_every_plant(name: str, seed: int) -> None:
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(r, payload_mass=0.1 * moving_mass(r))
+    p = r.with_parameters(u.sample_plant(r, rng, corner=True))
+    q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
+    assert (np.abs(p.gravity(q)) <= holding_bound(r, u) + 1e-9).all()
+
+
+# ---------------------------------------------------------------------------------------------- closed loops
+CASES = {
+    # arm: (scale half-width, payload fraction of the moving mass, velocity fraction of the bounds, push fraction)
+    "two_link": (0.2, 0.02, 0.5, 0.002),
+    "panda": (0.02, 0.0, 0.5, 0.001),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_certified_loop_never_crosses_on_corner_plants_with_pushes(name: str) -> None:
+    r = robot(name)
+    w, frac, vel, push_frac = CASES[name]
+    bounds = slow_bounds(r, vel)
+    push = push_frac * r.effort_limit
+    u = Uncertainty.for_robot(
+        r,
+        scale=(1 - w, 1 + w),
+        payload_mass=frac * moving_mass(r),
+        com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3,
+        push=push,
+        pickup=True,
+    )
+    des = pb.SumOfSines.within(bounds, 0.95, 0.4, period=1.0)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.4)
+    assert cert.ok, cert.format()
+    rng = np.random.default_rng(7)
+    for trial in range(2):
+        light = r.with_parameters(u.sample_plant(r, rng, corner=True))
+        heavy = r.with_parameters(
+            u.plant_theta(r, np.full(r.n_parameters // 10, u.scale[1]), u.payload_mass, u.com_upper)
+        )
+        law = pb.make_controller("barrier", r, bounds)
+        res = run_loop(
+            law,
+            cert.safety_filter,
+            lambda t, h=heavy, li=light, k=trial: h if (t > 0.15) ^ (k == 1) else li,  # pick-up (0) or drop (1)
+            bounds,
+            des,
+            q0,
+            dq0,
+            0.4,
+            T,
+            push=lambda t: push * np.sign(np.sin(40 * t + np.arange(r.nv))),
+        )
+        assert res.finite and res.uncertified == 0, res
+        assert res.crossings == 0, res.worst_margin
+
+
+def test_uncertified_start_is_refused() -> None:
+    r = robot("two_link")
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r)
+    des = pb.SumOfSines.within(bounds, 0.5, 0.3)
+    q0 = bounds.q_upper - 1e-3
+    dq0 = 0.9 * bounds.dq_upper  # at the upper bound, moving toward it: cannot stop
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.2)
+    assert not cert.ok
+    assert any(f.check == "start" and f.joint == r.joint_names[0] for f in cert.findings)
+
+
+def test_wider_than_urdf_bounds_need_opt_in() -> None:
+    r = robot("two_link")
+    b = pb.JointBounds.from_robot(r)
+    wide = pb.JointBounds(b.q_lower - 1.0, b.q_upper, b.dq_lower, b.dq_upper, b.joint_names)
+    des = pb.SumOfSines.within(b, 0.5, 0.3)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, wide, Uncertainty.for_robot(r), des, q0, dq0, T, duration=0.1, remedies=False)
+    assert any(f.check == "bounds" for f in cert.findings)
+
+
+def test_holding_failure_names_the_payload_that_would_pass() -> None:
+    r = robot("ur5")
+    u = Uncertainty.for_robot(r, payload_mass=50.0)
+    bounds = slow_bounds(r, 0.5)
+    des = pb.SumOfSines.within(bounds, 0.5, 0.3)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.1, remedies=False)
+    hold = [f for f in cert.findings if f.check == "holding"]
+    assert hold and "at most" in hold[0].remedy
+    m_ok = float(hold[0].remedy.split("at most ")[1].split(" kg")[0])
+    assert (holding_bound(r, Uncertainty.for_robot(r, payload_mass=m_ok)) <= 0.9 * r.effort_limit + 1e-6).all()
