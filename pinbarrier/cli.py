@@ -8,6 +8,7 @@
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
     pinbarrier demo two-link|panda [--out DIR] [--duration S]
+    pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] ...  (exit 4: not certified)
 
 ``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
 arm (``panda``, ``ur5``, ...; fingers locked). Exit codes: 0 success, 2 bad input (a
@@ -461,6 +462,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-html", action="store_true", help="skip the HTML replay")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_demo)
+
+    from .safety.cli import add_check_parser  # the certificate (issue 10): pinbarrier check URDF ...
+
+    add_check_parser(sub, add_robot)
     return parser
 
 

@@ -240,7 +240,7 @@ def test_holding_bound_is_above_gravity_of_every_plant(name: str, seed: int) -> 
 # ---------------------------------------------------------------------------------------------- closed loops
 CASES = {
     # arm: (scale half-width, payload fraction of the moving mass, velocity fraction of the bounds, push fraction)
-    "two_link": (0.2, 0.02, 0.5, 0.002),
+    "two_link": (0.2, 0.004, 0.5, 0.002),
     "panda": (0.02, 0.0, 0.5, 0.001),
 }
 

@@ -1,0 +1,118 @@
+"""``pinbarrier check URDF|ARM ...``: the certificate before a run, from the command line.
+
+Exit status: 0 certified, 4 not certified (the findings and remedies are printed), 2 bad input. The
+declared uncertainty comes from the options below, or from a ``[uncertainty]`` table of the TOML file
+(keys of :meth:`pinbarrier.safety.Uncertainty.from_dict`); options win.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+
+EXIT_NOT_CERTIFIED = 4
+
+
+def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], None]) -> argparse.ArgumentParser:
+    """Register the ``check`` subcommand on ``sub`` (the lead's cli.build_parser calls this)."""
+    p = sub.add_parser("check", help="certify, before running, that the bounds hold for every plant of a declared set")
+    add_robot(p)
+    p.add_argument("--scale", nargs=2, type=float, metavar=("LO", "HI"), help="per-link parameter scale range")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--payload", type=float, metavar="KG", help="largest payload mass")
+    g.add_argument("--payload-fraction", type=float, metavar="F", help="largest payload, fraction of the moving mass")
+    p.add_argument("--payload-joint", metavar="JOINT", help="joint whose body carries the payload (default: last)")
+    p.add_argument("--com-box", type=float, metavar="M", help="half-width of the payload's centre box (m)")
+    p.add_argument("--pickup", action="store_true", help="the payload may be picked up or dropped during the run")
+    p.add_argument("--push", type=float, metavar="NM", help="bound on the external joint torque, every joint")
+    p.add_argument("--q-error", type=float, metavar="RAD", help="bound on the position sensor error")
+    p.add_argument("--dq-error", type=float, metavar="RAD_S", help="bound on the velocity sensor error")
+    p.add_argument("--velocity-scale", type=float, default=1.0, help="multiply the velocity bounds (e.g. 0.5)")
+    p.add_argument("--period", type=float, default=None, metavar="S", help="control period (default 0.001)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="run to certify (default 5)")
+    p.add_argument("--fraction", type=float, default=None, help="sine amplitude, fraction of each half-range")
+    p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
+    p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
+    p.set_defaults(func=cmd_check)
+    return p
+
+
+def _read_toml(path: Path | None) -> tuple[dict[str, Any], dict[str, Any]]:
+    if path is None:
+        return {}, {}
+    if not Path(path).is_file():
+        raise ConfigError(f"configuration file not found: {path}")
+    import tomllib
+
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    unc = data.pop("uncertainty", {})
+    if not isinstance(unc, dict):
+        raise ConfigError(f"{path}: [uncertainty] must be a table")
+    return data, unc
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .. import cli
+    from ..trajectories import SumOfSines
+    from .certificate import certify
+    from .uncertainty import Uncertainty
+
+    data, unc = _read_toml(args.config)
+    cfg = cli.parse_config(data, str(args.config) if args.config else "command line")
+    robot = cli.load_robot(args.urdf, tuple(args.lock or ()) + tuple(cfg.lock))
+    bounds = cli.bounds_for(robot, cfg)
+    if args.velocity_scale != 1.0:
+        if not 0 < args.velocity_scale:
+            raise ConfigError(f"--velocity-scale must be > 0, got {args.velocity_scale}")
+        from ..bounds import JointBounds
+
+        s = args.velocity_scale
+        bounds = JointBounds(
+            bounds.q_lower, bounds.q_upper, s * bounds.dq_lower, s * bounds.dq_upper, robot.joint_names
+        )
+    for key, value in (
+        ("scale", args.scale),
+        ("payload_mass", args.payload),
+        ("payload_fraction", args.payload_fraction),
+        ("payload_joint", args.payload_joint),
+        ("push", args.push),
+        ("q_error", args.q_error),
+        ("dq_error", args.dq_error),
+    ):
+        if value is not None:
+            if key in ("payload_mass", "payload_fraction"):
+                unc.pop("payload_mass", None)
+                unc.pop("payload_fraction", None)
+            unc[key] = value
+    if args.com_box is not None:
+        unc["com_lower"], unc["com_upper"] = [-args.com_box] * 3, [args.com_box] * 3
+    if args.pickup:
+        unc["pickup"] = True
+    u = Uncertainty.from_dict(robot, unc)
+    fraction = args.fraction if args.fraction is not None else cfg.fraction
+    desired = SumOfSines.within(bounds, fraction=fraction, velocity_fraction=args.velocity_fraction)
+    q0, dq0, _ = desired(0.0)
+    period = args.period if args.period is not None else cfg.control_period
+    duration = args.duration if args.duration is not None else cfg.duration
+    cert = certify(
+        robot, bounds, u, desired, q0, dq0, period, duration=duration, allow_wider_bounds=args.allow_wider_bounds
+    )
+    print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
+    print(
+        "holding bound (N·m): "
+        + ", ".join(f"{n} {g:.3g}" for n, g in zip(robot.joint_names, cert.holding, strict=True))
+    )
+    if cert.design is not None:
+        print("braking deceleration b (rad/s²): " + ", ".join(f"{b:.3g}" for b in cert.design.brake))
+    print(cert.format())
+    return 0 if cert.ok else EXIT_NOT_CERTIFIED
+
+
+__all__ = ["EXIT_NOT_CERTIFIED", "add_check_parser", "cmd_check"]
