@@ -1,0 +1,131 @@
+"""Certified safety layer, measured: trials inside the declared set, on five arms (issue 10).
+
+For each arm: the declared set (per-link scale range, the largest payload fraction of a grid that passes the
+certificate's braking check, pushes, sensor errors) is fixed first; then each trial draws a desired sinusoid,
+a plant inside the set (corners in part of the trials), a pick-up or a drop of the payload mid-run in half of
+them, pushes (square pulses at the declared bound) in half, and uniform sensor noise at the declared bound.
+Each trial is certified before it runs; accepted trials run the barrier law through the layer, and the
+unconstrained Slotine–Li law on the same plant for the RMS comparison. Every substep of the RK4 plant
+integration is checked against the bounds.
+
+    nice -n 10 python benchmarks/certified_campaign.py --trials 12 --duration 1.0
+
+Prints one line per arm: crossings, non-finite runs, certificate acceptance, RMS ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import pinbarrier as pb
+from pinbarrier.safety import SafetyFilter, Uncertainty, certify, moving_mass
+from pinbarrier.safety.loop import run_loop
+
+T = 1e-3
+# arm: (scale half-width, velocity fraction of the URDF bounds)
+ARMS = {"two_link": (0.2, 0.5), "panda": (0.02, 0.5), "ur5": (0.1, 0.5), "ur3": (0.1, 0.5), "ur10": (0.1, 0.5)}
+PAYLOAD_GRID = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0)
+PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
+
+
+def load(name: str) -> pb.Robot:
+    return pb.Robot.from_urdf(pb.bundled_urdf("two_link")) if name == "two_link" else pb.Robot.from_example(name)
+
+
+def declared(r: pb.Robot, w: float, frac: float) -> Uncertainty:
+    return Uncertainty.for_robot(
+        r,
+        scale=(1 - w, 1 + w),
+        payload_mass=frac * moving_mass(r),
+        com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3,
+        pickup=True,
+        push=PUSH * r.effort_limit,
+        q_error=Q_ERR,
+        dq_error=DQ_ERR,
+    )
+
+
+def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bool = False) -> dict[str, float]:
+    r = load(name)
+    w, vel = ARMS[name]
+    b0 = pb.JointBounds.from_robot(r, margin=0.05)
+    bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
+    base = SafetyFilter(r, bounds, declared(r, w, 0.0), T).design.margin
+    for frac in PAYLOAD_GRID:  # the largest payload of the grid that keeps half the braking margin of no payload
+        u = declared(r, w, frac)
+        sf = SafetyFilter(r, bounds, u, T)
+        if (sf.design.margin >= 0.5 * base).all():
+            break
+    rng = np.random.default_rng(seed)
+    stats = dict(accepted=0, crossings=0, nonfinite=0, uncertified=0, cert_time=0.0, rms=[], rms_sl=[], sl_cross=0)
+    for _ in range(trials):
+        des = pb.SumOfSines.within(
+            bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.1, 0.5)), period=float(rng.uniform(1, 3)),
+            phase=rng.uniform(0, 2 * np.pi, r.nv),
+        )  # fmt: skip
+        q0, dq0, _ = des(0.0)
+        t0 = time.perf_counter()
+        cert = certify(r, bounds, u, des, q0, dq0, T, duration=duration, design=sf.design, remedies=False)
+        stats["cert_time"] += time.perf_counter() - t0
+        if not cert.ok:
+            if verbose:
+                print(cert.format())
+            continue
+        stats["accepted"] += 1
+        corner = rng.random() < 0.5
+        p1 = r.with_parameters(u.sample_plant(r, rng, corner=corner))
+        theta2 = u.sample_plant(r, rng, corner=corner)
+        p2 = r.with_parameters(theta2) if rng.random() < 0.5 else p1  # pick-up / drop: another plant of the set
+        t_switch = float(rng.uniform(0.2, 0.8)) * duration
+        push = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
+
+        def plant_at(t: float, a=p1, b=p2, ts=t_switch) -> pb.Robot:  # type: ignore[no-untyped-def]
+            return a if t < ts else b
+
+        noise = (u.q_error, u.dq_error)
+        res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter, plant_at, bounds, des, q0, dq0,
+                       duration, T, push=push, noise=noise, rng=rng)  # fmt: skip
+        stats["crossings"] += res.crossings > 0
+        stats["nonfinite"] += not res.finite
+        stats["uncertified"] += res.uncertified > 0
+        sl = run_loop(pb.make_controller("slotine_li", r, bounds), None, plant_at, bounds, des, q0, dq0, duration, T,
+                      push=push, noise=noise, rng=rng)  # fmt: skip
+        stats["sl_cross"] += sl.crossings > 0
+        if res.finite and sl.finite and sl.crossings == 0:
+            stats["rms"].append(float(np.sqrt(np.mean((res.q - res.q_d) ** 2))))
+            stats["rms_sl"].append(float(np.sqrt(np.mean((sl.q - sl.q_d) ** 2))))
+    ratio = float(np.median(np.array(stats["rms"]) / np.array(stats["rms_sl"]))) if stats["rms"] else float("nan")
+    print(
+        f"{name:9s} scale ±{w:.2f}  payload {frac:.3f}×{moving_mass(r):.1f} kg = {u.payload_mass:.3f} kg  "
+        f"v×{vel}  trials {trials}  accepted {stats['accepted']}  crossed {stats['crossings']}  "
+        f"non-finite {stats['nonfinite']}  runs with an uncertified sample {stats['uncertified']}  "
+        f"SL crossed {stats['sl_cross']}  median RMS/SL {ratio:.2f} (n={len(stats['rms'])})  "
+        f"certificate {stats['cert_time'] / trials:.2f} s/trial",
+        flush=True,
+    )
+    return stats
+
+
+def _pulses(level: np.ndarray, phase: np.ndarray):  # type: ignore[no-untyped-def]
+    """Square pulses at the declared bound on every joint."""
+    return lambda t: level * np.sign(np.sin(30 * t + phase))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--trials", type=int, default=12)
+    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--arms", nargs="+", default=list(ARMS))
+    ap.add_argument("--verbose", action="store_true", help="print the certificate of every refused trial")
+    args = ap.parse_args()
+    for name in args.arms:
+        arm_campaign(name, args.trials, args.duration, args.seed, args.verbose)
+
+
+if __name__ == "__main__":
+    main()
