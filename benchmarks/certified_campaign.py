@@ -110,6 +110,83 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
     return stats
 
 
+def margins(names: list[str]) -> None:
+    """Braking margins of the design (positive = certifiable) over a grid of declared sets, per arm."""
+    for name in names:
+        r = load(name)
+        _, vel = ARMS[name]
+        b0 = pb.JointBounds.from_robot(r, margin=0.05)
+        bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
+        for w in (0.2, 0.1, 0.05, 0.02):
+            for frac in (0.0, 0.01, 0.05):
+                for push in (0.0, PUSH):
+                    u = Uncertainty.for_robot(
+                        r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), com_lower=(-0.02,) * 3,
+                        com_upper=(0.02,) * 3, push=push * r.effort_limit,
+                    )  # fmt: skip
+                    m = SafetyFilter(r, bounds, u, T).design.margin
+                    verdict = "passes" if (m > 0).all() else "fails"
+                    print(f"{name:9s} v×{vel} scale ±{w:.2f} payload {frac:.2f} push {push:.3f}: {verdict}, "
+                          f"smallest margin {m.min():.3g} rad/s² ({r.joint_names[int(m.argmin())]})", flush=True)  # fmt: skip
+
+
+def bounds_demo() -> None:
+    """Lemma 2 alone against Lemma 3 on the 2-link arm at q = 0, against the worst of sampled corner plants."""
+    import itertools
+
+    from pinbarrier.safety.plant_set import PlantSet, acceleration_error
+
+    r = load("two_link")
+    u = Uncertainty.for_robot(r)
+    ps = PlantSet(r, u)
+    q = np.zeros(2)
+    t = ps.terms(q, q)
+    eb = ps.model_error(t, ps.theta_center, np.array([51.0, 276.0]))
+    cs = acceleration_error(t.N, eb.rho, u.sigma, u.scale[1])
+    worst = np.zeros(2)
+    for s in itertools.product(u.scale, repeat=2):
+        Mp, hp = (t.M_link * np.array(s)).sum(2), (t.h_link * np.array(s)).sum(1)
+        for sg in itertools.product([-1.0, 1.0], repeat=2):
+            a = eb.a_box * np.array(sg)
+            worst = np.maximum(worst, np.abs(np.linalg.solve(Mp, eb.M_hat @ a + eb.h_hat - hp) - a))
+    print(f"2-link, q = 0, |a*| <= {eb.a_box.round(1)}: Lemma 2 {cs.round(1)}, Lemma 2+3 {eb.eps_model.round(1)}, "
+          f"worst corner plant and command {worst.round(1)} rad/s²")  # fmt: skip
+
+
+def timing(names: list[str]) -> None:
+    """Certificate of a 5 s run (design included, and with the design reused) and one filter step, per arm."""
+    import pinocchio as pin
+
+    for name in names:
+        r = load(name)
+        w, vel = ARMS[name]
+        b0 = pb.JointBounds.from_robot(r, margin=0.05)
+        bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
+        u = declared(r, w, 0.0)
+        des = pb.SumOfSines.within(bounds, 0.8, 0.3)
+        q0, dq0, _ = des(0.0)
+        t0 = time.perf_counter()
+        cert = certify(r, bounds, u, des, q0, dq0, T, duration=5.0, remedies=False)
+        t_full = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        certify(r, bounds, u, des, q0, dq0, T, duration=5.0, design=cert.design, remedies=False)
+        t_reuse = time.perf_counter() - t0
+        sf = cert.safety_filter
+        reps = 200
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            sf.step(q0, dq0, np.zeros(r.nv), r.theta)
+        t_step = (time.perf_counter() - t0) / reps
+        qc = r.configuration(q0)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            pin.computeJointTorqueRegressor(r.model, r.data, qc, dq0, dq0)
+        t_reg = (time.perf_counter() - t0) / reps
+        print(f"{name:9s} certificate of a 5 s run: {t_full:.2f} s (design included), {t_reuse:.2f} s (design reused); "
+              f"filter step {1e3 * t_step:.2f} ms = {t_step / t_reg:.0f}× one computeJointTorqueRegressor "
+              f"({1e6 * t_reg:.1f} µs); certified: {cert.ok}", flush=True)  # fmt: skip
+
+
 def _pulses(level: np.ndarray, phase: np.ndarray):  # type: ignore[no-untyped-def]
     """Square pulses at the declared bound on every joint."""
     return lambda t: level * np.sign(np.sin(30 * t + phase))
@@ -122,7 +199,19 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--arms", nargs="+", default=list(ARMS))
     ap.add_argument("--verbose", action="store_true", help="print the certificate of every refused trial")
+    ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
+    ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
+    ap.add_argument("--timing", action="store_true", help="only time the certificate and the filter step")
     args = ap.parse_args()
+    if args.timing:
+        timing(args.arms)
+        return
+    if args.bounds_demo:
+        bounds_demo()
+        return
+    if args.margins:
+        margins(args.arms)
+        return
     for name in args.arms:
         arm_campaign(name, args.trials, args.duration, args.seed, args.verbose)
 

@@ -26,6 +26,7 @@ from .errors import (
 )
 from .results import TrackingResult
 from .robot import Robot
+from .safety import Certificate, SafetyFilter, Uncertainty, certify
 from .simulation import simulate, track
 from .trajectories import Desired, SeedTrajectory, SumOfSines
 
@@ -36,6 +37,7 @@ __all__ = [
     "BarrierLaw",
     "BarrierTransform",
     "BoundsError",
+    "Certificate",
     "ConfigError",
     "Controller",
     "Desired",
@@ -46,6 +48,7 @@ __all__ = [
     "ParameterBox",
     "PinbarrierError",
     "Robot",
+    "SafetyFilter",
     "SeedTrajectory",
     "ShapeError",
     "SlotineLi",
@@ -53,7 +56,9 @@ __all__ = [
     "SumOfSines",
     "TrackingResult",
     "URDFError",
+    "Uncertainty",
     "bundled_urdf",
+    "certify",
     "example_robot_data_dir",
     "example_urdf",
     "make_controller",

@@ -364,3 +364,15 @@ def test_filter_stops_a_reckless_command_that_crosses_without_it(name: str) -> N
         assert safe.finite and safe.uncertified == 0, safe.uncertified
         assert safe.crossings == 0, safe.worst_margin
         assert safe.clipped > 0
+
+
+def test_check_cli_exit_status(capsys: pytest.CaptureFixture[str]) -> None:
+    from pinbarrier.cli import main
+
+    ok = main(["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"])
+    out = capsys.readouterr().out
+    assert ok == 0 and "CERTIFIED" in out and "holding bound" in out
+    bad = main(["check", "two_link", "--payload", "500", "--duration", "0.2"])
+    out = capsys.readouterr().out
+    assert bad == 4 and "NOT CERTIFIED" in out and "[holding]" in out
+    assert main(["check", "two_link", "--scale", "1.2", "0.8"]) == 2  # bad input

@@ -143,7 +143,8 @@ def certify(
             ("velocity", bounds.dq_lower, bounds.dq_upper, -robot.velocity_limit, robot.velocity_limit),
         ):
             for j in range(robot.nv):
-                if lo[j] < ulo[j] or hi[j] > uhi[j]:
+                tol = 1e-9 * (1.0 + abs(ulo[j]) + abs(uhi[j]))  # JointBounds.from_robot rounds mid ± half
+                if lo[j] < ulo[j] - tol or hi[j] > uhi[j] + tol:
                     findings.append(
                         Finding("bounds", names[j], None, float(max(ulo[j] - lo[j], hi[j] - uhi[j])), 0.0,
                                 f"{kind} bounds ({lo[j]:.4g}, {hi[j]:.4g}) are wider than the URDF's ({ulo[j]:.4g}, {uhi[j]:.4g})",
