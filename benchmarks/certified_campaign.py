@@ -29,13 +29,14 @@ T = 1e-3
 ARMS = {"two_link": (0.2, 0.5), "panda": (0.02, 0.5), "ur5": (0.1, 0.5), "ur3": (0.1, 0.5), "ur10": (0.1, 0.5)}
 PAYLOAD_GRID = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
+PUSH_GRID = (0.002, 0.0005, 0.0)
 
 
 def load(name: str) -> pb.Robot:
     return pb.Robot.from_urdf(pb.bundled_urdf("two_link")) if name == "two_link" else pb.Robot.from_example(name)
 
 
-def declared(r: pb.Robot, w: float, frac: float) -> Uncertainty:
+def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertainty:
     return Uncertainty.for_robot(
         r,
         scale=(1 - w, 1 + w),
@@ -43,7 +44,7 @@ def declared(r: pb.Robot, w: float, frac: float) -> Uncertainty:
         com_lower=(-0.02,) * 3,
         com_upper=(0.02,) * 3,
         pickup=True,
-        push=PUSH * r.effort_limit,
+        push=push * r.effort_limit,
         q_error=Q_ERR,
         dq_error=DQ_ERR,
     )
@@ -54,12 +55,23 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
     w, vel = ARMS[name]
     b0 = pb.JointBounds.from_robot(r, margin=0.05)
     bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
-    base = SafetyFilter(r, bounds, declared(r, w, 0.0), T).design.margin
-    for frac in PAYLOAD_GRID:  # the largest payload of the grid that keeps half the braking margin of no payload
-        u = declared(r, w, frac)
+    # the declared set: the largest push, then the largest payload of the grids whose braking check passes
+    # with at least half the margin of no payload
+    u, sf = None, None
+    for push in PUSH_GRID:
+        base = SafetyFilter(r, bounds, declared(r, w, 0.0, push), T).design.margin
+        if not (base > 0).all():
+            continue
+        for frac in PAYLOAD_GRID:
+            u = declared(r, w, frac, push)
+            sf = SafetyFilter(r, bounds, u, T)
+            if (sf.design.margin >= 0.5 * base).all():
+                break
+        break
+    if u is None or sf is None:
+        u = declared(r, w, 0.0, 0.0)
         sf = SafetyFilter(r, bounds, u, T)
-        if (sf.design.margin >= 0.5 * base).all():
-            break
+        frac, push = 0.0, 0.0
     rng = np.random.default_rng(seed)
     stats = dict(accepted=0, crossings=0, nonfinite=0, uncertified=0, cert_time=0.0, rms=[], rms_sl=[], sl_cross=0)
     for _ in range(trials):
@@ -81,19 +93,19 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
         theta2 = u.sample_plant(r, rng, corner=corner)
         p2 = r.with_parameters(theta2) if rng.random() < 0.5 else p1  # pick-up / drop: another plant of the set
         t_switch = float(rng.uniform(0.2, 0.8)) * duration
-        push = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
+        ext = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
 
         def plant_at(t: float, a=p1, b=p2, ts=t_switch) -> pb.Robot:  # type: ignore[no-untyped-def]
             return a if t < ts else b
 
         noise = (u.q_error, u.dq_error)
         res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter, plant_at, bounds, des, q0, dq0,
-                       duration, T, push=push, noise=noise, rng=rng)  # fmt: skip
+                       duration, T, push=ext, noise=noise, rng=rng)  # fmt: skip
         stats["crossings"] += res.crossings > 0
         stats["nonfinite"] += not res.finite
         stats["uncertified"] += res.uncertified > 0
         sl = run_loop(pb.make_controller("slotine_li", r, bounds), None, plant_at, bounds, des, q0, dq0, duration, T,
-                      push=push, noise=noise, rng=rng)  # fmt: skip
+                      push=ext, noise=noise, rng=rng)  # fmt: skip
         stats["sl_cross"] += sl.crossings > 0
         if res.finite and sl.finite and sl.crossings == 0:
             stats["rms"].append(float(np.sqrt(np.mean((res.q - res.q_d) ** 2))))
@@ -101,6 +113,7 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
     ratio = float(np.median(np.array(stats["rms"]) / np.array(stats["rms_sl"]))) if stats["rms"] else float("nan")
     print(
         f"{name:9s} scale ±{w:.2f}  payload {frac:.3f}×{moving_mass(r):.1f} kg = {u.payload_mass:.3f} kg  "
+        f"push {push:.4f}×effort  "
         f"v×{vel}  trials {trials}  accepted {stats['accepted']}  crossed {stats['crossings']}  "
         f"non-finite {stats['nonfinite']}  runs with an uncertified sample {stats['uncertified']}  "
         f"SL crossed {stats['sl_cross']}  median RMS/SL {ratio:.2f} (n={len(stats['rms'])})  "

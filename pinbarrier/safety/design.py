@@ -113,19 +113,23 @@ def choose_design(
     theta_c = plant_set.theta_center
     # two passes: G from any torque within the effort limits, then from the torques of the chosen box
     G_q, G_v = drift_constants(plant_set, bounds)
-    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=0)
+    window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
+    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=0, window=window)
     G_q, G_v = drift_constants(plant_set, bounds, A)
-    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=1)
+    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=1, window=window)
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
 
 
-def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2):  # type: ignore[no-untyped-def]
+def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
     """A common scale on a grid, then per-joint scales by coordinate search, maximising the smallest margin."""
 
     def evaluate(A):  # type: ignore[no-untyped-def]
         margins = np.array(
-            [_margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period) for t, v in zip(terms, v_s, strict=True)]
+            [
+                _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
+                for t, v in zip(terms, v_s, strict=True)
+            ]
         )
         return float(np.min(margins.min(axis=0) / a_ref)), margins
 
@@ -142,10 +146,14 @@ def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, r
     return A, margins
 
 
-def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T) -> FloatArray:  # type: ignore[no-untyped-def]
+def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
+    """Braking room c·A − ε, and no more than the velocity window left by the error: (Δ2 − δ2 − 4 ε_v)/(4T) − ε
+    (a period's worth of error must fit in a quarter of the velocity range, or the interval is empty mid-range)."""
     from .plant_set import drift_bound
 
     u = plant_set.uncertainty
     eb = plant_set.model_error(terms, theta, A)
     eta, ok = drift_bound(G_q, G_v, dq, eb.a_box, eb.eps_model, u.q_error, u.dq_error, T)
-    return np.where(ok, eb.a_box - eb.eps_model - eta, -np.inf)
+    eps = eb.eps_model + eta
+    room = np.minimum(eb.a_box - eps, (window - 4.0 * u.dq_error) / (4.0 * T) - eps)
+    return np.where(ok, room, -np.inf)
