@@ -2,7 +2,8 @@ r"""The certified safety layer: a filter on the nominal law's commanded accelera
 
 At each sample, from the measured state and the estimate :math:`\hat\theta`:
 
-1. for each candidate model (the estimate :math:`\hat\theta` and the set's centre :math:`\theta_c`), the
+1. for each candidate model (the set's centre :math:`\theta_c`; with ``use_estimate`` also the estimate
+   :math:`\hat\theta`), the
    effort-feasible box :math:`\bar A = cA`, the acceleration error bound
    :math:`\varepsilon = \varepsilon^m + \eta` (Lemmas 2–3, Assumption A2) and the interval
    :math:`[\ell, u]` of :func:`~pinbarrier.safety.viability.acceleration_box` (Theorem 1);
@@ -61,6 +62,9 @@ class SafetyFilter:
         control_period: :math:`T`, the torque is held for :math:`T`.
         design: the constants :math:`A, b, G_q, G_v`; default :func:`~pinbarrier.safety.design.choose_design`.
         brake: fraction of the braking margin used as :math:`b` (default design only).
+        use_estimate: also try the estimate :math:`\\hat\\theta` as the layer's model (default False: the torque is
+            always computed with the set's centre, whose torques are the ones Assumption A2's constants were
+            sampled for; the estimate still shapes the nominal command).
     """
 
     def __init__(
@@ -72,6 +76,7 @@ class SafetyFilter:
         *,
         design: Design | None = None,
         brake: float = 0.5,
+        use_estimate: bool = False,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -83,6 +88,7 @@ class SafetyFilter:
         self.design = design if design is not None else choose_design(self.plant_set, bounds, self.T, brake)
         self.b = np.maximum(self.design.brake, 1e-9)
         self.theta_center = self.plant_set.theta_center
+        self.use_estimate = bool(use_estimate)
         self.last: FilterStep | None = None
 
     # ------------------------------------------------------------------ pieces
@@ -143,7 +149,11 @@ class SafetyFilter:
             if terms is None or tau_n.shape != (n,):
                 raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
             M_e, h_e = self.plant_set.model(terms, self.robot.theta if theta_hat is None else theta_hat)
-            a_star = np.linalg.solve(M_e, tau_n - h_e)
+            try:
+                a_star = np.linalg.solve(M_e, tau_n - h_e)
+            except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
+                M_u, h_u = self.plant_set.model(terms, self.robot.theta)
+                a_star = np.linalg.solve(M_u, tau_n - h_u)
         a_nom = np.asarray(a_star, dtype=float)
         for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
             if x.shape != (n,):
@@ -153,7 +163,7 @@ class SafetyFilter:
                 raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
         assert terms is not None
         cands = [("center", self.theta_center)]
-        if theta_hat is not None:
+        if theta_hat is not None and self.use_estimate:
             th = np.asarray(theta_hat, dtype=float)
             if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
