@@ -124,7 +124,8 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
 
 
 def margins(names: list[str]) -> None:
-    """Braking margins of the design (positive = certifiable) over a grid of declared sets, per arm."""
+    """Braking margins of the design (positive = certifiable) over a grid of declared sets, per arm (sensor errors
+    and centre box as in the campaign)."""
     for name in names:
         r = load(name)
         _, vel = ARMS[name]
@@ -132,11 +133,8 @@ def margins(names: list[str]) -> None:
         bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
         for w in (0.2, 0.1, 0.05, 0.02):
             for frac in (0.0, 0.01, 0.05):
-                for push in (0.0, PUSH):
-                    u = Uncertainty.for_robot(
-                        r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), com_lower=(-0.02,) * 3,
-                        com_upper=(0.02,) * 3, push=push * r.effort_limit,
-                    )  # fmt: skip
+                for push in PUSH_GRID:
+                    u = declared(r, w, frac, push)
                     m = SafetyFilter(r, bounds, u, T).design.margin
                     verdict = "passes" if (m > 0).all() else "fails"
                     print(f"{name:9s} v×{vel} scale ±{w:.2f} payload {frac:.2f} push {push:.3f}: {verdict}, "
