@@ -137,7 +137,7 @@ def margins(names: list[str]) -> None:
                     u = declared(r, w, frac, push)
                     m = SafetyFilter(r, bounds, u, T).design.margin
                     verdict = "passes" if (m > 0).all() else "fails"
-                    print(f"{name:9s} v×{vel} scale ±{w:.2f} payload {frac:.2f} push {push:.3f}: {verdict}, "
+                    print(f"{name:9s} v×{vel} scale ±{w:.2f} payload {frac:.2f} push {push:.4f}: {verdict}, "
                           f"smallest margin {m.min():.3g} rad/s² ({r.joint_names[int(m.argmin())]})", flush=True)  # fmt: skip
 
 
