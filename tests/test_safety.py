@@ -376,3 +376,18 @@ def test_check_cli_exit_status(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert bad == 4 and "NOT CERTIFIED" in out and "[holding]" in out
     assert main(["check", "two_link", "--scale", "1.2", "0.8"]) == 2  # bad input
+
+
+def test_require_certificate_refuses_unless_opted_out() -> None:
+    from pinbarrier.errors import NotCertifiedError
+    from pinbarrier.safety import require_certificate
+
+    r = robot("two_link")
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, payload_mass=500.0)
+    des = pb.SumOfSines.within(bounds, 0.5, 0.3)
+    q0, dq0, _ = des(0.0)
+    with pytest.raises(NotCertifiedError, match="holding"):
+        require_certificate(r, bounds, u, des, q0, dq0, T, duration=0.1, remedies=False)
+    cert = require_certificate(r, bounds, u, des, q0, dq0, T, duration=0.1, remedies=False, allow_uncertified=True)
+    assert not cert.ok

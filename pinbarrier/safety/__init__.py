@@ -3,7 +3,7 @@ bounds at every instant for every plant of the set, and a certificate before the
 
 from __future__ import annotations
 
-from .certificate import Certificate, Finding, certify, holding_bound
+from .certificate import Certificate, Finding, certify, holding_bound, require_certificate
 from .design import Design, choose_design
 from .filter import FilterStep, SafetyFilter
 from .plant_set import PlantSet
@@ -24,4 +24,5 @@ __all__ = [
     "choose_design",
     "holding_bound",
     "moving_mass",
+    "require_certificate",
 ]

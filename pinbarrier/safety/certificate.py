@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..bounds import JointBounds
-from ..errors import BoundsError
+from ..errors import BoundsError, NotCertifiedError
 from .design import Design
 from .filter import SafetyFilter
 from .uncertainty import Uncertainty
@@ -240,6 +240,29 @@ def certify(
     if not ok and remedies and any(f.check == "braking" for f in findings):
         notes.extend(_remedies(robot, bounds, u, control_period))
     return Certificate(ok, tuple(findings), tuple(notes), gbar, d, sf, time.perf_counter() - t_start)
+
+
+def require_certificate(
+    robot: Robot,
+    bounds: JointBounds | None,
+    uncertainty: Uncertainty,
+    desired: Callable[[float], tuple[FloatArray, FloatArray, FloatArray]],
+    q0: ArrayLike,
+    dq0: ArrayLike,
+    control_period: float,
+    *,
+    allow_uncertified: bool = False,
+    **kwargs: object,
+) -> Certificate:
+    """:func:`certify`, raising :class:`~pinbarrier.errors.NotCertifiedError` (with every finding and remedy) when the
+    run cannot be certified, unless ``allow_uncertified`` — what :func:`pinbarrier.track` is meant to call."""
+    cert = certify(robot, bounds, uncertainty, desired, q0, dq0, control_period, **kwargs)  # type: ignore[arg-type]
+    if not cert.ok and not allow_uncertified:
+        raise NotCertifiedError(
+            f"the run cannot be certified for the declared uncertainty:\n{cert.format()}\n"
+            "reduce the uncertainty or the speed as the remedies say, or opt out explicitly (allow_uncertified=True)"
+        )
+    return cert
 
 
 def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> list[str]:
