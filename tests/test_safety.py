@@ -198,17 +198,23 @@ def test_lemma2_3_acceleration_error_at_the_sample(name: str, seed: int) -> None
     assert (np.abs(a - a_star) <= eb.eps_model * (1 + 1e-9) + 1e-9).all()
 
 
-@pytest.mark.parametrize("name", ["two_link", "ur5"])
+@functools.cache
+def _drift_filter(name: str) -> SafetyFilter:
+    r = robot(name)
+    u = Uncertainty.for_robot(r, scale=(0.9, 1.1), q_error=1e-4, dq_error=1e-3)
+    return SafetyFilter(r, slow_bounds(r, 0.5), u, T)
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_assumption_a2_drift_within_a_period(name: str, seed: int) -> None:
     """Assumption A2 (sampled constant): over the period the acceleration moves from its value at the measured
     state by at most eta. A check of the assumption on random samples, not a proof."""
     r = robot(name)
     rng = np.random.default_rng(seed)
-    u = Uncertainty.for_robot(r, scale=(0.9, 1.1), q_error=1e-4, dq_error=1e-3)
-    bounds = slow_bounds(r, 0.5)
-    f = SafetyFilter(r, bounds, u, T)
+    f = _drift_filter(name)
+    u, bounds = f.uncertainty, f.bounds
     q, dq = _random_state(r, bounds, rng)
     q_m, dq_m = q + u.q_error * rng.uniform(-1, 1, r.nv), dq + u.dq_error * rng.uniform(-1, 1, r.nv)
     terms = f.plant_set.terms(q_m, dq_m)
