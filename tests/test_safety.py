@@ -397,3 +397,18 @@ def test_require_certificate_refuses_unless_opted_out() -> None:
         require_certificate(r, bounds, u, des, q0, dq0, T, duration=0.1, remedies=False)
     cert = require_certificate(r, bounds, u, des, q0, dq0, T, duration=0.1, remedies=False, allow_uncertified=True)
     assert not cert.ok
+
+
+def test_filter_does_not_certify_a_state_whose_holding_torque_exceeds_the_effort() -> None:
+    r = robot("ur5")
+    bounds = slow_bounds(r, 0.5)
+    f = SafetyFilter(r, bounds, Uncertainty.for_robot(r, scale=(0.9, 1.1)), T)
+    weak = pb.Robot.from_example("ur5")
+    weak.effort_limit = 0.01 * r.effort_limit  # gravity alone exceeds it at a stretched configuration
+    # an exact model and a tiny push: the interval {0} is not empty, only the effort check can refuse the state
+    g = SafetyFilter(weak, bounds, Uncertainty.for_robot(weak, scale=(1.0, 1.0), push=1e-3), T, design=f.design)
+    q = np.where(np.isfinite(bounds.q_lower), 0.5 * (bounds.q_lower + bounds.q_upper), 0.0)
+    q[1] = -np.pi / 2 + 1.5  # shoulder lift near horizontal
+    st = g.step(q, np.zeros(r.nv), np.zeros(r.nv))
+    assert not st.certified
+    assert (np.abs(st.tau) <= weak.effort_limit + 1e-12).all()

@@ -183,6 +183,9 @@ class SafetyFilter:
             a_cmd = np.clip(-np.sign(dq) * eb.a_box, -eb.a_box, eb.a_box)
         tau = eb.M_hat @ a_cmd + eb.h_hat
         eff = self.robot.effort_limit
+        # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the
+        # clip below changes the torque and the sample is not certified
+        certified = certified and bool((np.abs(tau) <= eff * (1 + 1e-12)).all())
         tau = np.clip(tau, -eff, eff)
         if not np.isfinite(tau).all():
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
