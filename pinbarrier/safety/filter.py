@@ -116,14 +116,6 @@ class SafetyFilter:
         ok = bool(consistent.all() and np.isfinite(eps).all() and not box.empty.any())
         return eb, eta, box, ok
 
-    def acceleration_of(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike, theta_hat: ArrayLike) -> FloatArray:
-        r"""The acceleration a torque commands in the model :math:`\hat\theta`: :math:`\hat M^{-1}(\tau - \hat h)`."""
-        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        model = self.robot.with_parameters(np.asarray(theta_hat, dtype=float))
-        return np.linalg.solve(
-            model.mass_matrix(q), np.asarray(tau, dtype=float) - model.inverse_dynamics(q, dq, 0 * q)
-        )
-
     # ------------------------------------------------------------------ the filter
     def step(
         self,
