@@ -39,6 +39,7 @@ from .errors import (
 from .plant import Plant, RigidBodyPlant
 from .results import RunStatus, TrackingResult
 from .robot import Robot
+from .safety import Certificate, SafetyFilter, Uncertainty, certify
 from .simulation import RunConfig, simulate, track
 from .trajectories import Desired, SeedTrajectory, SumOfSines
 from .transform import BarrierTransform
@@ -50,6 +51,7 @@ __all__ = [
     "BarrierLaw",
     "BarrierTransform",
     "BoundsError",
+    "Certificate",
     "ConfigError",
     "Controller",
     "Desired",
@@ -69,6 +71,7 @@ __all__ = [
     "Robot",
     "RunConfig",
     "RunStatus",
+    "SafetyFilter",
     "SeedTrajectory",
     "ShapeError",
     "SlotineLi",
@@ -76,7 +79,9 @@ __all__ = [
     "SumOfSines",
     "TrackingResult",
     "URDFError",
+    "Uncertainty",
     "bundled_urdf",
+    "certify",
     "example_robot_data_dir",
     "example_urdf",
     "make_controller",

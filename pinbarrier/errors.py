@@ -58,3 +58,11 @@ class PinbarrierWarning(UserWarning):
 
 class VizError(PinbarrierError):
     """The scene cannot be built (geometry missing, viewer server failed to start, no browser for a screenshot)."""
+
+
+class UncertaintyError(ConfigError):
+    """A declared uncertainty (parameter scale, payload, push, sensor error) is malformed."""
+
+
+class NotCertifiedError(PinbarrierError):
+    """The safety certificate refused a run: the bounds cannot be guaranteed for the declared set."""
