@@ -12,6 +12,7 @@ import pytest
 
 import pinbarrier as pb
 from pinbarrier import cli
+from pinbarrier import config as runconfig
 
 EXE = Path(sys.executable).with_name("pinbarrier")
 
@@ -74,10 +75,10 @@ def test_unknown_config_key_is_an_error_naming_it(tmp_path: Path):
 
 # ---------------------------------------------------------------------------------------------- configuration
 def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot):
-    cfg = cli.parse_config(
+    cfg = runconfig.parse_config(
         {"margin": 0.1, "joints": {"joint2": {"lower": -2.0, "upper": 1.5, "velocity_upper": 3.0}}, "gains": {"kd": 5}}
     )
-    b = cli.bounds_for(two_link, cfg)
+    b = runconfig.bounds_for(two_link, cfg)
     assert b.q_lower[0] == pytest.approx(
         0.5 * (two_link.lower[0] + two_link.upper[0]) - 0.9 * 0.5 * (two_link.upper[0] - two_link.lower[0])
     )
@@ -106,37 +107,37 @@ def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot
 )
 def test_bad_config_entries_raise_config_errors_naming_the_key(data: dict, named: str):
     with pytest.raises(pb.ConfigError, match=named.replace("[", r"\[").replace("]", r"\]")):
-        cli.parse_config(data)
+        runconfig.parse_config(data)
 
 
 def test_unknown_joint_in_config_names_the_joint(two_link: pb.Robot):
-    cfg = cli.parse_config({"joints": {"elbow": {"lower": -1.0}}})
+    cfg = runconfig.parse_config({"joints": {"elbow": {"lower": -1.0}}})
     with pytest.raises(pb.ConfigError, match="elbow"):
-        cli.bounds_for(two_link, cfg)
+        runconfig.bounds_for(two_link, cfg)
 
 
 def test_override_that_inverts_a_bound_is_rejected_naming_the_joint(two_link: pb.Robot):
-    cfg = cli.parse_config({"joints": {"joint1": {"lower": 1.0, "upper": 0.5}}})
+    cfg = runconfig.parse_config({"joints": {"joint1": {"lower": 1.0, "upper": 0.5}}})
     with pytest.raises(pb.BoundsError, match="joint1"):
-        cli.bounds_for(two_link, cfg)
+        runconfig.bounds_for(two_link, cfg)
 
 
 def test_toml_file_round_trip_and_syntax_errors(tmp_path: Path):
     good = tmp_path / "g.toml"
     good.write_text('controller = "slotine_li"\nduration = 1.5\n[gains]\nlam = [1.0, 2.0]\n')
-    cfg = cli.load_config(good, {"duration": 0.5, "controller": None})
+    cfg = runconfig.load_config(good, {"duration": 0.5, "controller": None})
     assert (cfg.controller, cfg.duration, cfg.gains["lam"]) == ("slotine_li", 0.5, [1.0, 2.0])
     bad = tmp_path / "b.toml"
     bad.write_text("margin = = 1\n")
     with pytest.raises(pb.ConfigError, match=r"b\.toml"):
-        cli.load_config(bad)
+        runconfig.load_config(bad)
     with pytest.raises(pb.ConfigError, match="not found"):
-        cli.load_config(tmp_path / "none.toml")
+        runconfig.load_config(tmp_path / "none.toml")
 
 
 def test_seed_trajectory_needs_two_joints(panda: pb.Robot):
     with pytest.raises(pb.ConfigError, match="2-joint"):
-        cli.run(panda, cli.parse_config({"trajectory": "seed", "duration": 0.01}))
+        runconfig.run(panda, runconfig.parse_config({"trajectory": "seed", "duration": 0.01}))
 
 
 def test_unknown_arm_name_lists_the_known_ones():

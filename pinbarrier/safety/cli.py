@@ -59,15 +59,16 @@ def _read_toml(path: Path | None) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from .. import cli
+    from ..config import bounds_for, parse_config
+    from ..robot import Robot
     from ..trajectories import SumOfSines
     from .certificate import certify
     from .uncertainty import Uncertainty
 
     data, unc = _read_toml(args.config)
-    cfg = cli.parse_config(data, str(args.config) if args.config else "command line")
-    robot = cli.load_robot(args.urdf, tuple(args.lock or ()) + tuple(cfg.lock))
-    bounds = cli.bounds_for(robot, cfg)
+    cfg = parse_config(data, str(args.config) if args.config else "command line")
+    robot = Robot.load(args.urdf, tuple(args.lock or ()) + tuple(cfg.lock))
+    bounds = bounds_for(robot, cfg)
     if args.velocity_scale != 1.0:
         if not 0 < args.velocity_scale:
             raise ConfigError(f"--velocity-scale must be > 0, got {args.velocity_scale}")
