@@ -17,6 +17,7 @@ from .controllers import CONTROLLERS, BarrierLaw, Controller, PaperLaw, Paramete
 from .errors import (
     BoundsError,
     ConfigError,
+    IsolationError,
     JointError,
     NonFiniteError,
     PinbarrierError,
@@ -28,6 +29,7 @@ from .results import TrackingResult
 from .robot import Robot
 from .simulation import simulate, track
 from .trajectories import Desired, SeedTrajectory, SumOfSines
+from .waypoints import WaypointTrajectory
 
 __version__ = "0.1.0"
 
@@ -39,6 +41,7 @@ __all__ = [
     "ConfigError",
     "Controller",
     "Desired",
+    "IsolationError",
     "JointBounds",
     "JointError",
     "NonFiniteError",
@@ -53,6 +56,7 @@ __all__ = [
     "SumOfSines",
     "TrackingResult",
     "URDFError",
+    "WaypointTrajectory",
     "bundled_urdf",
     "example_robot_data_dir",
     "example_urdf",

@@ -124,8 +124,10 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             raise ConfigError(f"{where}: [{key}] must be a table, got {type(value).__name__} {value!r}")
     if cfg.controller not in CONTROLLERS:
         raise ConfigError(f"{where}: controller {cfg.controller!r} is unknown; choose one of {sorted(CONTROLLERS)}")
-    if cfg.trajectory not in TRAJECTORIES:
-        raise ConfigError(f"{where}: trajectory {cfg.trajectory!r} is unknown; choose one of {list(TRAJECTORIES)}")
+    if cfg.trajectory not in TRAJECTORIES and not cfg.trajectory.lower().endswith(".csv"):
+        raise ConfigError(
+            f"{where}: trajectory {cfg.trajectory!r} is unknown; choose one of {list(TRAJECTORIES)} or a waypoints .csv"
+        )
     for key, lo, hi in (("duration", 0, np.inf), ("control_period", 0, np.inf), ("fraction", 0, 1)):
         if not lo < getattr(cfg, key) < hi or (key == "fraction" and cfg.fraction >= 1):
             raise ConfigError(f"{where}: {key} must be in ({lo}, {hi}), got {getattr(cfg, key)}")
@@ -253,6 +255,12 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         if robot.nv != 2:
             raise ConfigError(f"trajectory 'seed' is the seed's 2-joint eq. (48); {robot.name} has {robot.nv} joints")
         desired: Any = SeedTrajectory()
+    elif cfg.trajectory.lower().endswith(".csv"):
+        from .waypoints import WaypointTrajectory
+
+        desired = WaypointTrajectory.from_csv(cfg.trajectory, bounds)
+        if desired.duration > cfg.duration:
+            print(f"note: the waypoints last {desired.duration:.3f} s, the run {cfg.duration:g} s (--duration)")
     else:
         desired = SumOfSines.within(bounds, fraction=cfg.fraction)
     plant = robot.with_payload(cfg.payload) if cfg.payload > 0 else None
@@ -433,7 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("track", help="track a trajectory while keeping every joint inside its bounds")
     add_robot(p)
-    p.add_argument("--trajectory", choices=TRAJECTORIES, help="sine: one sinusoid per joint; seed: eq. (48)")
+    p.add_argument(
+        "--trajectory", help="sine: one sinusoid per joint; seed: eq. (48); or a waypoints .csv (header: joint names)"
+    )
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=("barrier", "paper", "slotine_li"))
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
@@ -461,6 +471,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-html", action="store_true", help="skip the HTML replay")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_demo)
+
+    from .ros.cli import add_commands as add_ros_commands  # ros, ros-sim (rclpy imported only when they run)
+
+    add_ros_commands(sub, add_robot)
     return parser
 
 

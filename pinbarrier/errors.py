@@ -38,3 +38,7 @@ class NonFiniteError(PinbarrierError):
 
 class ConfigError(PinbarrierError):
     """A controller name, a gain or a configuration file entry is invalid."""
+
+
+class IsolationError(PinbarrierError):
+    """A ROS 2 run could not be put in its own network namespace (only loopback), so it was not started."""

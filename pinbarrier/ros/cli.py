@@ -1,0 +1,87 @@
+"""``pinbarrier ros`` and ``pinbarrier ros-sim``: registered in :mod:`pinbarrier.cli` by :func:`add_commands`.
+
+Importing this module does not import rclpy; the commands do, when they run.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import ConfigError
+
+
+def _check_ros() -> None:
+    try:
+        import rclpy  # noqa: F401
+    except ImportError as exc:
+        raise ConfigError("ROS 2 Python packages not found: pip install 'pinbarrier[ros]'") from exc
+
+
+def cmd_ros(args: argparse.Namespace) -> int:
+    from ..cli import bounds_for, load_config, load_robot
+    from .node import run_node
+
+    cfg = load_config(args.config, {"controller": args.controller})
+    robot = load_robot(args.urdf, [*cfg.lock, *(args.lock or [])])
+    _check_ros()
+    for name, value in (("--control-period", args.control_period), ("--watchdog", args.watchdog)):
+        if not value > 0:
+            raise ConfigError(f"{name} must be > 0, got {value}")
+    return run_node(
+        robot,
+        bounds_for(robot, cfg),
+        controller=cfg.controller,
+        gains=dict(cfg.gains) or None,
+        control_period=args.control_period,
+        watchdog=args.watchdog,
+        hold_time=args.hold_time,
+        velocity_fraction=args.velocity_fraction,
+        duration=args.duration,
+        record=args.record,
+    )
+
+
+def cmd_ros_sim(args: argparse.Namespace) -> int:
+    from ..cli import load_robot
+    from .sim_node import run_sim
+
+    robot = load_robot(args.urdf, args.lock or [])
+    _check_ros()
+    if not (args.rate > 0 and args.payload >= 0):
+        raise ConfigError(f"--rate must be > 0 and --payload >= 0, got {args.rate} and {args.payload}")
+    return run_sim(
+        robot,
+        payload=args.payload,
+        rate=args.rate,
+        duration=args.duration,
+        stop_after=args.stop_after,
+        shuffle=args.shuffle,
+        record=args.record,
+    )
+
+
+def add_commands(sub: argparse._SubParsersAction, add_robot: Callable[[argparse.ArgumentParser], None]) -> None:
+    """Add ``ros`` and ``ros-sim`` to the ``pinbarrier`` parser."""
+    p = sub.add_parser("ros", help="run the controller as the ROS 2 node `pinbarrier` (needs pinbarrier[ros])")
+    add_robot(p)
+    p.add_argument("--controller", choices=("barrier", "paper", "slotine_li"))
+    p.add_argument("--control-period", type=float, default=2e-3, metavar="S", help="expected period (gains)")
+    p.add_argument("--watchdog", type=float, default=0.02, metavar="S", help="no good state for S s: hold")
+    p.add_argument("--hold-time", type=float, default=0.5, metavar="S", help="gravity hold, then zero effort")
+    p.add_argument("--velocity-fraction", type=float, default=0.5, help="untimed trajectories: speed limit")
+    p.add_argument("--duration", type=float, metavar="S", help="exit after S s (default: until Ctrl-C)")
+    p.add_argument("--record", type=Path, metavar="NODE.npz", help="save every command on exit")
+    p.set_defaults(func=cmd_ros)
+
+    p = sub.add_parser("ros-sim", help="a simulated arm on ROS 2 topics (needs pinbarrier[ros])")
+    p.add_argument("urdf", help="URDF file, or a short arm name: two_link, panda, ur5, ...")
+    p.add_argument("--lock", nargs="+", metavar="JOINT", help="joints to lock at their neutral value")
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="unknown mass on the last link")
+    p.add_argument("--rate", type=float, default=500.0, metavar="HZ", help="joint states per second")
+    p.add_argument("--duration", type=float, metavar="S", help="exit after S s (default: until Ctrl-C)")
+    p.add_argument("--stop-after", type=float, metavar="S", help="stop publishing states after S s")
+    p.add_argument("--shuffle", action="store_true", help=argparse.SUPPRESS)  # reversed names + one extra (tests)
+    p.add_argument("--record", type=Path, metavar="SIM.npz", help="save the true states on exit")
+    p.set_defaults(func=cmd_ros_sim)

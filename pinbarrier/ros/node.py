@@ -1,0 +1,547 @@
+r"""The ``pinbarrier`` ROS 2 node: an adaptive, bound-keeping effort controller on ros2_control's topics.
+
+Topics (ros2_control conventions):
+
+* subscribes ``/joint_states`` (``sensor_msgs/JointState``): joints matched by name in any order, other
+  joints ignored, position and velocity required;
+* publishes ``/effort_controller/commands`` (``std_msgs/Float64MultiArray``, the robot's joint order, what
+  ``JointGroupEffortController`` listens to) once per received joint state;
+* subscribes ``/pinbarrier/joint_trajectory`` (``trajectory_msgs/JointTrajectory``): followed from the
+  moment it arrives, built as a :class:`~pinbarrier.waypoints.WaypointTrajectory` and checked against the
+  bounds first; refused (logged, and reported on the status topic) if it leaves them;
+* publishes ``/pinbarrier/status`` (``std_msgs/String``, JSON) at a low rate.
+
+Each command is computed with the period measured between the receive times of two good joint
+states (capped at ``max_dt``, so that one late sample cannot make one huge estimate update).
+
+What it commands, and why (``mode`` in the status):
+
+``hold``
+    Before a trajectory arrives and after it ends: the law tracks the last position at rest (the
+    first measured position, or the trajectory's last point).
+``tracking``
+    A trajectory is being followed.
+bad sample (``bad``)
+    A joint state that is not usable: a required joint missing, position or velocity not finite, a
+    state outside the bounds, or a *jump* (a position change larger than twice what the velocity
+    bound allows in the measured period, plus 1 mrad). It is not fed to the law (the estimate is not
+    updated from it). The command is the law's torque for stopping at the last good state
+    :math:`(q_g, \dot q_g)`: ``compute(q_g, dq_g, q_g, 0, 0)`` with the current estimate, i.e. what
+    the law would command to bring the arm to rest where it was last seen. One such command per
+    bad sample.
+``watchdog-hold``
+    No good joint state for ``watchdog`` seconds (states late or stopped): a timer publishes
+    :math:`\hat g(q_g) = Y(q_g, 0, 0, 0)\hat\theta`, the estimated gravity torque at the last good
+    position, for ``hold_time`` seconds. Without measurements no feedback is possible; this torque
+    neither drives the arm nor lets it fall near :math:`q_g` (exactly so if the estimate were exact
+    and the arm at rest).
+``watchdog-zero``
+    After ``hold_time`` more seconds without a good state: zero effort, so that the drive's own
+    brake or safety controller takes over.
+
+After a watchdog trip the current trajectory is dropped and, when good states return, the node holds
+the first position it then measures (the trajectory's clock ran on without the arm).
+
+Guaranteed (by construction, tested in ``tests/test_ros.py``): one command per received joint state; no
+non-finite command ever published; every published command clipped at the URDF effort limits; a
+trajectory is followed only if it passed the bounds check; the watchdog sequence above. *Not*
+guaranteed: the bounds while states are late or missing (no controller without measurements can
+keep them), and real-time deadlines (a Python node, see the README's ROS 2 section).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..bounds import JointBounds
+from ..controllers import make_controller
+from ..errors import NonFiniteError, PinbarrierError
+from ..robot import Robot
+from ..waypoints import WaypointTrajectory
+
+FloatArray = NDArray[np.float64]
+
+JOINT_STATES, COMMANDS = "/joint_states", "/effort_controller/commands"
+TRAJECTORY, STATUS = "/pinbarrier/joint_trajectory", "/pinbarrier/status"
+MODES = ("hold", "tracking", "bad", "watchdog-hold", "watchdog-zero")
+
+
+class ControlCore:
+    """Everything the node decides, without ROS (so it is testable on its own): states in, commands out.
+
+    Times are seconds of one monotonic clock (the node uses ``time.monotonic``).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        bounds: JointBounds,
+        controller: str = "barrier",
+        gains: dict[str, Any] | None = None,
+        control_period: float = 2e-3,
+        watchdog: float = 0.02,
+        hold_time: float = 0.5,
+        max_dt: float | None = None,
+        velocity_fraction: float = 0.5,
+    ) -> None:
+        options = dict(gains or {})
+        if controller == "barrier":
+            options.setdefault("control_period", control_period)
+        self.robot, self.bounds = robot, bounds
+        self.ctrl = make_controller(controller, robot, bounds, **options)
+        fast = getattr(self.ctrl, "fast", None)
+        self.law = fast() if callable(fast) else self.ctrl  # same step, fewer numpy calls
+        self.T = float(control_period)
+        self.watchdog, self.hold_time = float(watchdog), float(hold_time)
+        self.max_dt = 5.0 * self.T if max_dt is None else float(max_dt)
+        self.velocity_fraction = velocity_fraction
+        self.limit = robot.effort_limit.copy()
+        self.v_bound = np.minimum(-bounds.dq_lower, bounds.dq_upper)
+        self.n = robot.nv
+        self.zeros = np.zeros(self.n)
+        self.q_good: FloatArray | None = None
+        self.dq_good = np.zeros(self.n)
+        self.t_good: float | None = None
+        self.t_prev: float | None = None  # receive time of the previous state, good or bad
+        self.q_hold: FloatArray | None = None
+        self.traj: WaypointTrajectory | None = None
+        self.traj_t0 = 0.0
+        self.mode = "hold"
+        self.command_mode = "hold"  # what the last command was: a mode, or "bad"
+        self.last_q_d = np.zeros(self.n)
+        self.tripped_at: float | None = None
+        self.counts = {"states": 0, "good": 0, "bad": 0, "late": 0, "watchdog": 0, "refused": 0, "accepted": 0}
+        self.last_bad = ""
+        self.last_refusal = ""
+        self.worst = (np.inf, "", "")  # (margin, joint, kind) over the good states
+        self.periods: deque[float] = deque(maxlen=1000)
+
+    # ------------------------------------------------------------------------------ states in
+    def on_state(self, t: float, q: FloatArray | None, dq: FloatArray | None, why: str = "") -> FloatArray:
+        """The command for a joint state received at ``t`` (``q`` None: unusable, ``why`` says why)."""
+        self.counts["states"] += 1
+        dt = self.T if self.t_prev is None else t - self.t_prev
+        self.t_prev = t
+        if dt > 0:
+            self.periods.append(dt)
+        if dt > 1.5 * self.T:
+            self.counts["late"] += 1
+        reason = why or self._unusable(q, dq, dt)
+        if reason:
+            return self._bad(reason)
+        assert q is not None and dq is not None
+        if self.tripped_at is not None or self.q_hold is None:  # first state, or back after a watchdog trip
+            self.q_hold, self.traj, self.tripped_at = q.copy(), None, None
+        q_d, dq_d, ddq_d = self.reference(t)
+        self.command_mode, self.last_q_d = self.mode, q_d
+        try:
+            tau = self.law.step(q, dq, q_d, dq_d, ddq_d, min(dt, self.max_dt) if dt > 0 else self.T)
+        except NonFiniteError as exc:
+            return self._bad(f"law output not finite: {exc}")
+        self.q_good, self.dq_good, self.t_good = q.copy(), dq.copy(), t
+        self.counts["good"] += 1
+        self._margins(q, dq)
+        return np.clip(tau, -self.limit, self.limit)
+
+    def _unusable(self, q: FloatArray | None, dq: FloatArray | None, dt: float) -> str:
+        if q is None or dq is None:
+            return "no position or velocity"
+        if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+            j = int(np.flatnonzero(~(np.isfinite(q) & np.isfinite(dq)))[0])
+            return f"joint {self.robot.joint_names[j]!r} position {q[j]} / velocity {dq[j]} not finite"
+        b = self.bounds
+        out = (q <= b.q_lower) | (q >= b.q_upper) | (dq <= b.dq_lower) | (dq >= b.dq_upper)
+        if out.any():
+            j = int(np.flatnonzero(out)[0])
+            return f"joint {self.robot.joint_names[j]!r} state ({q[j]:.6g}, {dq[j]:.6g}) outside the bounds"
+        if self.q_good is not None and self.tripped_at is None:
+            step = np.abs(q - self.q_good)
+            allowed = 2.0 * self.v_bound * max(dt, self.T) + 1e-3
+            if (step > allowed).any():
+                j = int(np.flatnonzero(step > allowed)[0])
+                return f"joint {self.robot.joint_names[j]!r} jumped {step[j]:.4g} (more than {allowed[j]:.4g})"
+        return ""
+
+    def _bad(self, reason: str) -> FloatArray:
+        self.counts["bad"] += 1
+        self.last_bad, self.command_mode = reason, "bad"
+        if self.q_good is not None:
+            self.last_q_d = self.q_good
+        return self.brake_command()
+
+    def brake_command(self) -> FloatArray:
+        """The law's torque for stopping at the last good state (zero if there was none)."""
+        if self.q_good is None:
+            return self.zeros.copy()
+        try:
+            tau, _ = self.ctrl.compute(self.q_good, self.dq_good, self.q_good, self.zeros, self.zeros)
+        except PinbarrierError:
+            return self.hold_command()
+        return np.clip(tau, -self.limit, self.limit)
+
+    def hold_command(self) -> FloatArray:
+        """Estimated gravity torque at the last good position: :math:`Y(q_g, 0, 0, 0)\\hat\\theta`."""
+        if self.q_good is None:
+            return self.zeros.copy()
+        z = self.zeros
+        tau = self.robot.regressor(self.q_good, z, z, z) @ self.ctrl.theta_hat
+        return np.clip(tau, -self.limit, self.limit) if np.isfinite(tau).all() else self.zeros.copy()
+
+    # ------------------------------------------------------------------------------ watchdog
+    def on_timer(self, t: float) -> FloatArray | None:
+        """Called by a timer: the watchdog's command, or None while states arrive in time."""
+        if self.t_good is None:
+            return None
+        since = t - self.t_good
+        if since < self.watchdog:
+            return None
+        if self.tripped_at is None:
+            self.tripped_at = t
+            self.counts["watchdog"] += 1
+        if since < self.watchdog + self.hold_time:
+            self.mode = self.command_mode = "watchdog-hold"
+            return self.hold_command()
+        self.mode = self.command_mode = "watchdog-zero"
+        return self.zeros.copy()
+
+    # ------------------------------------------------------------------------------ trajectories
+    def reference(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Desired state at ``t``: the trajectory's, or the hold position at rest."""
+        if self.traj is not None:
+            s = t - self.traj_t0
+            if s <= self.traj.duration:
+                self.mode = "tracking"
+                return self.traj(s)
+            self.q_hold, self.traj = self.traj.end.copy(), None
+        self.mode = "hold"
+        assert self.q_hold is not None
+        return self.q_hold, self.zeros, self.zeros
+
+    def on_trajectory(
+        self,
+        t: float,
+        names: list[str],
+        times: FloatArray,
+        positions: FloatArray,
+        velocities: FloatArray | None = None,
+        accelerations: FloatArray | None = None,
+    ) -> str:
+        """Accept a trajectory (returns "") or refuse it (returns the reason, nothing changes)."""
+        traj = self.prepare(t, names, times, positions, velocities, accelerations)
+        return traj if isinstance(traj, str) else self.install(traj, t)
+
+    def prepare(
+        self,
+        t: float,
+        names: list[str],
+        times: FloatArray,
+        positions: FloatArray,
+        velocities: FloatArray | None = None,
+        accelerations: FloatArray | None = None,
+    ) -> WaypointTrajectory | str:
+        """The checked trajectory, or the reason it is refused (counted). Changes nothing else, so the node
+        can run it beside the control callbacks (timing and checking a long trajectory takes milliseconds)."""
+        try:
+            traj = self._build(t, names, times, positions, velocities, accelerations)
+        except PinbarrierError as exc:
+            traj = str(exc)
+        if isinstance(traj, str):
+            self.refuse(traj)
+        return traj
+
+    def install(self, traj: WaypointTrajectory, t: float) -> str:
+        """Follow ``traj`` from ``t``, unless the hold position moved since it was prepared (then refused)."""
+        if self.q_hold is None or self.tripped_at is not None or self.traj is not None:
+            reason = "the arm's state changed while the trajectory was being checked (watchdog or another trajectory)"
+            self.refuse(reason)
+            return reason
+        if not np.array_equal(traj.start, self.q_hold):
+            reason = "the hold position changed while the trajectory was being checked; send it again"
+            self.refuse(reason)
+            return reason
+        self.traj, self.traj_t0 = traj, t
+        self.counts["accepted"] += 1
+        return ""
+
+    def refuse(self, reason: str) -> None:
+        self.counts["refused"] += 1
+        self.last_refusal = reason
+
+    def _build(
+        self,
+        t: float,
+        names: list[str],
+        times: FloatArray,
+        positions: FloatArray,
+        velocities: FloatArray | None,
+        accelerations: FloatArray | None,
+    ) -> WaypointTrajectory | str:
+        if self.q_hold is None or self.tripped_at is not None:
+            return "no good joint state yet: a trajectory starts from the measured position"
+        if self.traj is not None and t - self.traj_t0 <= self.traj.duration:
+            return "a trajectory is running: send the next one after it ends"
+        missing = [j for j in self.robot.joint_names if j not in names]
+        if missing:
+            return f"the trajectory names no point for joint(s) {missing}"
+        idx = [names.index(j) for j in self.robot.joint_names]
+        p = np.asarray(positions, dtype=float)[:, idx]
+        v = None if velocities is None else np.asarray(velocities, dtype=float)[:, idx]
+        a = None if accelerations is None else np.asarray(accelerations, dtype=float)[:, idx]
+        start, _, _ = self.reference(t)
+        if len(times) and np.all(np.asarray(times) == 0.0):
+            # no times: from the current hold position through the points, timed by ruckig
+            traj = WaypointTrajectory.through(
+                np.vstack([start, p]), self.bounds, velocity_fraction=self.velocity_fraction
+            )
+        else:
+            # from the current hold position at rest, then the points at their times
+            z = np.zeros((1, self.n))
+            traj = WaypointTrajectory.timed(
+                np.concatenate([[0.0], times]),
+                np.vstack([start, p]),
+                None if v is None else np.vstack([z, v]),
+                None if a is None else np.vstack([z, a]),
+                bounds=self.bounds,
+            )
+        return traj
+
+    # ------------------------------------------------------------------------------ status
+    def _margins(self, q: FloatArray, dq: FloatArray) -> None:
+        m = np.array(self.bounds.margins(q, dq))
+        k = np.unravel_index(int(np.argmin(m)), m.shape)
+        if m[k] < self.worst[0]:
+            kind = ("position lower", "position upper", "velocity lower", "velocity upper")[int(k[0])]
+            self.worst = (float(m[k]), self.robot.joint_names[int(k[1])], kind)
+
+    def status(self, t: float) -> dict[str, Any]:
+        per = np.array(self.periods) if self.periods else np.array([np.nan])
+        traj = None
+        if self.traj is not None:
+            traj = {"kind": self.traj.kind, "t": t - self.traj_t0, "duration": self.traj.duration}
+        return {
+            "mode": self.mode,
+            "certified": False,  # no certificate is computed for a ROS run (yet): never claimed
+            "worst_margin": self.worst[0] if np.isfinite(self.worst[0]) else None,
+            "worst_joint": self.worst[1],
+            "worst_kind": self.worst[2],
+            "estimate_norm": float(np.linalg.norm(self.ctrl.theta_hat)),
+            "estimate_change": float(np.linalg.norm(self.ctrl.theta_hat - self.ctrl.theta0)),
+            "period_median_ms": float(np.median(per) * 1e3),
+            "period_max_ms": float(np.max(per) * 1e3),
+            "counts": dict(self.counts),
+            "last_bad": self.last_bad,
+            "last_refusal": self.last_refusal,
+            "trajectory": traj,
+        }
+
+
+class _Record:
+    """What the node did, per published command, for tests and benchmarks (``--record run.npz``)."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, int, float]] = []  # (time, mode index, callback seconds)
+        self.q: list[FloatArray] = []
+        self.q_d: list[FloatArray] = []
+        self.tau: list[FloatArray] = []
+        self.refusals: list[str] = []
+
+    def add(self, t: float, mode: str, busy: float, q: FloatArray, q_d: FloatArray, tau: FloatArray) -> None:
+        self.rows.append((t, MODES.index(mode), busy))
+        self.q.append(q)
+        self.q_d.append(q_d)
+        self.tau.append(tau)
+
+    def save(self, path: Path, core: ControlCore) -> None:
+        rows = np.array(self.rows).reshape(-1, 3)
+        n = core.n
+        np.savez(
+            path,
+            t=rows[:, 0],
+            mode=rows[:, 1].astype(int),
+            busy=rows[:, 2],
+            q=np.array(self.q).reshape(-1, n),
+            q_d=np.array(self.q_d).reshape(-1, n),
+            tau=np.array(self.tau).reshape(-1, n),
+            theta_hat=core.ctrl.theta_hat,
+            q_good=core.q_good if core.q_good is not None else np.full(n, np.nan),
+            modes=np.array(MODES),
+            refusals=np.array(self.refusals, dtype=str),
+            status=json.dumps(core.status(time.monotonic())),
+        )
+
+
+def run_node(
+    robot: Robot,
+    bounds: JointBounds,
+    *,
+    controller: str = "barrier",
+    gains: dict[str, Any] | None = None,
+    control_period: float = 2e-3,
+    watchdog: float = 0.02,
+    hold_time: float = 0.5,
+    velocity_fraction: float = 0.5,
+    status_rate: float = 2.0,
+    duration: float | None = None,
+    record: Path | None = None,
+) -> int:
+    """Start the ``pinbarrier`` node and spin until Ctrl-C (or ``duration`` seconds); 0 on a clean exit."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray, String
+    from trajectory_msgs.msg import JointTrajectory
+
+    sys.setswitchinterval(2e-4)  # a trajectory being checked in its thread must not hold the GIL for 5 ms
+    core = ControlCore(
+        robot, bounds, controller, gains, control_period, watchdog, hold_time, velocity_fraction=velocity_fraction
+    )
+    log = _Record() if record is not None else None
+    rclpy.init()
+    node = rclpy.create_node("pinbarrier")
+    logger = node.get_logger()
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # the newest state is the one that counts
+    pub = node.create_publisher(Float64MultiArray, COMMANDS, qos)
+    status_pub = node.create_publisher(String, STATUS, 10)
+    names = robot.joint_names
+    index_cache: dict[tuple[str, ...], list[int] | str] = {}
+
+    def indices(msg_names: tuple[str, ...]) -> list[int] | str:
+        if msg_names not in index_cache:
+            missing = [j for j in names if j not in msg_names]
+            index_cache[msg_names] = (
+                f"joint(s) {missing} missing from /joint_states" if missing else [msg_names.index(j) for j in names]
+            )
+        return index_cache[msg_names]
+
+    def publish(tau: FloatArray, t_in: float, q: FloatArray) -> None:
+        out = Float64MultiArray()
+        out.data = tau.tolist()
+        pub.publish(out)
+        if log is not None:
+            log.add(t_in, core.command_mode, time.monotonic() - t_in, q, core.last_q_d, tau)
+
+    def on_joint_state(msg: JointState) -> None:
+        t_in = time.monotonic()
+        idx = indices(tuple(msg.name))
+        q = dq = None
+        why = ""
+        if isinstance(idx, str):
+            why = idx
+        elif len(msg.position) != len(msg.name) or len(msg.velocity) != len(msg.name):
+            why = "position and velocity are required for every joint"
+        else:
+            q = np.asarray(msg.position, dtype=float)[idx]
+            dq = np.asarray(msg.velocity, dtype=float)[idx]
+        tau = core.on_state(t_in, q, dq, why)
+        publish(tau, t_in, q if q is not None else np.full(core.n, np.nan))
+        if core.command_mode == "bad":
+            logger.warning(f"bad joint state ({core.last_bad}): braking command", throttle_duration_sec=1.0)
+
+    def on_trajectory(msg: JointTrajectory) -> None:
+        t = time.monotonic()
+        pts = msg.points
+        reason, pre = "", True
+        if not pts:
+            reason = "the trajectory has no points"
+        else:
+            n_j = len(msg.joint_names)
+            has_v = all(len(p.velocities) == n_j for p in pts)
+            has_a = all(len(p.accelerations) == n_j for p in pts)
+            if any(len(p.positions) != n_j for p in pts):
+                reason = "every point needs one position per joint name"
+            elif any(len(p.velocities) not in (0, n_j) for p in pts) or (not has_v and any(p.velocities for p in pts)):
+                reason = "velocities must be given for every point or for none"
+            else:
+                times = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in pts])
+                pre = False
+                args = (
+                    t,
+                    list(msg.joint_names),
+                    times,
+                    np.array([p.positions for p in pts], dtype=float),
+                    np.array([p.velocities for p in pts], dtype=float) if has_v else None,
+                    np.array([p.accelerations for p in pts], dtype=float) if has_v and has_a else None,
+                )
+                if worker[0] is not None and worker[0].is_alive():
+                    reason, pre = "a trajectory is still being checked: send the next one later", True
+                else:
+                    worker[0] = threading.Thread(target=prepare, args=args, daemon=True)
+                    worker[0].start()
+                    return
+        refused(reason, pre)
+
+    worker: list[threading.Thread | None] = [None]
+    ready: list[WaypointTrajectory | str] = []
+
+    def prepare(*args: Any) -> None:
+        # beside the control callbacks (the GIL is shared, at a short switch interval)
+        ready.append(core.prepare(*args))
+
+    def refused(reason: str, pre: bool) -> None:
+        if reason:
+            if pre:  # refused here, before the core saw it
+                core.refuse(reason)
+            logger.error(f"trajectory refused: {reason}")
+            if log is not None:
+                log.refusals.append(reason)
+        else:
+            assert core.traj is not None
+            logger.info(f"following a {core.traj.kind} trajectory of {core.traj.duration:.3f} s")
+        send_status()
+
+    def on_ready() -> None:
+        if ready:  # hand a prepared trajectory (or its refusal) over to the control thread
+            traj = ready.pop()
+            if isinstance(traj, str):
+                refused(traj, False)
+            else:
+                refused(core.install(traj, time.monotonic()), False)
+
+    def on_watchdog() -> None:
+        on_ready()
+        t = time.monotonic()
+        tau = core.on_timer(t)
+        if tau is not None:
+            out = Float64MultiArray()
+            out.data = tau.tolist()
+            pub.publish(out)
+            if log is not None:
+                q = core.q_good if core.q_good is not None else np.full(core.n, np.nan)
+                log.add(t, core.mode, 0.0, q, q, tau)
+            logger.warning(
+                f"no good joint state for {t - (core.t_good or t):.3f} s: {core.mode}", throttle_duration_sec=1.0
+            )
+
+    def send_status() -> None:
+        status_pub.publish(String(data=json.dumps(core.status(time.monotonic()))))
+
+    node.create_subscription(JointState, JOINT_STATES, on_joint_state, qos)
+    node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, 10)
+    node.create_timer(min(0.005, watchdog / 2), on_watchdog)
+    node.create_timer(1.0 / status_rate, send_status)
+    logger.info(f"pinbarrier node on {robot.name} ({robot.nv} joints, {controller}): {JOINT_STATES} -> {COMMANDS}")
+    end = None if duration is None else time.monotonic() + duration
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and (end is None or time.monotonic() < end):
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if log is not None and record is not None:
+            log.save(record, core)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
