@@ -137,8 +137,8 @@ class WaypointTrajectory:
         _finite(p, "positions", names)
         if n_pts < 1:
             raise ConfigError("a trajectory needs at least 1 waypoint")
-        if not 0 < velocity_fraction <= 1:
-            raise ConfigError(f"velocity_fraction must be in (0, 1], got {velocity_fraction}")
+        if not 0 < velocity_fraction < 1:  # at 1 the cruise would touch the bound, which must hold strictly
+            raise ConfigError(f"velocity_fraction must be in (0, 1), got {velocity_fraction}")
         vb = np.minimum(-bounds.dq_lower, bounds.dq_upper)
         vmax = velocity_fraction * vb if max_velocity is None else _limit(max_velocity, nv, "max_velocity", names)
         if not np.isfinite(vmax).all():

@@ -68,7 +68,7 @@ def add_commands(sub: argparse._SubParsersAction, add_robot: Callable[[argparse.
     add_robot(p)
     p.add_argument("--controller", choices=("barrier", "paper", "slotine_li"))
     p.add_argument("--control-period", type=float, default=2e-3, metavar="S", help="expected period (gains)")
-    p.add_argument("--watchdog", type=float, default=0.02, metavar="S", help="no good state for S s: hold")
+    p.add_argument("--watchdog", type=float, default=0.05, metavar="S", help="no good state for S s: hold")
     p.add_argument("--hold-time", type=float, default=0.5, metavar="S", help="gravity hold, then zero effort")
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="untimed trajectories: speed limit")
     p.add_argument("--duration", type=float, metavar="S", help="exit after S s (default: until Ctrl-C)")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -40,9 +42,19 @@ def payload_kg(robot: Any, fraction: float) -> float:
     return fraction * float(sum(inertia.mass for inertia in robot.model.inertias[1:]))
 
 
-def closed_loop(arm: str, out: Path, domain_id: int, *, timeout: float = 120.0, **options: Any) -> dict[str, Any]:
-    """Run the harness in a fresh network namespace; the summary dict (raises on failure)."""
+def closed_loop(
+    arm: str, out: Path, domain_id: int, *, timeout: float = 120.0, realtime: int | None = 10, **options: Any
+) -> dict[str, Any]:
+    """Run the harness in a fresh network namespace; the summary dict (raises on failure).
+
+    With ``realtime`` (a SCHED_FIFO priority; root only, else ignored) the processes run under
+    ``chrt -f``, as a control loop is deployed: on a shared machine a loop without priority misses its
+    deadlines whenever other work runs. The kernel's RT throttling still leaves 5 % to everything else.
+    """
     argv = [sys.executable, "-m", "pinbarrier.ros.harness", arm, "--out", str(out)]
+    chrt = shutil.which("chrt")
+    if realtime and chrt and os.geteuid() == 0:
+        argv = [chrt, "-f", str(int(realtime)), *argv]
     for key, value in options.items():
         flag = "--" + key.replace("_", "-")
         if value is True:
@@ -109,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fraction", type=float, default=0.9, help="waypoints at this fraction of each half-range")
     p.add_argument("--refuse-first", action="store_true", help="send a trajectory outside the bounds first")
     p.add_argument("--stop-after", type=float, help="freeze the plant process S s into the trajectory, for 1 s")
+    p.add_argument("--shuffle", action="store_true", help="the plant publishes reversed names + an extra joint")
     p.add_argument("--hold", type=float, default=0.0, help="seconds to hold before sending the trajectory")
     args = p.parse_args(argv)
     assert_isolated()  # before any DDS participant exists
@@ -129,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     sim_args = ["ros-sim", args.arm, "--payload", f"{kg}", "--rate", rate, "--record", str(out / "sim.npz")]
     node_args = ["ros", args.arm, "--control-period", f"{1 / args.rate}", "--record", str(out / "node.npz")]
     node_args += ["--velocity-fraction", f"{args.velocity_fraction}"]
+    if args.shuffle:
+        sim_args.append("--shuffle")
     logs = {name: (out / f"{name}.log").open("w") for name in ("node", "sim")}
     node = subprocess.Popen(_python(*node_args), stdout=logs["node"], stderr=subprocess.STDOUT)
     sim = None
@@ -191,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             summary["stopped_at"] = time.monotonic()
             spin_until(lambda: time.monotonic() > summary["stopped_at"] + 1.0, 10, "the watchdog")
             sim.send_signal(signal.SIGCONT)
+            summary["resumed_at"] = time.monotonic()
+            spin_until(lambda: time.monotonic() > summary["resumed_at"] + 0.5, 10, "the resumption")
         else:
             spin_until(lambda: time.monotonic() > t_traj + duration + 0.5, duration + 10, "the end of the trajectory")
         summary["final_status"] = statuses[-1]

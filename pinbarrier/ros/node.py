@@ -22,13 +22,19 @@ What it commands, and why (``mode`` in the status):
 ``tracking``
     A trajectory is being followed.
 bad sample (``bad``)
-    A joint state that is not usable: a required joint missing, position or velocity not finite, a
-    state outside the bounds, or a *jump* (a position change larger than twice what the velocity
+    A joint state that is not usable: a required joint missing, position or velocity not finite, or
+    a *jump* (a position change from the previous finite sample larger than twice what the velocity
     bound allows in the measured period, plus 1 mrad). It is not fed to the law (the estimate is not
     updated from it). The command is the law's torque for stopping at the last good state
     :math:`(q_g, \dot q_g)`: ``compute(q_g, dq_g, q_g, 0, 0)`` with the current estimate, i.e. what
-    the law would command to bring the arm to rest where it was last seen. One such command per
-    bad sample.
+    the law would command to bring the arm to rest where it was last seen. This stale torque is sent
+    only while the last good state is younger than ``watchdog``; after that, bad samples get the
+    watchdog's command (below), never an old feedback torque held open-loop.
+``recover``
+    A finite state *outside* the bounds (the barrier law is not defined there; the bounds were
+    crossed, by a disturbance or during a stall): live damping with gravity compensation and a pull
+    back to 1 % inside the range, :math:`\tau = \hat g(q) - K_d(\dot q - \Lambda(q_{in} - q))`. Back
+    inside, the node holds the position it then measures (the trajectory is dropped).
 ``watchdog-hold``
     No good joint state for ``watchdog`` seconds (states late or stopped): a timer publishes
     :math:`\hat g(q_g) = Y(q_g, 0, 0, 0)\hat\theta`, the estimated gravity torque at the last good
@@ -72,7 +78,7 @@ FloatArray = NDArray[np.float64]
 
 JOINT_STATES, COMMANDS = "/joint_states", "/effort_controller/commands"
 TRAJECTORY, STATUS = "/pinbarrier/joint_trajectory", "/pinbarrier/status"
-MODES = ("hold", "tracking", "bad", "watchdog-hold", "watchdog-zero")
+MODES = ("hold", "tracking", "bad", "watchdog-hold", "watchdog-zero", "recover")
 
 
 class ControlCore:
@@ -88,7 +94,7 @@ class ControlCore:
         controller: str = "barrier",
         gains: dict[str, Any] | None = None,
         control_period: float = 2e-3,
-        watchdog: float = 0.02,
+        watchdog: float = 0.05,
         hold_time: float = 0.5,
         max_dt: float | None = None,
         velocity_fraction: float = 0.5,
@@ -119,28 +125,52 @@ class ControlCore:
         self.command_mode = "hold"  # what the last command was: a mode, or "bad"
         self.last_q_d = np.zeros(self.n)
         self.tripped_at: float | None = None
-        self.counts = {"states": 0, "good": 0, "bad": 0, "late": 0, "watchdog": 0, "refused": 0, "accepted": 0}
+        self.recovering = False
+        self.q_prev: FloatArray | None = None
+        self.trip_theta: FloatArray | None = None
+        self.counts = {
+            "states": 0,
+            "good": 0,
+            "bad": 0,
+            "late": 0,
+            "watchdog": 0,
+            "refused": 0,
+            "accepted": 0,
+            "recover": 0,
+        }
         self.last_bad = ""
         self.last_refusal = ""
         self.worst = (np.inf, "", "")  # (margin, joint, kind) over the good states
         self.periods: deque[float] = deque(maxlen=1000)
 
     # ------------------------------------------------------------------------------ states in
-    def on_state(self, t: float, q: FloatArray | None, dq: FloatArray | None, why: str = "") -> FloatArray:
-        """The command for a joint state received at ``t`` (``q`` None: unusable, ``why`` says why)."""
+    def on_state(
+        self, t: float, q: FloatArray | None, dq: FloatArray | None, why: str = "", stamp: float | None = None
+    ) -> FloatArray:
+        """The command for a joint state received at ``t`` (``q`` None: unusable, ``why`` says why).
+
+        The period is measured between the states' ``stamp`` (their sampling times, from the header)
+        when they carry one, else between their receive times ``t``.
+        """
         self.counts["states"] += 1
-        dt = self.T if self.t_prev is None else t - self.t_prev
-        self.t_prev = t
+        sample_t = t if stamp is None else stamp
+        dt = self.T if self.t_prev is None else sample_t - self.t_prev
+        self.t_prev = sample_t
         if dt > 0:
             self.periods.append(dt)
         if dt > 1.5 * self.T:
             self.counts["late"] += 1
         reason = why or self._unusable(q, dq, dt)
+        if q is not None and dq is not None and np.isfinite(q).all() and np.isfinite(dq).all():
+            self.q_prev = q.copy()  # jumps are measured from the previous finite sample
         if reason:
-            return self._bad(reason)
+            return self._bad(reason, t)
         assert q is not None and dq is not None
-        if self.tripped_at is not None or self.q_hold is None:  # first state, or back after a watchdog trip
-            self.q_hold, self.traj, self.tripped_at = q.copy(), None, None
+        if not self.bounds_hold(q, dq):
+            return self._recover(q, dq, t)
+        if self.tripped_at is not None or self.q_hold is None or self.recovering:
+            # first state, or back after a watchdog trip or a recovery: hold where the arm is now
+            self.q_hold, self.traj, self.tripped_at, self.recovering = q.copy(), None, None, False
         q_d, dq_d, ddq_d = self.reference(t)
         self.command_mode, self.last_q_d = self.mode, q_d
         try:
@@ -158,25 +188,43 @@ class ControlCore:
         if not (np.isfinite(q).all() and np.isfinite(dq).all()):
             j = int(np.flatnonzero(~(np.isfinite(q) & np.isfinite(dq)))[0])
             return f"joint {self.robot.joint_names[j]!r} position {q[j]} / velocity {dq[j]} not finite"
-        b = self.bounds
-        out = (q <= b.q_lower) | (q >= b.q_upper) | (dq <= b.dq_lower) | (dq >= b.dq_upper)
-        if out.any():
-            j = int(np.flatnonzero(out)[0])
-            return f"joint {self.robot.joint_names[j]!r} state ({q[j]:.6g}, {dq[j]:.6g}) outside the bounds"
-        if self.q_good is not None and self.tripped_at is None:
-            step = np.abs(q - self.q_good)
+        if self.q_prev is not None:
+            step = np.abs(q - self.q_prev)
             allowed = 2.0 * self.v_bound * max(dt, self.T) + 1e-3
             if (step > allowed).any():
                 j = int(np.flatnonzero(step > allowed)[0])
                 return f"joint {self.robot.joint_names[j]!r} jumped {step[j]:.4g} (more than {allowed[j]:.4g})"
         return ""
 
-    def _bad(self, reason: str) -> FloatArray:
+    def bounds_hold(self, q: FloatArray, dq: FloatArray) -> bool:
+        b = self.bounds
+        return bool(((q > b.q_lower) & (q < b.q_upper) & (dq > b.dq_lower) & (dq < b.dq_upper)).all())
+
+    def _bad(self, reason: str, t: float) -> FloatArray:
         self.counts["bad"] += 1
         self.last_bad, self.command_mode = reason, "bad"
         if self.q_good is not None:
             self.last_q_d = self.q_good
+        if self.t_good is not None and t - self.t_good >= self.watchdog:
+            late = self.on_timer(t)  # no good state for the watchdog's time: its command, not a stale stop torque
+            return late if late is not None else self.zeros.copy()
         return self.brake_command()
+
+    def _recover(self, q: FloatArray, dq: FloatArray, t: float) -> FloatArray:
+        r"""A measured state outside the bounds (the barrier law is not defined there): damped pull back
+        inside with the estimated gravity, :math:`\tau = \hat g(q) - K_d(\dot q - \Lambda(q_{in} - q))`,
+        :math:`q_{in}` the nearest point 1 % of the range inside. With an exact :math:`\hat g` and
+        :math:`q = q_{in}` this only removes kinetic energy. The estimate is not updated."""
+        self.counts["recover"] += 1
+        self.command_mode, self.recovering = "recover", True
+        b = self.bounds
+        pad = np.where(np.isfinite(b.q_upper - b.q_lower), 0.01 * (b.q_upper - b.q_lower), 0.0)
+        q_in = np.clip(q, b.q_lower + pad, b.q_upper - pad)
+        z = self.zeros
+        tau = self.robot.regressor(q, z, z, z) @ self.ctrl.theta_hat - self.ctrl.kd * (dq - self.ctrl.lam * (q_in - q))
+        self.last_q_d, self.t_good = q_in, t
+        self.q_good, self.dq_good = q.copy(), dq.copy()
+        return np.clip(tau, -self.limit, self.limit) if np.isfinite(tau).all() else self.hold_command()
 
     def brake_command(self) -> FloatArray:
         """The law's torque for stopping at the last good state (zero if there was none)."""
@@ -207,6 +255,7 @@ class ControlCore:
         if self.tripped_at is None:
             self.tripped_at = t
             self.counts["watchdog"] += 1
+            self.trip_theta = self.ctrl.theta_hat.copy()  # what the hold torque is computed with (for the record)
         if since < self.watchdog + self.hold_time:
             self.mode = self.command_mode = "watchdog-hold"
             return self.hold_command()
@@ -373,6 +422,7 @@ class _Record:
             tau=np.array(self.tau).reshape(-1, n),
             theta_hat=core.ctrl.theta_hat,
             q_good=core.q_good if core.q_good is not None else np.full(n, np.nan),
+            trip_theta=core.trip_theta if core.trip_theta is not None else np.full_like(core.ctrl.theta_hat, np.nan),
             modes=np.array(MODES),
             refusals=np.array(self.refusals, dtype=str),
             status=json.dumps(core.status(time.monotonic())),
@@ -386,7 +436,7 @@ def run_node(
     controller: str = "barrier",
     gains: dict[str, Any] | None = None,
     control_period: float = 2e-3,
-    watchdog: float = 0.02,
+    watchdog: float = 0.05,
     hold_time: float = 0.5,
     velocity_fraction: float = 0.5,
     status_rate: float = 2.0,
@@ -442,7 +492,8 @@ def run_node(
         else:
             q = np.asarray(msg.position, dtype=float)[idx]
             dq = np.asarray(msg.velocity, dtype=float)[idx]
-        tau = core.on_state(t_in, q, dq, why)
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        tau = core.on_state(t_in, q, dq, why, stamp if stamp > 0 else None)
         publish(tau, t_in, q if q is not None else np.full(core.n, np.nan))
         if core.command_mode == "bad":
             logger.warning(f"bad joint state ({core.last_bad}): braking command", throttle_duration_sec=1.0)

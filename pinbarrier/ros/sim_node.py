@@ -100,6 +100,7 @@ def run_sim(
     qs, dqs, taus = [], [], []
     ext = np.array([q.copy(), q.copy(), dq.copy(), dq.copy()])  # min q, max q, min dq, max dq over substeps
     t_start = time.monotonic()
+    stamp0 = node.get_clock().now().nanoseconds * 1e-9
     next_t = t_start
     overruns, k = 0, 0
     last_pub = -np.inf
@@ -118,7 +119,9 @@ def run_sim(
             publish = stop_after is None or elapsed < stop_after
             if publish:
                 msg = JointState()
-                msg.header.stamp = node.get_clock().now().to_msg()
+                # stamped with its sampling time: the plant's time k h from the clock at the start
+                stamp = stamp0 + k * h
+                msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1.0) * 1e9)
                 msg.name = names
                 pos, vel = q[order].tolist(), dq[order].tolist()
                 msg.position = [*pos, 0.0] if shuffle else pos
@@ -133,6 +136,7 @@ def run_sim(
             taus.append(tau)
             if not cmd["count"]:  # brakes on until a controller commands: the state is held
                 next_t += h
+                k += 1
                 continue
             for _ in range(substeps):
                 q, dq = plant.step(q, dq, tau, h / substeps)
