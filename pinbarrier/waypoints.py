@@ -202,8 +202,10 @@ class WaypointTrajectory:
 
     # ------------------------------------------------------------------------------ evaluation
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        q, dq, ddq = self.sample(np.array([t], dtype=float))
-        return q[0], dq[0], ddq[0]
+        # one instant (the ROS node asks once per joint state): no vectorised machinery
+        if t <= 0.0 or t >= self.duration:
+            return (self.start if t <= 0.0 else self.end).copy(), np.zeros(self.nv), np.zeros(self.nv)
+        return self._pieces.at(float(t))  # type: ignore[attr-defined]
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """All samples at once, each (len(times), nv); held at rest outside ``[0, duration]``."""
@@ -251,6 +253,10 @@ class _Polynomial:
 
         return ev(self._q), ev(self._dq), ev(self._ddq)
 
+    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        q, dq, ddq = self.sample(np.array([t]))
+        return q[0], dq[0], ddq[0]
+
     def knots(self, duration: float) -> FloatArray:
         return np.asarray(self._q[0].x, dtype=float)
 
@@ -273,6 +279,12 @@ class _Ruckig:
             p, v, a = tr.at_time(min(ti - start, tr.duration))  # type: ignore[attr-defined]
             out[0, k], out[1, k], out[2, k] = p, v, a
         return out[0], out[1], out[2]
+
+    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        seg = min(max(int(np.searchsorted(self.starts, t, side="right")) - 1, 0), len(self.segments) - 1)
+        start, tr = self.segments[seg]
+        p, v, a = tr.at_time(min(t - start, tr.duration))  # type: ignore[attr-defined]
+        return np.array(p), np.array(v), np.array(a)
 
     def knots(self, duration: float) -> FloatArray:
         return np.append(self.starts, duration)

@@ -81,6 +81,23 @@ TRAJECTORY, STATUS = "/pinbarrier/joint_trajectory", "/pinbarrier/status"
 MODES = ("hold", "tracking", "bad", "watchdog-hold", "watchdog-zero", "recover")
 
 
+def make_executor() -> Any:
+    """rclpy's EventsExecutor where it exists (less overhead per message), else the single-threaded one;
+    ``PINBARRIER_ROS_EXECUTOR=single`` forces the latter."""
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get("PINBARRIER_ROS_EXECUTOR", "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:
+            pass
+    return SingleThreadedExecutor()
+
+
 class ControlCore:
     """Everything the node decides, without ROS (so it is testable on its own): states in, commands out.
 
@@ -445,7 +462,7 @@ def run_node(
 ) -> int:
     """Start the ``pinbarrier`` node and spin until Ctrl-C (or ``duration`` seconds); 0 on a clean exit."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
@@ -582,7 +599,7 @@ def run_node(
     node.create_timer(1.0 / status_rate, send_status)
     logger.info(f"pinbarrier node on {robot.name} ({robot.nv} joints, {controller}): {JOINT_STATES} -> {COMMANDS}")
     end = None if duration is None else time.monotonic() + duration
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     try:
         while rclpy.ok() and (end is None or time.monotonic() < end):

@@ -54,12 +54,13 @@ def run_sim(
     ``shuffle``: publish the joints in reverse order with one unrelated joint added (tests name matching).
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from ..simulation import RigidBodyPlant
+    from .node import make_executor
 
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be finite and > 0, got {rate}")
@@ -91,7 +92,7 @@ def run_sim(
         cmd["count"] += 1
 
     node.create_subscription(Float64MultiArray, COMMANDS, on_command, qos)
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     logger = node.get_logger()
     logger.info(f"pinbarrier_sim: {robot.name} + {payload:g} kg at {rate:g} Hz on {JOINT_STATES} / {COMMANDS}")
