@@ -6,9 +6,12 @@ payload of ``--payload-fraction`` of the arm's moving mass that the controller d
 trajectory goes from the middle of each range to +90 % of the half-range, to −90 %, and back,
 timed by ruckig at half the velocity bounds. Reported:
 
-* latency: from the plant publishing a joint state to the plant receiving the command computed
-  from it (both ends on the same monotonic clock), median and 99th percentile;
-* late: ticks whose command was not the answer to the previous state (answer later than one period);
+* latency: from the plant publishing a joint state to the plant receiving the first command after
+  it (both ends on the same monotonic clock), median and 99th percentile over every state published
+  once the loop runs; a state with no answer within one period counts as infinitely late (its
+  command, if any, acts a period later still), so a p99 shows "late" when more than 1 % are;
+  "p99 of those answered in time" leaves them out;
+* late ticks: ticks whose command was not the answer to the previous state;
 * RMS: tracking error while following, ROS loop vs :func:`pinbarrier.simulate` (no transport delay,
   no jitter) on the same trajectory, plant and gains;
 * crossings: bound crossings of the true plant, checked at every RK4 substep.
@@ -116,16 +119,21 @@ def main() -> None:
             rows.append({"arm": arm, "rate": rate, **{k: v for k, v in s.items() if k != "final_status"}, "ref": ref})
             print(json.dumps(rows[-1]), flush=True)
     head = (
-        "| arm | rate | payload | latency median | latency p99 | late ticks | node busy median "
-        "| RMS ROS loop | RMS in-process | crossings ROS / in-process |"
+        "| arm | rate | payload | latency median | latency p99 | p99 of those answered in time | late ticks "
+        "| node busy median | RMS ROS loop | RMS in-process | crossings ROS / in-process |"
     )
     print()
     print(head)
-    print("|" + "---|" * 10)
+    print("|" + "---|" * 11)
+
+    def ms(x: float, rate: float) -> str:
+        return f"{x:.3f} ms" if np.isfinite(x) else f"> {1e3 / rate:g} ms (late)"
+
     for r in rows:
         print(
-            f"| {r['arm']} | {r['rate']:g} Hz | {r['payload_kg']:.2f} kg | {r['latency_median_ms']:.3f} ms "
-            f"| {r['latency_p99_ms']:.3f} ms | {r['late_ticks']} / {r['ticks']} | {r['node_busy_median_ms']:.3f} ms "
+            f"| {r['arm']} | {r['rate']:g} Hz | {r['payload_kg']:.2f} kg | {ms(r['latency_median_ms'], r['rate'])} "
+            f"| {ms(r['latency_p99_ms'], r['rate'])} | {r['latency_p99_answered_ms']:.3f} ms "
+            f"| {r['late_ticks']} / {r['ticks']} | {r['node_busy_median_ms']:.3f} ms "
             f"| {r['rms_rad']:.4f} rad | {r['ref']['rms_rad']:.4f} rad | {r['crossings']} / {r['ref']['crossings']} |"
         )
     if args.json:

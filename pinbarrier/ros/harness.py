@@ -96,8 +96,10 @@ def analyse(out: Path, bounds: Any) -> dict[str, Any]:
         "tracking_samples": int(follow.sum()),
         "rms_rad": float(np.sqrt(np.mean(e**2))) if e.size else None,
         "max_abs_error_rad": float(np.abs(e).max()) if e.size else None,
-        "latency_median_ms": float(np.median(lat[answered]) * 1e3) if answered.any() else None,
-        "latency_p99_ms": float(np.percentile(lat[answered], 99) * 1e3) if answered.any() else None,
+        # over every state published; one not answered within a period counts as infinitely late
+        "latency_median_ms": float(np.median(np.where(answered, lat, np.inf)) * 1e3) if lat.size else None,
+        "latency_p99_ms": float(np.percentile(np.where(answered, lat, np.inf), 99) * 1e3) if lat.size else None,
+        "latency_p99_answered_ms": float(np.percentile(lat[answered], 99) * 1e3) if answered.any() else None,
         "node_busy_median_ms": float(np.median(node["busy"][follow]) * 1e3) if follow.any() else None,
         "unanswered_states": int((~answered).sum()),
         "late_ticks": late,

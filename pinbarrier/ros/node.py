@@ -230,8 +230,10 @@ class ControlCore:
     def _recover(self, q: FloatArray, dq: FloatArray, t: float) -> FloatArray:
         r"""A measured state outside the bounds (the barrier law is not defined there): damped pull back
         inside with the estimated gravity, :math:`\tau = \hat g(q) - K_d(\dot q - \Lambda(q_{in} - q))`,
-        :math:`q_{in}` the nearest point 1 % of the range inside. With an exact :math:`\hat g` and
-        :math:`q = q_{in}` this only removes kinetic energy. The estimate is not updated."""
+        :math:`q_{in}` the nearest point 1 % of the range inside. With an exact :math:`\hat g`, at
+        :math:`q = q_{in}` and no effort limit active, it only removes kinetic energy:
+        :math:`V = \tfrac12\dot q^T M\dot q` has :math:`\dot V = \dot q^T(\tau - g) = -\dot q^T K_d\dot q`
+        (:math:`\dot M - 2C` skew). Otherwise it is a heuristic. The estimate is not updated."""
         self.counts["recover"] += 1
         self.command_mode, self.recovering = "recover", True
         b = self.bounds
