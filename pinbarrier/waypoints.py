@@ -29,6 +29,7 @@ from __future__ import annotations
 import csv
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -239,9 +240,9 @@ class WaypointTrajectory:
 class _Polynomial:
     """Per-joint scipy piecewise polynomials (or one vector-valued spline)."""
 
-    def __init__(self, q: object, nv: int) -> None:
+    def __init__(self, q: Any, nv: int) -> None:
         self.nv = nv
-        parts = q if isinstance(q, list) else [q]
+        parts: list[Any] = q if isinstance(q, list) else [q]
         self._q = parts
         self._dq = [s.derivative() for s in parts]
         self._ddq = [s.derivative(2) for s in parts]
@@ -258,7 +259,7 @@ class _Polynomial:
         return q[0], dq[0], ddq[0]
 
     def knots(self, duration: float) -> FloatArray:
-        return np.asarray(self._q[0].x, dtype=float)
+        return np.asarray(self._q[0].x, dtype=np.float64)
 
 
 class _Ruckig:

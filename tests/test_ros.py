@@ -181,3 +181,14 @@ def test_stopped_joint_states_hold_then_zero(tmp_path) -> None:
     after = np.flatnonzero(mode[zero[-1] :] == "hold")
     assert s["final_status"]["counts"]["watchdog"] == 1
     assert after.size > 50  # states came back: holding where the arm is (the trajectory was dropped)
+
+
+def test_a_non_finite_law_output_is_never_published(core: ControlCore, monkeypatch: pytest.MonkeyPatch) -> None:
+    t = _settle(core)
+
+    def broken(*args: object) -> np.ndarray:
+        raise pb.NonFiniteError("torque at joint 'joint1' is nan")
+
+    monkeypatch.setattr(core.law, "step", broken)
+    tau = core.on_state(t, Q0.copy(), np.zeros(2))
+    assert core.command_mode == "bad" and "not finite" in core.last_bad and np.isfinite(tau).all()

@@ -193,7 +193,7 @@ class ControlCore:
         try:
             tau = self.law.step(q, dq, q_d, dq_d, ddq_d, min(dt, self.max_dt) if dt > 0 else self.T)
         except NonFiniteError as exc:
-            return self._bad(f"law output not finite: {exc}")
+            return self._bad(f"law output not finite: {exc}", t)
         self.q_good, self.dq_good, self.t_good = q.copy(), dq.copy(), t
         self.counts["good"] += 1
         self._margins(q, dq)
@@ -545,8 +545,9 @@ def run_node(
                 if worker[0] is not None and worker[0].is_alive():
                     reason, pre = "a trajectory is still being checked: send the next one later", True
                 else:
-                    worker[0] = threading.Thread(target=prepare, args=args, daemon=True)
-                    worker[0].start()
+                    thread = threading.Thread(target=prepare, args=args, daemon=True)
+                    worker[0] = thread
+                    thread.start()
                     return
         refused(reason, pre)
 

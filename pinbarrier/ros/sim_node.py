@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -80,7 +81,7 @@ def run_sim(
     node = rclpy.create_node("pinbarrier_sim")
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, JOINT_STATES, qos)
-    cmd = {"tau": np.zeros(n), "t": -np.inf, "bad": 0, "count": 0}
+    cmd: dict[str, Any] = {"tau": np.zeros(n), "t": -np.inf, "bad": 0, "count": 0}
 
     def on_command(msg: Float64MultiArray) -> None:
         t = time.monotonic()
