@@ -53,7 +53,9 @@ def in_process(arm: str, rate: float, payload_fraction: float, velocity_fraction
     return {"rms_rad": float(np.sqrt(np.mean(e**2))), "crossings": int((res.fine_margins <= 0).sum())}
 
 
-def with_delay(arm: str, rate: float, delay: int, payload_fraction: float, velocity_fraction: float) -> dict:
+def with_delay(
+    arm: str, rate: float, delay: int, payload_fraction: float, velocity_fraction: float, law_period: float = 1.0
+) -> dict:
     """The ROS loop's plant and law in one process, the command applied ``delay`` samples late (no jitter):
     how much transport delay the loop tolerates."""
     from pinbarrier.simulation import RigidBodyPlant
@@ -63,7 +65,7 @@ def with_delay(arm: str, rate: float, delay: int, payload_fraction: float, veloc
     points = np.vstack([start_position(bounds), test_waypoints(bounds)])
     traj = pb.WaypointTrajectory.through(points, bounds, velocity_fraction=velocity_fraction)
     h = 1.0 / rate
-    law = pb.make_controller("barrier", robot, bounds, control_period=h)
+    law = pb.make_controller("barrier", robot, bounds, control_period=law_period * h)  # what the law is told
     plant = RigidBodyPlant(robot.with_payload(payload_kg(robot, payload_fraction)))
     q, dq = start_position(bounds), np.zeros(robot.nv)
     sent = [np.zeros(robot.nv)] * (delay + 1)
@@ -90,13 +92,14 @@ def main() -> None:
     p.add_argument("--no-realtime", action="store_true", help="run without SCHED_FIFO")
     p.add_argument("--json", type=Path, help="also write the rows here")
     p.add_argument("--delays", nargs="+", type=int, help="instead: in-process runs with this many samples of delay")
+    p.add_argument("--law-period", type=float, default=1.0, help="with --delays: the law is told K sample periods")
     args = p.parse_args()
     if args.delays:
         print("| arm | rate | delay [samples] | RMS | worst margin (negative: crossed) |\n|---|---|---|---|---|")
         for arm in args.arms:
             for rate in args.rates:
                 for d in args.delays:
-                    r = with_delay(arm, rate, d, args.payload_fraction, args.velocity_fraction)
+                    r = with_delay(arm, rate, d, args.payload_fraction, args.velocity_fraction, args.law_period)
                     print(
                         f"| {arm} | {rate:g} Hz | {d} | {r['rms_rad']:.4f} rad | {r['worst_margin']:.4g} |", flush=True
                     )
