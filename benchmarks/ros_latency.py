@@ -32,14 +32,14 @@ from pathlib import Path
 import numpy as np
 
 import pinbarrier as pb
-from pinbarrier.ros.harness import closed_loop, payload_kg, test_waypoints
+from pinbarrier.ros.harness import closed_loop, loop_waypoints, payload_kg
 from pinbarrier.ros.sim_node import start_position
 
 
 def in_process(arm: str, rate: float, payload_fraction: float, velocity_fraction: float) -> dict[str, float]:
     robot = pb.Robot.from_example(arm)
     bounds = pb.JointBounds.from_robot(robot)
-    points = np.vstack([start_position(bounds), test_waypoints(bounds)])
+    points = np.vstack([start_position(bounds), loop_waypoints(bounds)])
     traj = pb.WaypointTrajectory.through(points, bounds, velocity_fraction=velocity_fraction)
     ctrl = pb.make_controller("barrier", robot, bounds, control_period=1.0 / rate)
     res = pb.simulate(
@@ -62,7 +62,7 @@ def with_delay(
 
     robot = pb.Robot.from_example(arm)
     bounds = pb.JointBounds.from_robot(robot)
-    points = np.vstack([start_position(bounds), test_waypoints(bounds)])
+    points = np.vstack([start_position(bounds), loop_waypoints(bounds)])
     traj = pb.WaypointTrajectory.through(points, bounds, velocity_fraction=velocity_fraction)
     h = 1.0 / rate
     law = pb.make_controller("barrier", robot, bounds, control_period=law_period * h)  # what the law is told

@@ -160,7 +160,9 @@ def test_closed_loop_with_unknown_payload(tmp_path, arm: str, domain: int) -> No
 
 @pytest.mark.slow
 def test_stopped_joint_states_hold_then_zero(tmp_path) -> None:
-    s = _loop(tmp_path, "two_link", 43, rate=500, payload_fraction=0.2, half=True, stop_after=0.5)
+    # the points are sent with times (the other loops send them untimed): a cubic spline through them
+    s = _loop(tmp_path, "two_link", 43, rate=500, payload_fraction=0.2, half=True, stop_after=1.0, spacing=3.0)
+    assert s["trajectory_s"] == 6.0
     node = np.load(tmp_path / "node.npz")
     modes = [str(m) for m in node["modes"]]
     mode = np.array([modes[i] for i in node["mode"]])

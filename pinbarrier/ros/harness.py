@@ -26,7 +26,7 @@ import numpy as np
 from .netns import assert_isolated, run_isolated
 
 
-def test_waypoints(bounds: Any, fraction: float = 0.9, full: bool = True) -> np.ndarray:
+def loop_waypoints(bounds: Any, fraction: float = 0.9, full: bool = True) -> np.ndarray:
     """From the middle to +``fraction`` of each half-range, then (``full``) to −``fraction``, and back to the middle."""
     from .sim_node import start_position
 
@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fraction", type=float, default=0.9, help="waypoints at this fraction of each half-range")
     p.add_argument("--refuse-first", action="store_true", help="send a trajectory outside the bounds first")
     p.add_argument("--stop-after", type=float, help="freeze the plant process S s into the trajectory, for 1 s")
+    p.add_argument("--spacing", type=float, help="send the points S s apart (timed), not untimed")
     p.add_argument("--shuffle", action="store_true", help="the plant publishes reversed names + an extra joint")
     p.add_argument("--hold", type=float, default=0.0, help="seconds to hold before sending the trajectory")
     args = p.parse_args(argv)
@@ -165,11 +166,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise RuntimeError(f"a node exited while waiting for {what}; see {out}/*.log")
             rclpy.spin_once(drv, timeout_sec=0.05)
 
-    def send(points: np.ndarray) -> None:
+    def send(points: np.ndarray, spacing: float | None = None) -> None:
         msg = JointTrajectory()
         msg.joint_names = list(robot.joint_names)
-        for q in points:  # no times: the node times them with ruckig
-            msg.points.append(JointTrajectoryPoint(positions=q.tolist(), time_from_start=Duration()))
+        for k, q in enumerate(points):  # no times: the node times them with ruckig
+            t = 0.0 if spacing is None else (k + 1) * spacing
+            stamp = Duration(sec=int(t), nanosec=int(round((t % 1.0) * 1e9)))
+            msg.points.append(JointTrajectoryPoint(positions=q.tolist(), time_from_start=stamp))
         traj_pub.publish(msg)
 
     try:
@@ -182,14 +185,14 @@ def main(argv: list[str] | None = None) -> int:
         spin_until(lambda: time.monotonic() > end_hold, args.hold + 5, "the hold")
         if args.refuse_first:
             before = statuses[-1]["counts"]["refused"]
-            bad = test_waypoints(bounds, 0.9)
+            bad = loop_waypoints(bounds, 0.9)
             bad[0, 0] = bounds.q_upper[0] + 0.1  # first joint past its upper bound
             send(bad)
             spin_until(lambda: statuses[-1]["counts"]["refused"] > before, 10, "the refusal")
             summary["refusals"].append(statuses[-1]["last_refusal"])
             summary["mode_after_refusal"] = statuses[-1]["mode"]
         accepted, refused = statuses[-1]["counts"]["accepted"], statuses[-1]["counts"]["refused"]
-        send(test_waypoints(bounds, args.fraction, full=not args.half))
+        send(loop_waypoints(bounds, args.fraction, full=not args.half), args.spacing)
         spin_until(
             lambda: statuses[-1]["counts"]["accepted"] > accepted or statuses[-1]["counts"]["refused"] > refused,
             10,
