@@ -194,3 +194,13 @@ def test_a_non_finite_law_output_is_never_published(core: ControlCore, monkeypat
     monkeypatch.setattr(core.law, "step", broken)
     tau = core.on_state(t, Q0.copy(), np.zeros(2))
     assert core.command_mode == "bad" and "not finite" in core.last_bad and np.isfinite(tau).all()
+
+
+def test_cli_refuses_bad_options_before_starting_anything(capsys: pytest.CaptureFixture[str]) -> None:
+    from pinbarrier.cli import main
+
+    assert main(["ros", "two_link", "--watchdog", "0"]) == 2
+    assert "--watchdog must be > 0" in capsys.readouterr().err
+    assert main(["ros-sim", "two_link", "--rate", "0"]) == 2
+    assert "--rate must be > 0" in capsys.readouterr().err
+    assert main(["ros", "no_such_arm"]) == 2
