@@ -13,6 +13,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import pinbarrier as pb
 from pinbarrier.errors import IsolationError
@@ -204,3 +206,36 @@ def test_cli_refuses_bad_options_before_starting_anything(capsys: pytest.Capture
     assert main(["ros-sim", "two_link", "--rate", "0"]) == 2
     assert "--rate must be > 0" in capsys.readouterr().err
     assert main(["ros", "no_such_arm"]) == 2
+
+
+_ROBOT = pb.Robot.from_example("two_link")
+_event = st.tuples(
+    st.sampled_from(["good", "nan", "jump", "outside", "missing", "timer", "late"]),
+    st.floats(-1.0, 1.0),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_event, min_size=1, max_size=60))
+def test_every_command_is_finite_and_within_the_effort_limits(events: list) -> None:
+    core = ControlCore(_ROBOT, pb.JointBounds.from_robot(_ROBOT), control_period=2e-3)
+    t, q = 0.0, Q0.copy()
+    for kind, x in events:
+        t += 0.2 if kind == "late" else 2e-3
+        if kind == "timer":
+            tau = core.on_timer(t)
+            if tau is None:
+                continue
+        elif kind == "missing":
+            tau = core.on_state(t, None, None, "joint(s) ['joint1'] missing from /joint_states")
+        else:
+            q = q + 0.004 * x
+            meas = {
+                "nan": np.array([np.nan, q[1]]),
+                "jump": q + 1.0,
+                "outside": np.array([4.1 + abs(x), q[1]]),
+            }.get(kind, q)
+            tau = core.on_state(t, meas, np.array([x, -x]))
+        assert tau.shape == (2,) and np.isfinite(tau).all()
+        assert (np.abs(tau) <= core.limit).all()
+        assert core.command_mode in ("hold", "tracking", "bad", "watchdog-hold", "watchdog-zero", "recover")

@@ -246,9 +246,12 @@ class ControlCore:
         return np.clip(tau, -self.limit, self.limit) if np.isfinite(tau).all() else self.hold_command()
 
     def brake_command(self) -> FloatArray:
-        """The law's torque for stopping at the last good state (zero if there was none)."""
+        """The law's torque for stopping at the last good state (zero if there was none; the gravity hold if
+        the last state seen was outside the bounds, where the law is not defined)."""
         if self.q_good is None:
             return self.zeros.copy()
+        if not self.bounds_hold(self.q_good, self.dq_good):  # last seen outside (recovering): the law is not defined
+            return self.hold_command()
         try:
             tau, _ = self.ctrl.compute(self.q_good, self.dq_good, self.q_good, self.zeros, self.zeros)
         except PinbarrierError:
