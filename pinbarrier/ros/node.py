@@ -481,7 +481,9 @@ def run_node(
     rclpy.init()
     node = rclpy.create_node("pinbarrier")
     logger = node.get_logger()
-    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # the newest state is the one that counts
+    # commands: reliable, what JointGroupEffortController's subscription asks for; states: best effort
+    # (sensor-data style, matches a reliable publisher too): a lost state is not resent, the next one counts
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64MultiArray, COMMANDS, qos)
     status_pub = node.create_publisher(String, STATUS, 10)
     names = robot.joint_names
@@ -599,7 +601,9 @@ def run_node(
     def send_status() -> None:
         status_pub.publish(String(data=json.dumps(core.status(time.monotonic()))))
 
-    node.create_subscription(JointState, JOINT_STATES, on_joint_state, qos)
+    node.create_subscription(
+        JointState, JOINT_STATES, on_joint_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, 10)
     node.create_timer(min(0.005, watchdog / 2), on_watchdog)
     node.create_timer(1.0 / status_rate, send_status)

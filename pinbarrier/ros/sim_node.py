@@ -92,7 +92,9 @@ def run_sim(
         cmd["tau"], cmd["t"] = tau, t
         cmd["count"] += 1
 
-    node.create_subscription(Float64MultiArray, COMMANDS, on_command, qos)
+    node.create_subscription(
+        Float64MultiArray, COMMANDS, on_command, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     executor = make_executor()
     executor.add_node(node)
     logger = node.get_logger()
