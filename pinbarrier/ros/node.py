@@ -7,12 +7,14 @@ Topics (ros2_control conventions):
 * publishes ``/effort_controller/commands`` (``std_msgs/Float64MultiArray``, the robot's joint order, what
   ``JointGroupEffortController`` listens to) once per received joint state;
 * subscribes ``/pinbarrier/joint_trajectory`` (``trajectory_msgs/JointTrajectory``): followed from the
-  moment it arrives, built as a :class:`~pinbarrier.waypoints.WaypointTrajectory` and checked against the
-  bounds first; refused (logged, and reported on the status topic) if it leaves them;
+  moment it is checked, built as a :class:`~pinbarrier.waypoints.WaypointTrajectory` from the current hold
+  position and checked against the bounds first (in a worker thread, beside the control callbacks);
+  refused (logged, and reported on the status topic) if it leaves them, or while another one runs;
 * publishes ``/pinbarrier/status`` (``std_msgs/String``, JSON) at a low rate.
 
-Each command is computed with the period measured between the receive times of two good joint
-states (capped at ``max_dt``, so that one late sample cannot make one huge estimate update).
+Each command is computed with the period measured between two joint states: between their header
+stamps (their sampling times) when they carry them, else between their receive times; capped at
+``max_dt`` (5 periods), so that one late sample cannot make one huge estimate update.
 
 What it commands, and why (``mode`` in the status):
 
@@ -36,7 +38,8 @@ bad sample (``bad``)
     back to 1 % inside the range, :math:`\tau = \hat g(q) - K_d(\dot q - \Lambda(q_{in} - q))`. Back
     inside, the node holds the position it then measures (the trajectory is dropped).
 ``watchdog-hold``
-    No good joint state for ``watchdog`` seconds (states late or stopped): a timer publishes
+    No good joint state for ``watchdog`` seconds (default 50 ms; states late or stopped): a 5 ms timer
+    publishes
     :math:`\hat g(q_g) = Y(q_g, 0, 0, 0)\hat\theta`, the estimated gravity torque at the last good
     position, for ``hold_time`` seconds. Without measurements no feedback is possible; this torque
     neither drives the arm nor lets it fall near :math:`q_g` (exactly so if the estimate were exact
