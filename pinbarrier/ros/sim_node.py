@@ -2,12 +2,16 @@ r"""``pinbarrier_sim``: the project's Pinocchio plant as a ROS 2 node, on the to
 
 Every ``1/rate`` seconds (an absolute schedule on the monotonic clock) the node, at tick :math:`k`:
 
-1. publishes the state :math:`x_k = (q_k, \dot q_k)` on ``/joint_states`` (the robot's joint names);
-2. takes the newest effort command received *before* that instant from ``/effort_controller/commands``
+1. takes the newest effort command received *before* that instant from ``/effort_controller/commands``
    (zero-order hold; zero until the first one), saturated at the URDF effort limits;
-3. integrates the true robot (not before the first command arrives: until then the arm is held where it
-   is, as a real arm's brakes hold it before a controller is up; DDS discovery takes a second or two) (the URDF plus ``payload`` kg on the last link, which the controller does
-   not know) over one period with RK4 (``substeps`` steps), checking the bounds at every substep.
+2. publishes the state :math:`x_k = (q_k, \dot q_k)` on ``/joint_states`` (the robot's joint names),
+   stamped with its sampling time;
+3. integrates the true robot (the URDF plus ``payload`` kg on the last link, which the controller does
+   not know) from :math:`x_k` over one period with RK4 (``substeps`` steps), checking the bounds at
+   every substep. This is computed just before step 2, so that the answer to :math:`x_k` does not
+   wait behind it. Nothing is integrated before the first command arrives: until then the arm is held
+   where it is, as a real arm's brakes hold it before a controller is up (DDS discovery takes a
+   second or two).
 
 The command computed from :math:`x_k` arrives after :math:`x_k` was published, so at best it acts
 from tick :math:`k+1`: there is **one sample of transport delay** in the loop (the in-process
@@ -120,6 +124,18 @@ def run_sim(
             elapsed = now - t_start
             if duration is not None and elapsed >= duration:
                 break
+            tau = np.clip(cmd["tau"], -limit, limit)  # the newest command received before this tick
+            cmd_t = cmd["t"]
+            q_next, dq_next = q, dq  # brakes on until a controller commands: the state is held
+            if cmd["count"]:
+                # x_{k+1} from x_k under tau, computed before x_k is published so that the answer to x_k
+                # does not wait behind the integration (the physics is the same either way)
+                for _ in range(substeps):
+                    q_next, dq_next = plant.step(q_next, dq_next, tau, h / substeps)
+                    np.minimum(ext[0], q_next, out=ext[0])
+                    np.maximum(ext[1], q_next, out=ext[1])
+                    np.minimum(ext[2], dq_next, out=ext[2])
+                    np.maximum(ext[3], dq_next, out=ext[3])
             publish = stop_after is None or elapsed < stop_after
             if publish:
                 msg = JointState()
@@ -132,22 +148,12 @@ def run_sim(
                 msg.velocity = [*vel, 0.0] if shuffle else vel
                 pub.publish(msg)
                 last_pub = time.monotonic()
-            tau = np.clip(cmd["tau"], -limit, limit)  # the newest command received before this tick
-            rows.append((last_pub if publish else now, np.nan, cmd["t"], int(publish)))
+            rows.append((last_pub if publish else now, np.nan, cmd_t, int(publish)))
             pending = len(rows) - 1 if publish else None
             qs.append(q.copy())
             dqs.append(dq.copy())
             taus.append(tau)
-            if not cmd["count"]:  # brakes on until a controller commands: the state is held
-                next_t += h
-                k += 1
-                continue
-            for _ in range(substeps):
-                q, dq = plant.step(q, dq, tau, h / substeps)
-                np.minimum(ext[0], q, out=ext[0])
-                np.maximum(ext[1], q, out=ext[1])
-                np.minimum(ext[2], dq, out=ext[2])
-                np.maximum(ext[3], dq, out=ext[3])
+            q, dq = q_next, dq_next
             if not (np.isfinite(q).all() and np.isfinite(dq).all()):
                 logger.error("plant state is not finite: stopping")
                 break
