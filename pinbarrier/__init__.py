@@ -26,6 +26,7 @@ from .errors import (
     BoundsError,
     ConfigError,
     InertiaError,
+    IsolationError,
     JointError,
     NonFiniteError,
     OutputPathError,
@@ -43,6 +44,7 @@ from .safety import Certificate, SafetyFilter, Uncertainty, certify
 from .simulation import RunConfig, simulate, track
 from .trajectories import Desired, SeedTrajectory, SumOfSines
 from .transform import BarrierTransform
+from .waypoints import WaypointTrajectory
 
 __version__ = "0.1.0"
 
@@ -56,6 +58,7 @@ __all__ = [
     "Controller",
     "Desired",
     "InertiaError",
+    "IsolationError",
     "JointBounds",
     "JointError",
     "LawTerms",
@@ -80,6 +83,7 @@ __all__ = [
     "TrackingResult",
     "URDFError",
     "Uncertainty",
+    "WaypointTrajectory",
     "bundled_urdf",
     "certify",
     "example_robot_data_dir",

@@ -2,13 +2,15 @@
 
 ::
 
-    pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed] [--duration S]
+    pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed|FILE.csv] [--duration S]
                      [--controller LAW] [--config FILE.toml]
                      [--out run.npz] [--plot DIR] [--html run.html] [--view]
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
     pinbarrier demo two-link|panda [--out DIR] [--duration S]
     pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] ...  (exit 4: not certified)
+    pinbarrier ros URDF|ARM [--lock J ...] [--controller LAW] [--config FILE.toml]
+    pinbarrier ros-sim URDF|ARM [--payload KG] [--rate HZ]
 
 ``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
 arm (``panda``, ``ur5``, ...; fingers locked). ``LAW`` is any registered law
@@ -29,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import TRAJECTORIES, Config, bounds_for, load_config, run
+from .config import Config, bounds_for, load_config, run
 from .controllers import CONTROLLERS
 from .errors import ConfigError, PinbarrierError
 from .results import TrackingResult
@@ -244,7 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("track", help="track a trajectory while keeping every joint inside its bounds")
     add_robot(p)
-    p.add_argument("--trajectory", choices=TRAJECTORIES, help="sine: one sinusoid per joint; seed: eq. (48)")
+    p.add_argument(
+        "--trajectory", help="sine: one sinusoid per joint; seed: eq. (48); or a waypoints .csv (header: joint names)"
+    )
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
@@ -276,6 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .safety.cli import add_check_parser  # the certificate (issue 10): pinbarrier check URDF ...
 
     add_check_parser(sub, add_robot)
+
+    from .ros.cli import add_commands as add_ros_commands  # ros, ros-sim (rclpy imported only when they run)
+
+    add_ros_commands(sub, add_robot)
     return parser
 
 

@@ -102,8 +102,10 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             raise ConfigError(f"{where}: [{key}] must be a table, got {type(value).__name__} {value!r}")
     if cfg.controller not in CONTROLLERS:
         raise ConfigError(f"{where}: controller {cfg.controller!r} is unknown; choose one of {sorted(CONTROLLERS)}")
-    if cfg.trajectory not in TRAJECTORIES:
-        raise ConfigError(f"{where}: trajectory {cfg.trajectory!r} is unknown; choose one of {list(TRAJECTORIES)}")
+    if cfg.trajectory not in TRAJECTORIES and not cfg.trajectory.lower().endswith(".csv"):
+        raise ConfigError(
+            f"{where}: trajectory {cfg.trajectory!r} is unknown; choose one of {list(TRAJECTORIES)} or a waypoints .csv"
+        )
     for key, lo, hi in (("duration", 0, np.inf), ("control_period", 0, np.inf), ("fraction", 0, 1)):
         if not lo < getattr(cfg, key) < hi or (key == "fraction" and cfg.fraction >= 1):
             raise ConfigError(f"{where}: {key} must be in ({lo}, {hi}), got {getattr(cfg, key)}")
@@ -190,6 +192,12 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         if robot.nv != 2:
             raise ConfigError(f"trajectory 'seed' is the seed's 2-joint eq. (48); {robot.name} has {robot.nv} joints")
         desired: Any = SeedTrajectory()
+    elif cfg.trajectory.lower().endswith(".csv"):
+        from .waypoints import WaypointTrajectory
+
+        desired = WaypointTrajectory.from_csv(cfg.trajectory, bounds)
+        if desired.duration > cfg.duration:
+            print(f"note: the waypoints last {desired.duration:.3f} s, the run {cfg.duration:g} s (--duration)")
     else:
         desired = SumOfSines.within(bounds, fraction=cfg.fraction)
     plant = robot.with_payload(cfg.payload) if cfg.payload > 0 else None

@@ -66,3 +66,7 @@ class UncertaintyError(ConfigError):
 
 class NotCertifiedError(PinbarrierError):
     """The safety certificate refused a run: the bounds cannot be guaranteed for the declared set."""
+
+
+class IsolationError(PinbarrierError):
+    """A ROS 2 run could not be put in its own network namespace (only loopback), so it was not started."""
