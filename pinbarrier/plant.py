@@ -89,6 +89,10 @@ class RigidBodyPlant:
         self._z = z = np.zeros((4, 3 * n))  # row i: stage i's (q_i, v_i, a_i)
         self._qi = [z[i, :n] for i in range(4)]
         self._vi = [z[i, n : 2 * n] for i in range(4)]
+        x = np.zeros(n)  # compile (or load from numba's cache) the kernels now, not at the first step
+        rk4_first(np.zeros_like(z), x, x, x, 0.0)
+        rk4_stage(np.zeros_like(z), x, 2, 0.0)
+        rk4_final(np.zeros_like(z), x, 0.0, np.empty(2 * n))
 
     def _fd(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         robot = self.robot

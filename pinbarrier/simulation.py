@@ -249,6 +249,7 @@ class _Log:
         # (rounding is monotone), and one compiled call per substep is cheaper than the margins.
         self.ext = np.array([np.full(n, np.inf), np.full(n, -np.inf)] * 2)
         self.q_min, self.q_max, self.dq_min, self.dq_max = self.ext
+        record_state(np.zeros(n), np.zeros(n), self.ext.copy())  # compile (or load) it now, not in the loop
         self.k = 0
 
     def record(self, q: FloatArray, dq: FloatArray) -> bool:

@@ -309,3 +309,24 @@ def test_barrier_options(gains: dict, ur5: pb.Robot) -> None:
         assert _close(ref.theta_hat, ctrl.theta_hat) < RTOL
         assert np.max(np.abs(ref.d_hat - ctrl.d_hat)) <= RTOL * max(np.max(np.abs(ref.d_hat)), 1e-300)
         assert ref.scale == pytest.approx(ctrl.scale, rel=RTOL)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_kernels_are_ready_when_the_law_is_built(law: str, two_link: pb.Robot) -> None:
+    """Compiled (or loaded from the cache) at construction, never at the first sample of a loop; the
+    warm-up leaves the estimate and the law's state as they were."""
+    ctrl = make_controller(law, two_link)
+    if kernels.COMPILED:
+        assert type(ctrl).terms.signatures and kernels.torque.signatures and kernels.adapt.signatures
+    np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta0)
+    assert getattr(ctrl, "scale", 1.0) == 1.0 and not np.any(getattr(ctrl, "d_hat", 0.0))
+
+
+def test_plant_kernels_are_ready_when_the_plant_is_built(two_link: pb.Robot) -> None:
+    """A plant node's first step must not stall on numba (measured: a 60-sample watchdog trip at a
+    ROS plant node's start when the RK4 kernels compiled at the first step)."""
+    from pinbarrier import plant
+
+    RigidBodyPlant(two_link.copy())
+    if kernels.COMPILED:
+        assert plant.rk4_first.signatures and plant.rk4_stage.signatures and plant.rk4_final.signatures

@@ -110,7 +110,7 @@ def test_from_csv_and_track(tmp_path, panda: tuple) -> None:
     bad.write_text("panda_joint1\n0.0\n")
     with pytest.raises(ConfigError, match="no column for joint"):
         WaypointTrajectory.from_csv(bad, b)
-    res = pb.track(robot, traj, duration=traj.duration, control_period=2e-3)
+    res = pb.track(robot, traj, duration=np.ceil(traj.duration / 2e-3) * 2e-3, control_period=2e-3)
     assert res.completed and res.fine_margins.min() > 0
 
 

@@ -353,6 +353,11 @@ class BarrierLaw(Controller):
         }  # fmt: skip
         return table(Params, values, self.robot.nv)
 
+    def _warm_up(self) -> None:
+        super()._warm_up()
+        z = np.zeros(self.robot.nv)
+        kernels.clip_step(z, z, z, self.d_box, np.empty_like(z))  # the disturbance estimate's update
+
     def reset(self, theta0: ArrayLike | None = None) -> None:
         super().reset(theta0)
         self.d_hat = np.zeros(self.robot.nv)

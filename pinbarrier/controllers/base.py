@@ -102,7 +102,17 @@ def normalized_adaptation_gain(robot: Robot, bounds: JointBounds, rate: float = 
     return gamma
 
 
-class Controller(abc.ABC):
+class _CompiledAtConstruction(abc.ABCMeta):
+    """Runs :meth:`Controller._warm_up` once the law is fully constructed (its subclass included), so
+    that numba compiles or loads the kernels then, never at the first sample of a control loop."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        law = super().__call__(*args, **kwargs)
+        law._warm_up()
+        return law
+
+
+class Controller(metaclass=_CompiledAtConstruction):
     """Adaptive tracking law on a :class:`~pinbarrier.robot.Robot` model.
 
     Args:
@@ -274,6 +284,22 @@ class Controller(abc.ABC):
         return self._out[DQ_R].copy(), self._out[DDQ_R].copy()
 
     # ------------------------------------------------------------------ machinery
+    def _warm_up(self) -> None:
+        """Build the parameter table and run every kernel once on a state inside the bounds (the
+        estimate, the law's own state and its results are left as they were)."""
+        self._P = self.parameters()
+        pos, vel = self.bounds.position, self.bounds.velocity
+        q, dq = np.array(pos.center, dtype=float), np.array(vel.center, dtype=float)
+        state = self.__dict__.copy()
+        try:
+            Y, qc = self._evaluate((q, dq, q, dq, np.zeros_like(q)))
+            self._command(Y, self._theta.copy(), self._aux, qc)
+            lo, up, theta = self.box.lower, self.box.upper, self._theta.copy()
+            kernels.adapt(theta, Y, self._rows[W], np.zeros_like(theta), lo, up)
+            kernels.adapt_rate(theta, Y, self._rows[W], self.gamma, lo, up, np.empty_like(theta))
+        finally:
+            self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
+
     def _evaluate(self, x: tuple[FloatArray, ...], regressor: bool = True) -> tuple[FloatArray, FloatArray]:
         """Run the terms kernel on the checked inputs ``x``; the regressor and the configuration."""
         if self._P is None:
