@@ -377,45 +377,66 @@ def _run_continuous(
     bounds: JointBounds,
     progress: Callable[[float], None] | None,
 ) -> str:
-    from scipy.integrate import solve_ivp
+    # One pass of pinbarrier.integrate over the whole run: a trial point outside the law's domain
+    # rejects the step; only the solution reaching a bound (or a law undefined on it) ends the run.
+    from .integrate import integrate
 
-    n, p = plant.nv, plant.n_parameters
+    n = plant.nv
 
     def rhs(t: float, x: FloatArray) -> FloatArray:
         qx, dqx, th = x[:n], x[n : 2 * n], x[2 * n :]
         tau, dth = ctrl.compute(qx, dqx, *desired(t), theta_hat=th)
         return np.concatenate([dqx, plant.forward_dynamics(qx, dqx, _saturate(tau, limit)), dth])
 
-    x = np.concatenate([q, dq, ctrl.theta_hat])
-    seg = max(1, int(round(0.05 / T)))  # integrate 50 ms pieces so a failure keeps the earlier ones
-    for start in range(0, len(times), seg):
-        ts = times[start : start + seg + 1]
-        t_end = ts[-1] if start + seg < len(times) else times[-1] + T
-        grid = np.append(ts[:seg], t_end) if start + seg < len(times) else np.append(ts, t_end)
+    def margins(t: float, x: FloatArray) -> FloatArray:
+        return np.concatenate(bounds.margins(x[:n], x[n : 2 * n]))
+
+    x0 = np.concatenate([q, dq, ctrl.theta_hat])
+    t_end = float(times[-1]) + T
+    sol = integrate(
+        rhs, (float(times[0]), t_end), x0, times, max_step=T, events=margins, terminal=False, progress=progress
+    )
+    for k, x in enumerate(sol.x):
+        xq, xdq, th = x[:n], x[n : 2 * n], x[2 * n :]
         try:
-            sol = solve_ivp(rhs, (grid[0], grid[-1]), x, t_eval=grid, rtol=1e-7, atol=1e-9, max_step=T)
-        except NonFiniteError as exc:
-            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite controller output: {exc}"
-        if not sol.success or not np.isfinite(sol.y).all():
-            return f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite state ({sol.message})"
-        for j in range(sol.y.shape[1] - 1):
-            k = start + j
-            xq, xdq, th = sol.y[:n, j], sol.y[n : 2 * n, j], sol.y[2 * n :, j]
-            try:
-                tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
-            except NonFiniteError as exc:
-                return f"stopped at t = {times[k]:.4g} s: non-finite controller output: {exc}"
-            log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
-            log.tau_cmd[k], log.tau[k] = tau_cmd, _saturate(tau_cmd, limit)
-            log.margins(bounds, xq, xdq)
-            log.k = k + 1
-        x = sol.y[:, -1]
-        log.margins(bounds, x[:n], x[n : 2 * n])
-        if progress is not None:
-            progress(min(1.0, (start + seg) / len(times)))
+            tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
+        except NonFiniteError as exc:  # the solution itself left the law's domain between two steps
+            crossed = [c for c in sol.crossings if c.t <= times[k]]
+            if crossed:
+                return _crossing_message(bounds, crossed[-1].index, crossed[-1].t, crossed[-1].x, n)
+            return f"stopped at t = {times[k]:.4g} s: non-finite controller output on the solution: {exc}"
+        log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
+        log.tau_cmd[k], log.tau[k] = tau_cmd, _saturate(tau_cmd, limit)
+        log.margins(bounds, xq, xdq)
+        log.k = k + 1
+    x = sol.x_end
+    log.margins(bounds, x[:n], x[n : 2 * n])
     ctrl.theta_hat = x[2 * n :].copy()
-    _ = p
-    return "completed"
+    if sol.status == "completed":
+        return "completed"
+    if sol.status == "domain":
+        m = margins(sol.t_end, x)
+        i = int(np.argmin(m))
+        width = np.concatenate([bounds.q_upper - bounds.q_lower, bounds.dq_upper - bounds.dq_lower] * 2)[i]
+        if m[i] <= 1e-6 * max(1.0, float(width)):  # at the bound: the law is undefined beyond it
+            return _crossing_message(bounds, i, sol.t_end, x, n)
+        return (
+            f"stopped at t = {sol.t_end:.6g} s: non-finite controller output just ahead of the solution "
+            f"(every bound at least {m[i]:.3g} away): {sol.error}"
+        )
+    return f"stopped at t = {sol.t_end:.6g} s: non-finite state ({sol.message})"
+
+
+def _crossing_message(bounds: JointBounds, i: int, t: float, x: FloatArray, n: int) -> str:
+    """The "bound crossed" message for component ``i`` of :meth:`JointBounds.margins` (concatenated) at ``t``."""
+    side, j = divmod(i, n)
+    kind, end = ("position", "velocity")[side // 2], ("lower", "upper")[side % 2]
+    value = (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)[side][j]
+    z = x[j] if kind == "position" else x[n + j]
+    return (
+        f"bound crossed at t = {t:.6g} s: joint {bounds.joint_names[j]!r} {kind} {z:.6g} reached its "
+        f"{end} bound {value:.6g}"
+    )
 
 
 def _vector(x: ArrayLike, n: int, what: str, names: tuple[str, ...] | None = None) -> FloatArray:
