@@ -73,6 +73,10 @@ class Solution:
     """Every located event, in time order (the terminal one last)."""
     error: Exception | None = None
     """For ``"domain"``: the exception raised at the last rejected trial point."""
+    reach: FloatArray | None = None
+    r"""For ``"domain"``: per component, how far the last rejected step's trial points can lie from
+    ``x_end`` (:math:`h\,\max_i\sum_j|a_{ij}|\,|f(t_{end}, x_{end})|`): the domain's edge is
+    about that close to the solution."""
     message: str = ""
     n_accepted: int = 0
     n_domain_rejected: int = 0
@@ -80,6 +84,9 @@ class Solution:
 
 
 DomainErrors = tuple[type[Exception], ...]
+# A stage of a step of size h from x is x + h sum_j a_ij k_j (the end point x + h sum_j b_j k_j):
+# at most h * max_i sum_j |a_ij| * |f| from x, with |f| near the solution's derivative.
+_STAGE_REACH = float(max(np.abs(RK45.A).sum(axis=1).max(), np.abs(RK45.B).sum()))
 
 
 def integrate(
@@ -145,9 +152,11 @@ def integrate(
     n_acc = n_dom = 0
     last_error: Exception | None = None
 
-    def result(status: Status, t_end: float, x_end: FloatArray, message: str) -> Solution:
+    def result(
+        status: Status, t_end: float, x_end: FloatArray, message: str, reach: FloatArray | None = None
+    ) -> Solution:
         return Solution(
-            status, grid[:k].copy(), out_x[:k].copy(), t_end, x_end, crossings, last_error, message, n_acc, n_dom
+            status, grid[:k].copy(), out_x[:k].copy(), t_end, x_end, crossings, last_error, reach, message, n_acc, n_dom
         )
 
     while solver.status == "running":
@@ -160,9 +169,9 @@ def integrate(
             last_error = exc
             tried = min(solver.h_abs, solver.max_step, t1 - solver.t)
             if tried <= h_min:
-                return result(
-                    "domain", t_old, x_old, f"the solution reached the edge of the domain at t = {t_old:.6g}: {exc}"
-                )
+                reach = tried * _STAGE_REACH * np.abs(solver.f)
+                msg = f"the solution reached the edge of the domain at t = {t_old:.6g}: {exc}"
+                return result("domain", t_old, x_old, msg, reach)
             solver.h_abs = 0.5 * tried
             continue
         if solver.status == "failed":

@@ -416,13 +416,15 @@ def _run_continuous(
         return "completed"
     if sol.status == "domain":
         m = margins(sol.t_end, x)
-        i = int(np.argmin(m))
-        width = np.concatenate([bounds.q_upper - bounds.q_lower, bounds.dq_upper - bounds.dq_lower] * 2)[i]
-        if m[i] <= 1e-6 * max(1.0, float(width)):  # at the bound: the law is undefined beyond it
+        assert sol.reach is not None
+        # how far the rejected trial points reached: |dq| for a position margin, |ddq| for a velocity one
+        near = np.concatenate([sol.reach[:n], sol.reach[:n], sol.reach[n : 2 * n], sol.reach[n : 2 * n]])
+        i = int(np.argmin(m - 2.0 * near))
+        if m[i] <= 2.0 * near[i]:  # the bound is within the trial points' reach: the solution is at it
             return _crossing_message(bounds, i, sol.t_end, x, n)
         return (
             f"stopped at t = {sol.t_end:.6g} s: non-finite controller output just ahead of the solution "
-            f"(every bound at least {m[i]:.3g} away): {sol.error}"
+            f"(every bound at least {m.min():.3g} away): {sol.error}"
         )
     return f"stopped at t = {sol.t_end:.6g} s: non-finite state ({sol.message})"
 

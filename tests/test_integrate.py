@@ -124,14 +124,16 @@ class ZeroTorque(Controller):
 
     name = "zero"
 
-    def __init__(self, *args: object, strict: bool = True, **kwargs: object) -> None:
+    def __init__(self, *args: object, strict: bool = True, q1_min: float = -np.inf, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        self.strict = strict
+        self.strict, self.q1_min = strict, q1_min
 
     def law(self, q: np.ndarray, dq: np.ndarray, q_d: np.ndarray, dq_d: np.ndarray, ddq_d: np.ndarray) -> LawTerms:
         b = self.bounds
         if self.strict and not (b.position.contains(q).all() and b.velocity.contains(dq).all()):
             raise NonFiniteError("zero: outside the bounds")
+        if q[0] <= self.q1_min:
+            raise NonFiniteError(f"zero: undefined for q1 <= {self.q1_min}")
         n, p = self.robot.nv, self.robot.n_parameters
         return LawTerms(np.zeros((n, p)), np.zeros(n), np.zeros(n))
 
@@ -223,3 +225,26 @@ def test_chunked_and_whole_run_integration_agree() -> None:
     assert chunked.shape == whole.x.shape
     assert np.abs(chunked[:, :2] - whole.x[:, :2]).max() < 1e-6  # positions; measured 6e-8 rad
     assert np.abs(chunked[:, 2:4] - whole.x[:, 2:4]).max() < 1e-4  # velocities; measured 2.4e-5 rad/s
+
+
+def test_law_undefined_on_the_solution_inside_the_bounds(falling: tuple[pb.Robot, pb.JointBounds, float]) -> None:
+    """A law whose domain ends inside the bounds (q1 > -0.2): the run ends where the solution meets
+    that edge, reported as non-finite controller output, not as a bound crossing."""
+    robot, bounds, _ = falling
+    wide = pb.JointBounds(bounds.q_lower, bounds.q_upper, (-50.0, -50.0), (50.0, 50.0), robot.joint_names)
+    ctrl = ZeroTorque(robot, wide, kd=1.0, gamma=1.0, q1_min=-0.2)
+    r = pb.simulate(ctrl, robot, _rest, duration=1.0, mode="continuous", q0=[0.0, 0.0], dq0=[0.0, 0.0])
+    assert not r.completed and not r.finite
+    assert "non-finite controller output" in r.message and "every bound at least" in r.message
+    assert not r.message.startswith("bound crossed")
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[2:], robot.forward_dynamics(x[:2], x[2:], np.zeros(2))])
+
+    def edge(t: float, x: np.ndarray) -> float:
+        return x[0] + 0.2
+
+    edge.terminal = True  # type: ignore[attr-defined]
+    ref = solve_ivp(f, (0.0, 1.0), np.zeros(4), events=edge, rtol=1e-10, atol=1e-12, max_step=1e-3)
+    t_stop = float(r.message.split("t = ")[1].split(" s")[0])
+    assert t_stop == pytest.approx(float(ref.t_events[0][0]), abs=1e-6)
