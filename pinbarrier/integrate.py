@@ -31,6 +31,7 @@ that ends early keeps every sample before its end.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -43,7 +44,7 @@ from scipy.optimize import brentq
 from .errors import ConfigError, NonFiniteError
 
 FloatArray = NDArray[np.float64]
-Status = Literal["completed", "event", "domain", "failed"]
+Status = Literal["completed", "event", "domain", "failed", "budget"]
 
 
 @dataclass
@@ -61,7 +62,8 @@ class Solution:
 
     status: Status
     """``"completed"`` (reached the end), ``"event"`` (a terminal event), ``"domain"`` (the
-    solution reached the edge of the right-hand side's domain) or ``"failed"`` (error control)."""
+    solution reached the edge of the right-hand side's domain), ``"failed"`` (error control) or
+    ``"budget"`` (``max_steps`` used up)."""
     t: FloatArray
     """The output times reached, a prefix of ``t_eval``."""
     x: FloatArray
@@ -104,6 +106,8 @@ def integrate(
     h_min: float = 1e-11,
     domain_errors: DomainErrors = (NonFiniteError,),
     progress: Callable[[float], None] | None = None,
+    max_steps: int | None = None,
+    stall: tuple[int, float] | None = None,
 ) -> Solution:
     """Integrate :math:`\\dot x = f(t, x)` over ``t_span``; see the module docstring.
 
@@ -121,6 +125,11 @@ def integrate(
             run with status ``"domain"``.
         domain_errors: the exceptions that mean "outside the domain" (others propagate).
         progress: called with the fraction of ``t_span`` done after each accepted step.
+        max_steps: stop with status ``"budget"`` after this many step attempts (accepted or rejected
+            on the domain): a stiff stretch that an explicit method crosses only in tiny steps ends
+            the run there instead of running for hours.
+        stall: ``(n, span)``: stop with status ``"budget"`` too when the last ``n`` step attempts
+            advanced less than ``span`` in time (a stiff stretch, found sooner than by ``max_steps``).
     """
     t0, t1 = float(t_span[0]), float(t_span[1])
     if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
@@ -149,6 +158,7 @@ def integrate(
     flags = None if events is None else _flags(terminal, np.asarray(events(t0, x0)).size)
     g_prev = None if events is None else np.asarray(events(t0, x0), dtype=float)
     crossings: list[Crossing] = []
+    history: deque[float] = deque(maxlen=stall[0] if stall is not None else 1)
     n_acc = n_dom = 0
     last_error: Exception | None = None
 
@@ -161,6 +171,14 @@ def integrate(
 
     while solver.status == "running":
         t_old, x_old = solver.t, solver.y.copy()
+        attempts = n_acc + n_dom
+        history.append(t_old)  # the times of the last stall[0] attempts
+        stalled = stall is not None and len(history) == stall[0] and t_old - history[0] < stall[1]
+        if (max_steps is not None and attempts >= max_steps) or stalled:
+            h = solver.step_size if solver.step_size is not None else solver.h_abs
+            why = f"the last {stall[0]} advanced less than {stall[1]:.2g}" if stalled and stall else "step budget"
+            msg = f"{attempts} steps used by t = {t_old:.6g} ({why}; last step {h:.2g}: stiff there)"
+            return result("budget", t_old, x_old, msg)
         try:
             msg = solver.step()
         except catch as exc:

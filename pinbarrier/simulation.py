@@ -393,8 +393,19 @@ def _run_continuous(
 
     x0 = np.concatenate([q, dq, ctrl.theta_hat])
     t_end = float(times[-1]) + T
+    # An explicit method needs about one step per period. A stiff stretch (the barrier's gain grows
+    # like B'^2 near a bound) that it crosses only in steps below T/100 would take hours: stop there.
     sol = integrate(
-        rhs, (float(times[0]), t_end), x0, times, max_step=T, events=margins, terminal=False, progress=progress
+        rhs,
+        (float(times[0]), t_end),
+        x0,
+        times,
+        max_step=T,
+        events=margins,
+        terminal=False,
+        progress=progress,
+        max_steps=max(20 * len(times), 100_000),
+        stall=(2000, 20 * T),
     )
     for k, x in enumerate(sol.x):
         xq, xdq, th = x[:n], x[n : 2 * n], x[2 * n :]
@@ -426,7 +437,10 @@ def _run_continuous(
             f"stopped at t = {sol.t_end:.6g} s: non-finite controller output just ahead of the solution "
             f"(every bound at least {m.min():.3g} away): {sol.error}"
         )
-    return f"stopped at t = {sol.t_end:.6g} s: non-finite state ({sol.message})"
+    nearest = float(margins(sol.t_end, x).min())
+    return (
+        f"stopped at t = {sol.t_end:.6g} s: integration {sol.status}: {sol.message}; nearest bound {nearest:.3g} away"
+    )
 
 
 def _crossing_message(bounds: JointBounds, i: int, t: float, x: FloatArray, n: int) -> str:

@@ -248,3 +248,10 @@ def test_law_undefined_on_the_solution_inside_the_bounds(falling: tuple[pb.Robot
     ref = solve_ivp(f, (0.0, 1.0), np.zeros(4), events=edge, rtol=1e-10, atol=1e-12, max_step=1e-3)
     t_stop = float(r.message.split("t = ")[1].split(" s")[0])
     assert t_stop == pytest.approx(float(ref.t_events[0][0]), abs=1e-6)
+
+
+def test_step_budget_stops_a_stiff_run() -> None:
+    """x' = -1e6 (x - cos t): explicit steps are stability-limited to ~3e-6, so 200 attempts cover < 1 ms."""
+    sol = integrate(lambda t, x: -1e6 * (x - np.cos(t)), (0.0, 1.0), [1.0], np.arange(0.0, 1.0, 0.01), max_steps=200)
+    assert sol.status == "budget" and "200 steps used" in sol.message
+    assert 0.0 < sol.t_end < 1e-3 and len(sol.t) == 1
