@@ -37,11 +37,14 @@ class RunStatus(str, Enum):
     """The simulated state stopped being finite."""
     BOUND_CROSSED = "bound crossed"
     """Continuous time: the solution reached a bound where the law is undefined (an event on the dense output)."""
+    INTEGRATION_STOPPED = "integration stopped"
+    """Continuous time: the integrator ran out of its step budget or stalled in a stiff stretch (the
+    solution so far is kept, and it was finite and inside the law's domain)."""
 
     @property
     def finite(self) -> bool:
         """Whether every number of the run stayed finite."""
-        return self in (RunStatus.COMPLETED, RunStatus.BOUND_CROSSED)
+        return self in (RunStatus.COMPLETED, RunStatus.BOUND_CROSSED, RunStatus.INTEGRATION_STOPPED)
 
 
 @dataclass

@@ -5,8 +5,10 @@ r"""Simulated runs: a controller driving a plant, sampled-data or continuous-tim
   effort limits, and the plant :math:`\ddot q = \mathrm{ABA}(q, \dot q, \tau)` of the *true* robot is
   integrated with ``substeps`` classical RK4 steps per period. Bounds are checked on every substep.
 * ``mode="continuous"`` is the reference the seed's analysis assumes: the state
-  :math:`(q, \dot q, \hat\theta)` is integrated by ``scipy.integrate.solve_ivp`` with the controller
-  evaluated continuously (no hold), piecewise so that a failure keeps what came before.
+  :math:`(q, \dot q, \hat\theta)` is integrated over the whole run by :mod:`pinbarrier.integrate`
+  (adaptive RK45) with the controller evaluated continuously (no hold). A trial point of the
+  integrator outside the law's domain rejects the step; only the solution reaching a bound ends the
+  run (an event on the dense output, ``RunStatus.BOUND_CROSSED``), and the samples before it are kept.
 
 A run that goes non-finite (the controller raises :class:`~pinbarrier.errors.NonFiniteError`, or
 the plant state stops being finite) stops cleanly: the result keeps every sample up to then, its
@@ -301,8 +303,10 @@ def _run_sampled(run: _Run, plant: Plant, q: FloatArray, dq: FloatArray) -> tupl
 
 def _run_continuous(run: _Run, plant: Robot, q: FloatArray, dq: FloatArray, desired: Desired) -> tuple[RunStatus, str]:
     ctrl, log, times, limit, progress = run.ctrl, run.log, run.times, run.limit, run.progress
-    T = run.config.control_period
-    from scipy.integrate import solve_ivp
+    T, bounds = run.config.control_period, ctrl.bounds
+    # One pass of pinbarrier.integrate over the whole run: a trial point outside the law's domain
+    # rejects the step; only the solution reaching a bound (or a law undefined on it) ends the run.
+    from .integrate import integrate
 
     n = plant.nv
 
@@ -311,44 +315,75 @@ def _run_continuous(run: _Run, plant: Robot, q: FloatArray, dq: FloatArray, desi
         tau, dth = ctrl.compute(qx, dqx, *desired(t), theta_hat=th)
         return np.concatenate([dqx, plant.forward_dynamics(qx, dqx, saturate(tau, limit)), dth])
 
-    x = np.concatenate([q, dq, ctrl.theta_hat])
-    seg = max(1, int(round(0.05 / T)))  # integrate 50 ms pieces so a failure keeps the earlier ones
-    for start in range(0, len(times), seg):
-        ts = times[start : start + seg + 1]
-        t_end = ts[-1] if start + seg < len(times) else times[-1] + T
-        grid = np.append(ts[:seg], t_end) if start + seg < len(times) else np.append(ts, t_end)
+    def margins(t: float, x: FloatArray) -> FloatArray:
+        return np.concatenate(bounds.margins(x[:n], x[n : 2 * n]))
+
+    x0 = np.concatenate([q, dq, ctrl.theta_hat])
+    t_end = float(times[-1]) + T
+    # An explicit method needs about one step per period. A stiff stretch (the barrier's gain grows
+    # like B'^2 near a bound) that it crosses only in steps below T/100 would take hours: stop there.
+    sol = integrate(
+        rhs,
+        (float(times[0]), t_end),
+        x0,
+        times,
+        max_step=T,
+        events=margins,
+        terminal=False,
+        progress=progress,
+        max_steps=max(20 * len(times), 100_000),
+        stall=(2000, 20 * T),
+    )
+    for k, x in enumerate(sol.x):
+        xq, xdq, th = x[:n], x[n : 2 * n], x[2 * n :]
         try:
-            sol = solve_ivp(rhs, (grid[0], grid[-1]), x, t_eval=grid, rtol=1e-7, atol=1e-9, max_step=T)
-        except NonFiniteError as exc:
+            tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
+        except NonFiniteError as exc:  # the solution itself left the law's domain between two steps
+            crossed = [c for c in sol.crossings if c.t <= times[k]]
+            if crossed:
+                c = crossed[-1]
+                return RunStatus.BOUND_CROSSED, _crossing_message(bounds, c.index, c.t, c.x, n)
             return (
                 RunStatus.CONTROLLER_NONFINITE,
-                f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite controller output: {exc}",
+                f"stopped at t = {times[k]:.4g} s: non-finite controller output on the solution: {exc}",
             )
-        if not sol.success or not np.isfinite(sol.y).all():
-            return (
-                RunStatus.PLANT_NONFINITE,
-                f"stopped between t = {grid[0]:.4g} and {grid[-1]:.4g} s: non-finite state ({sol.message})",
-            )
-        for j in range(sol.y.shape[1] - 1):
-            k = start + j
-            xq, xdq, th = sol.y[:n, j], sol.y[n : 2 * n, j], sol.y[2 * n :, j]
-            try:
-                tau_cmd, _ = ctrl.compute(xq, xdq, *desired(float(times[k])), theta_hat=th)
-            except NonFiniteError as exc:
-                return (
-                    RunStatus.CONTROLLER_NONFINITE,
-                    f"stopped at t = {times[k]:.4g} s: non-finite controller output: {exc}",
-                )
-            log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
-            log.tau_cmd[k], log.tau[k] = tau_cmd, saturate(tau_cmd, limit)
-            log.record(xq, xdq)
-            log.k = k + 1
-        x = sol.y[:, -1]
-        log.record(x[:n], x[n : 2 * n])
-        if progress is not None:
-            progress(min(1.0, (start + seg) / len(times)))
+        log.q[k], log.dq[k], log.theta[k] = xq, xdq, th
+        log.tau_cmd[k], log.tau[k] = tau_cmd, saturate(tau_cmd, limit)
+        log.record(xq, xdq)
+        log.k = k + 1
+    x = sol.x_end
+    log.record(x[:n], x[n : 2 * n])
     ctrl.theta_hat = x[2 * n :]
-    return RunStatus.COMPLETED, "completed"
+    if sol.status == "completed":
+        return RunStatus.COMPLETED, "completed"
+    if sol.status == "domain":
+        m = margins(sol.t_end, x)
+        assert sol.reach is not None
+        # how far the rejected trial points reached: |dq| for a position margin, |ddq| for a velocity one
+        near = np.concatenate([sol.reach[:n], sol.reach[:n], sol.reach[n : 2 * n], sol.reach[n : 2 * n]])
+        i = int(np.argmin(m - 2.0 * near))
+        if m[i] <= 2.0 * near[i]:  # the bound is within the trial points' reach: the solution is at it
+            return RunStatus.BOUND_CROSSED, _crossing_message(bounds, i, sol.t_end, x, n)
+        return RunStatus.CONTROLLER_NONFINITE, (
+            f"stopped at t = {sol.t_end:.6g} s: non-finite controller output just ahead of the solution "
+            f"(every bound at least {m.min():.3g} away): {sol.error}"
+        )
+    nearest = float(margins(sol.t_end, x).min())
+    return RunStatus.INTEGRATION_STOPPED, (
+        f"stopped at t = {sol.t_end:.6g} s: integration {sol.status}: {sol.message}; nearest bound {nearest:.3g} away"
+    )
+
+
+def _crossing_message(bounds: JointBounds, i: int, t: float, x: FloatArray, n: int) -> str:
+    """The "bound crossed" message for component ``i`` of :meth:`JointBounds.margins` (concatenated) at ``t``."""
+    side, j = divmod(i, n)
+    kind, end = ("position", "velocity")[side // 2], ("lower", "upper")[side % 2]
+    value = (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)[side][j]
+    z = x[j] if kind == "position" else x[n + j]
+    return (
+        f"bound crossed at t = {t:.6g} s: joint {bounds.joint_names[j]!r} {kind} {z:.6g} reached its "
+        f"{end} bound {value:.6g}"
+    )
 
 
 def _vector(x: ArrayLike, n: int, what: str, names: tuple[str, ...] | None = None) -> FloatArray:
