@@ -15,7 +15,8 @@
 ``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
 arm (``panda``, ``ur5``, ...; fingers locked). ``LAW`` is any registered law
 (:data:`pinbarrier.controllers.CONTROLLERS`: barrier, slotine_li, cbf_qp, clamped, paper). Exit codes: 0 success, 2 bad input (a
-:class:`~pinbarrier.errors.PinbarrierError`, message on stderr), 3 the run stopped early (non-finite).
+:class:`~pinbarrier.errors.PinbarrierError`, message on stderr), 3 the run stopped early (non-finite),
+4 not certified (``check``), 5 the run completed but a joint crossed a bound.
 
 The configuration file (``--config``, TOML) is read by :mod:`pinbarrier.config`, whose docstring
 lists its keys. This module only parses arguments; every command calls the library.
@@ -37,7 +38,7 @@ from .errors import ConfigError, PinbarrierError
 from .results import TrackingResult
 from .robot import Robot
 
-EXIT_OK, EXIT_INPUT, EXIT_STOPPED = 0, 2, 3
+EXIT_OK, EXIT_INPUT, EXIT_STOPPED, EXIT_CROSSED = 0, 2, 3, 5
 
 
 # ================================================================================ robots and runs
@@ -128,6 +129,9 @@ def cmd_track(args: argparse.Namespace) -> int:
     if not result.completed:
         print(f"pinbarrier: the run stopped early: {result.message}", file=sys.stderr)
         return EXIT_STOPPED
+    if not result.summary()["inside"]:
+        print("pinbarrier: a joint crossed a bound (see the margins above)", file=sys.stderr)
+        return EXIT_CROSSED
     return EXIT_OK
 
 

@@ -17,6 +17,8 @@ Configuration file (TOML), every key optional::
     kd = 14.0
     lam = 2.0
 
+    allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
+
     [joints.panda_joint4]         # per-joint bound overrides (rad, rad/s)
     upper = -0.2
     velocity = 1.5
@@ -49,6 +51,7 @@ _TOP = {
     "lock": list,
     "gains": dict,
     "joints": dict,
+    "allow_wider_bounds": bool,
 }
 _GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
 _JOINT_KEYS = ("lower", "upper", "velocity", "velocity_lower", "velocity_upper")
@@ -70,6 +73,7 @@ class Config:
     lock: list[str] = field(default_factory=list)
     gains: dict[str, Any] = field(default_factory=dict)
     joints: dict[str, dict[str, float]] = field(default_factory=dict)
+    allow_wider_bounds: bool = False
     source: str = "defaults"
 
 
@@ -90,6 +94,10 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             raise ConfigError(f"{where}: unknown key {key!r}; known keys are {sorted(_TOP)}")
         if kind is float:
             setattr(cfg, key, _number(value, key, where))
+        elif kind is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where}: {key} must be true or false, got {value!r}")
+            setattr(cfg, key, value)
         elif kind is str:
             if not isinstance(value, str):
                 raise ConfigError(f"{where}: {key} must be a string, got {type(value).__name__} {value!r}")
@@ -212,4 +220,5 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         theta0=cfg.theta0_scale * robot.theta if cfg.theta0_scale != 1.0 else None,
         plant=plant,
         progress=progress,
+        allow_wider_bounds=cfg.allow_wider_bounds,
     )

@@ -36,6 +36,7 @@ from .plant import Plant, RigidBodyPlant, saturate
 from .results import RunStatus, TrackingResult
 from .robot import Robot
 from .run_checks import check_simulate_args, check_track_args, checked_desired
+from .safety.uncertainty import Uncertainty
 from .trajectories import Desired, SumOfSines
 from .validation import check_run_timing
 
@@ -417,6 +418,9 @@ def track(
     noise: float = 0.0,
     seed: int | None = 0,
     progress: Callable[[float], None] | None = None,
+    uncertainty: Uncertainty | None = None,
+    allow_uncertified: bool = False,
+    allow_wider_bounds: bool = False,
 ) -> TrackingResult:
     """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -436,6 +440,14 @@ def track(
         substeps: RK4 plant steps per control period.
         saturate: clip torques at the plant's effort limits.
         noise: standard deviation of encoder noise on q (rad); 10× that on dq.
+        uncertainty: the declared plant set (:class:`~pinbarrier.safety.Uncertainty`). Given, the run is
+            certified before it starts (:func:`~pinbarrier.safety.require_certificate`, which refuses a run
+            it cannot certify with :class:`~pinbarrier.errors.NotCertifiedError`) and runs the
+            ``"certified"`` law: the barrier law behind the safety filter (theory §8). The result's
+            ``meta["certified"]`` records the outcome (False when no certificate was asked for).
+        allow_uncertified: run even where the certificate says no (recorded as not certified).
+        allow_wider_bounds: accept ``bounds`` wider than the URDF limits (refused otherwise: the
+            URDF's limits are the robot's own).
     """
     check_track_args(
         robot, controller, gains, locked_joints, bounds=bounds, theta0=theta0, control_period=control_period
@@ -453,10 +465,19 @@ def track(
         elif bounds.nv != robot.nv:
             raise ShapeError(f"bounds are for {bounds.nv} joints, {robot.name} has {robot.nv}")
         bounds = bounds.with_names(robot.joint_names)
+        if not allow_wider_bounds:
+            check_within_urdf(bounds, robot)
         options = dict(gains or {})
+        if uncertainty is not None:
+            if controller not in ("barrier", "certified"):
+                raise ConfigError(
+                    f"a certificate covers the 'certified' law (the barrier law behind the safety filter), not "
+                    f"{controller!r}; pass controller='barrier' or 'certified', or no uncertainty"
+                )
+            controller = "certified"
         law = CONTROLLERS.get(controller) if isinstance(controller, str) else None
         valid_period = bool(np.isfinite(control_period) and control_period > 0)  # else simulate() says why
-        if law is not None and valid_period and "control_period" in inspect.signature(law.__init__).parameters:
+        if law is not None and valid_period and _accepts(law, "control_period"):
             # a law that sizes its gains for the sample period must know the one it runs at
             options.setdefault("control_period", control_period)
         ctrl = make_controller(controller, robot, bounds, theta0=theta0, **options)
@@ -464,7 +485,21 @@ def track(
         desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
     if plant is None:
         plant = robot.copy()
-    return simulate(
+    certificate = None
+    if uncertainty is not None:
+        from .safety import require_certificate
+
+        d0 = desired(0.0)
+        certificate = require_certificate(
+            robot, ctrl.bounds, uncertainty, desired, d0[0] if q0 is None else q0, d0[1] if dq0 is None else dq0,
+            control_period, duration=duration, allow_uncertified=allow_uncertified,
+            allow_wider_bounds=allow_wider_bounds,
+        )  # fmt: skip
+        options.pop("uncertainty", None)
+        ctrl = make_controller(
+            "certified", robot, ctrl.bounds, theta0=theta0, safety_filter=certificate.safety_filter, **options
+        )
+    result = simulate(
         ctrl,
         plant,
         desired,
@@ -479,3 +514,33 @@ def track(
         seed=seed,
         progress=progress,
     )
+    result.meta["certified"] = bool(certificate is not None and certificate.ok)
+    if certificate is not None:
+        result.meta["uncertified_samples"] = int(getattr(ctrl, "uncertified_samples", 0))
+    return result
+
+
+def _accepts(law: type[Controller], option: str) -> bool:
+    """Whether the law (or a class it builds on) takes the keyword ``option``."""
+    return any(
+        option in inspect.signature(c.__dict__["__init__"]).parameters for c in law.__mro__ if "__init__" in c.__dict__
+    )
+
+
+def check_within_urdf(bounds: JointBounds, robot: Robot) -> None:
+    """Bounds no wider than the URDF limits, or a BoundsError naming the joint, the value and the limit."""
+    from .errors import BoundsError
+
+    b = JointBounds.from_robot(robot)
+    for which, mine, urdf, wider in (
+        ("lower position", bounds.q_lower, b.q_lower, bounds.q_lower < b.q_lower),
+        ("upper position", bounds.q_upper, b.q_upper, bounds.q_upper > b.q_upper),
+        ("lower velocity", bounds.dq_lower, b.dq_lower, bounds.dq_lower < b.dq_lower),
+        ("upper velocity", bounds.dq_upper, b.dq_upper, bounds.dq_upper > b.dq_upper),
+    ):
+        if wider.any():
+            j = int(np.flatnonzero(wider)[0])
+            raise BoundsError(
+                f"joint {robot.joint_names[j]!r}: {which} bound {mine[j]:.6g} is wider than the URDF limit "
+                f"{urdf[j]:.6g}; keep the bounds inside the robot's own limits, or pass allow_wider_bounds=True"
+            )

@@ -126,7 +126,7 @@ class ReferenceStep:
     def torque(self, q, dq, q_d, dq_d, ddq_d, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:  # type: ignore[no-untyped-def]
         """(tau, Y, w, learns)."""
         c, robot = self.c, self.c.robot
-        if c.name == "barrier":
+        if c.name in ("barrier", "certified"):
             dq_r, ddq_r, k = barrier_reference(c, q, dq, q_d, dq_d, ddq_d)
             s = dq - dq_r
             Y = robot.regressor(q, dq, dq_r, ddq_r)
@@ -134,7 +134,11 @@ class ReferenceStep:
             hold = Y @ theta + self.d_hat - M @ ddq_r
             accel = M @ (ddq_r - k * s)
             self.scale = torque_scale(hold, accel, c.effort, c.min_scale)
-            return hold + self.scale * accel, Y, s, c.adapt and self.scale >= 1.0
+            tau = hold + self.scale * accel
+            if c.name == "certified":  # the barrier law's torque through the law's own safety filter
+                step = c.safety.step(q, dq, tau_nominal=tau)
+                return step.tau, Y, s, c.adapt and self.scale >= 1.0 and not step.clipped
+            return tau, Y, s, c.adapt and self.scale >= 1.0
         dq_r, ddq_r, fb, w = REFERENCES[c.name](c, q, dq, q_d, dq_d, ddq_d)
         Y = robot.regressor(q, dq, dq_r, ddq_r)
         tau = Y @ theta + fb
@@ -147,7 +151,7 @@ class ReferenceStep:
         tau, Y, w, learns = self.torque(q, dq, q_d, dq_d, ddq_d, self.theta_hat)
         if learns:
             self.theta_hat = np.clip(self.theta_hat - dt * c.gamma * (Y.T @ w), c.box.lower, c.box.upper)
-            if c.name == "barrier" and c.observer > 0:
+            if c.name in ("barrier", "certified") and c.observer > 0:
                 self.d_hat = np.clip(self.d_hat - dt * c.gamma_d * w, -c.d_box, c.d_box)
         return tau
 
@@ -165,4 +169,5 @@ REFERENCES: dict[str, Callable[..., Arrays]] = {
     "paper": paper,
     "cbf_qp": slotine_li,  # the nominal torque; ReferenceStep applies the law's own QP filter
     "barrier": barrier_reference,
+    "certified": barrier_reference,  # ReferenceStep applies the law's own safety filter
 }

@@ -163,7 +163,7 @@ def test_desired_velocity_outside_names_it(seed_setup: tuple) -> None:
 def test_seed_trajectory_outside_urdf_bounds_is_caught_at_the_right_time(seed_setup: tuple) -> None:
     """Eq. (48) with bounds tighter than eq. (49): q_d1 = (-4 - 6e^{-2t}) sin t dips below -4.2 near t = 1.2 s."""
     robot, _ = seed_setup
-    tight = pb.JointBounds([-4.2, -7.1], [4.1, 7.1], [-10.2, -4.2], [10.2, 4.93], robot.joint_names)
+    tight = pb.JointBounds([-4.2, -7.1], [4.1, 4.2], [-10.2, -4.2], [10.2, 4.93], robot.joint_names)
     q1 = np.array([pb.SeedTrajectory()(t)[0][0] for t in np.arange(0, 3, 1e-3)])
     first = int(np.flatnonzero(q1 <= -4.2)[0]) * 1e-3
     assert 0.5 < first < 2.0

@@ -87,7 +87,10 @@ def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
             assert _close(ref.d_hat, ctrl.d_hat) < RTOL or not ref.d_hat.any()
             assert ref.scale == pytest.approx(ctrl.scale, rel=RTOL)
             scales.add(ctrl.scale < 1.0)
-    assert not np.allclose(ctrl.theta_hat, theta0), "the estimate must have moved for the comparison to mean much"
+    if law == "certified":  # random states: the layer overrides the command (and freezes learning) at each
+        assert ctrl.filtered_samples > 0
+    else:
+        assert not np.allclose(ctrl.theta_hat, theta0), "the estimate must have moved for the comparison to mean much"
     if law == "barrier":
         assert scales == {True, False}, "both the scaled and the unscaled branch must be exercised"
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -11,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import pinbarrier as pb
-from pinbarrier.errors import PinbarrierError, UncertaintyError
+from pinbarrier.errors import NotCertifiedError, PinbarrierError, UncertaintyError
 from pinbarrier.safety import PlantSet, SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
 from pinbarrier.safety.loop import run_loop
 from pinbarrier.safety.plant_set import drift_bound, payload_monomials
@@ -103,7 +104,9 @@ def test_viability_limit_holds_for_any_acceleration_signal_below_it(
     accs = a_bar - rng.uniform(0, 50, rng.integers(1, 6))  # any signal a(t) <= a_bar
     accs[0] = a_bar
     _, _, qT, vT = exact_piecewise(0.0, v, accs, h)
-    assert vT <= 0 or vT**2 <= 2 * b * (d - qT) + 1e-9 * (1 + vT**2)
+    # v(T) <= w = 0 holds to rounding where w_max's root is imaginary (hypothesis found d = 0, v = 1.65:
+    # v(T) = 2.2e-16 after stopping exactly at T)
+    assert vT <= 1e-12 * (1 + abs(v)) or vT**2 <= 2 * b * (d - qT) + 1e-9 * (1 + vT**2)
 
 
 @given(seeds)
@@ -412,3 +415,51 @@ def test_filter_does_not_certify_a_state_whose_holding_torque_exceeds_the_effort
     st = g.step(q, np.zeros(r.nv), np.zeros(r.nv))
     assert not st.certified
     assert (np.abs(st.tau) <= weak.effort_limit + 1e-12).all()
+
+
+# ---------------------------------------------------------------- wired into track() and the CLI
+def test_track_certifies_before_the_run_and_records_it() -> None:
+    """A set that certifies on the 2-link arm (the campaign's: ±20 %, velocity bounds at half the URDF's)."""
+    robot = pb.Robot.load("two_link")
+    b0 = pb.JointBounds.from_robot(robot, margin=0.05)
+    bounds = pb.JointBounds(b0.q_lower, b0.q_upper, 0.5 * b0.dq_lower, 0.5 * b0.dq_upper, robot.joint_names)
+    u = pb.Uncertainty.for_robot(
+        robot, scale=(0.8, 1.2), payload_mass=0.03, push=0.002 * robot.effort_limit, q_error=1e-4, dq_error=1e-3
+    )
+    desired = pb.SumOfSines.within(bounds, 0.6, 0.3, period=2.0)
+    res = pb.track(robot, desired, duration=0.5, bounds=bounds, uncertainty=u, plant=robot.with_payload(0.03))
+    assert res.controller == "certified" and res.meta["certified"] is True
+    assert res.meta["uncertified_samples"] == 0 and res.summary()["inside"] and res.completed
+    plain = pb.track(robot, desired, duration=0.5, bounds=bounds)
+    assert plain.meta["certified"] is False  # no certificate asked for: recorded as not certified
+
+
+def test_track_refuses_what_it_cannot_certify_unless_told() -> None:
+    robot = pb.Robot.load("panda")
+    u = pb.Uncertainty.for_robot(robot, scale=(0.5, 1.5), payload_mass=3.0)
+    with pytest.raises(NotCertifiedError, match="cannot be certified"):
+        pb.track(robot, duration=0.05, uncertainty=u)
+    res = pb.track(robot, duration=0.05, uncertainty=u, allow_uncertified=True)
+    assert res.meta["certified"] is False and "uncertified_samples" in res.meta
+    with pytest.raises(pb.ConfigError, match="covers the 'certified' law"):
+        pb.track(robot, duration=0.05, uncertainty=u, controller="slotine_li")
+
+
+def test_bounds_wider_than_the_urdf_need_an_explicit_opt_in() -> None:
+    robot = pb.Robot.load("two_link")
+    b = pb.JointBounds.from_robot(robot)
+    wide = pb.JointBounds(b.q_lower, b.q_upper + np.array([4.5, 0.0]), b.dq_lower, b.dq_upper, robot.joint_names)
+    with pytest.raises(
+        pb.BoundsError, match=r"joint 'joint1': upper position bound 8.6 is wider than the URDF limit 4.1"
+    ):
+        pb.track(robot, duration=0.05, bounds=wide)
+    assert pb.track(robot, duration=0.05, bounds=wide, allow_wider_bounds=True).completed
+
+
+def test_cli_track_exit_status_says_a_bound_was_crossed(tmp_path: Path) -> None:
+    from pinbarrier.cli import EXIT_CROSSED, main
+
+    cfg = tmp_path / "run.toml"
+    # Slotine-Li (no barrier) on sinusoids at 99 % of the range, 20 % heavier plant: it crosses
+    cfg.write_text('controller = "slotine_li"\nfraction = 0.99\npayload = 30.0\nduration = 2.0\n')
+    assert main(["track", "two_link", "--config", str(cfg), "--quiet"]) == EXIT_CROSSED

@@ -1,0 +1,66 @@
+r"""The barrier law behind the certified safety layer (``docs/theory.md`` §8): ``"certified"``.
+
+The nominal command is the barrier law's (§4.3: the seed's barrier-transformed adaptive
+Slotine–Li tracker); :class:`~pinbarrier.safety.filter.SafetyFilter` turns it into the torque whose
+acceleration, for every plant of the declared :class:`~pinbarrier.safety.uncertainty.Uncertainty`,
+keeps each joint inside its bounds over the whole period (Theorem 2 of §8, under its assumptions:
+A2 is measured, not proved). A sample where the filter's interval is empty is counted in
+:attr:`CertifiedBarrier.uncertified_samples`; the filter then commands its best effort.
+:func:`pinbarrier.certify` says before the run whether that can happen on the desired path.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..safety.filter import SafetyFilter
+from ..safety.uncertainty import Uncertainty
+from .barrier import BarrierLaw
+from .base import FloatArray
+
+
+class CertifiedBarrier(BarrierLaw):
+    """:class:`BarrierLaw` whose torque passes through the certified safety filter.
+
+    Args (besides :class:`BarrierLaw`'s):
+        uncertainty: the declared plant set; default :meth:`Uncertainty.for_robot` (its stated defaults).
+        safety_filter: a ready filter (e.g. ``certify(...).safety_filter``, whose design is then reused).
+    """
+
+    name = "certified"
+
+    def __init__(
+        self,
+        *args: Any,
+        uncertainty: Uncertainty | None = None,
+        safety_filter: SafetyFilter | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        if safety_filter is None:
+            u = uncertainty if uncertainty is not None else Uncertainty.for_robot(self.robot)
+            safety_filter = SafetyFilter(self.robot, self.bounds, u, self.control_period)
+        self.safety = safety_filter
+        self.uncertified_samples = 0
+        self.filtered_samples = 0
+        self._clipped = False
+
+    def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
+        tau, finite = super()._command(Y, theta, aux, qc)
+        if not finite:
+            return tau, False
+        step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau)
+        self.uncertified_samples += not step.certified
+        self.filtered_samples += step.clipped
+        self._clipped = step.clipped
+        return step.tau, bool(np.isfinite(step.tau).all())
+
+    def _learns(self) -> bool:
+        # no learning while the layer overrides the nominal command (as while the barrier law scales it)
+        return super()._learns() and not self._clipped
+
+    def reset(self, theta0: Any = None) -> None:
+        super().reset(theta0)
+        self.uncertified_samples = self.filtered_samples = 0
