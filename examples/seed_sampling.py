@@ -22,21 +22,7 @@ from pinbarrier import seed
 
 
 def run(initial_state: str, T: float, duration: float) -> pb.TrackingResult:
-    robot = seed.robot()
-    q0, dq0 = seed.initial_state(initial_state)
-    return pb.track(
-        robot,
-        seed.desired(),
-        duration=duration,
-        control_period=T,
-        controller="paper",
-        bounds=seed.bounds(robot.joint_names),
-        gains=seed.gains(robot, "gain"),
-        theta0=seed.theta0(robot, "half"),
-        q0=q0,
-        dq0=dq0,
-        mode="sampled",
-    )
+    return seed.run("paper", "sampled", duration=duration, control_period=T, start=initial_state)
 
 
 def loop_gain(r: pb.TrackingResult, T: float) -> np.ndarray:

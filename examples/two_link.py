@@ -44,20 +44,7 @@ def run(
     gamma: str = seed.DEFAULTS["gamma"],
 ) -> pb.TrackingResult:
     """One run of the seed scenario with the named open choices."""
-    robot = seed.robot()
-    q0, dq0 = seed.initial_state(initial_state)
-    return pb.track(
-        robot,
-        seed.desired(),
-        duration=duration,
-        controller=controller,
-        bounds=seed.bounds(robot.joint_names),
-        gains=seed.gains(robot, gamma),
-        theta0=seed.theta0(robot, theta0),
-        q0=q0,
-        dq0=dq0,
-        mode=mode,
-    )
+    return seed.run(controller, mode, duration=duration, start=initial_state, estimate=theta0, gamma_reading=gamma)
 
 
 def claims_markdown(claims: dict[str, dict[str, Any]], command: str, choices: dict[str, str]) -> str:

@@ -184,6 +184,37 @@ class PaperLawEq33(PaperLaw, register=False):
         super().__init__(*args, **kwargs)
 
 
+def run(
+    controller: str = "paper",
+    mode: str = "sampled",
+    *,
+    duration: float = 10.0,
+    control_period: float = 1e-3,
+    start: str = DEFAULTS["initial_state"],
+    estimate: str = DEFAULTS["theta0"],
+    gamma_reading: str = DEFAULTS["gamma"],
+) -> Any:
+    """One run of the seed scenario (eqs. 46-49, the chapter's gains) with the named open choices
+    (:data:`INITIAL_STATES`, :data:`THETA0_FRACTIONS`, :data:`GAMMA_READINGS`)."""
+    from .simulation import track
+
+    arm = robot()
+    q0, dq0 = initial_state(start)
+    return track(
+        arm,
+        desired(),
+        duration=duration,
+        control_period=control_period,
+        controller=controller,
+        bounds=bounds(arm.joint_names),
+        gains=gains(arm, gamma_reading),
+        theta0=theta0(arm, estimate),
+        q0=q0,
+        dq0=dq0,
+        mode=mode,
+    )
+
+
 def claim_numbers(result: Any, last: float = 5.0) -> dict[str, Any]:
     """The numbers beside each Section-5 claim for one run (a :class:`~pinbarrier.TrackingResult`).
 

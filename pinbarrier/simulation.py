@@ -38,7 +38,7 @@ from .robot import Robot
 from .run_checks import check_simulate_args, check_track_args, checked_desired
 from .safety.uncertainty import Uncertainty
 from .trajectories import Desired, SumOfSines
-from .validation import check_run_timing
+from .validation import check_run_timing, check_vector
 
 FloatArray = NDArray[np.float64]
 
@@ -189,8 +189,8 @@ def simulate(
     q_d, dq_d, ddq_d = sample_desired(desired, times, n, robot.joint_names)
     if check:
         check_desired(bounds, q_d, dq_d, times)
-    q = q_d[0].copy() if q0 is None else _vector(q0, n, "q0", robot.joint_names)
-    dq = dq_d[0].copy() if dq0 is None else _vector(dq0, n, "dq0", robot.joint_names)
+    q = q_d[0].copy() if q0 is None else check_vector(q0, n, "q0", robot.joint_names).copy()
+    dq = dq_d[0].copy() if dq0 is None else check_vector(dq0, n, "dq0", robot.joint_names).copy()
     if check:
         bounds.check(q, dq, "start state")
     limit = plant.effort_limit if saturate else np.full(n, np.inf)
@@ -385,17 +385,6 @@ def _crossing_message(bounds: JointBounds, i: int, t: float, x: FloatArray, n: i
         f"bound crossed at t = {t:.6g} s: joint {bounds.joint_names[j]!r} {kind} {z:.6g} reached its "
         f"{end} bound {value:.6g}"
     )
-
-
-def _vector(x: ArrayLike, n: int, what: str, names: tuple[str, ...] | None = None) -> FloatArray:
-    v = np.asarray(x, dtype=float).copy()
-    if v.shape != (n,):
-        raise ShapeError(f"{what} must have shape ({n},), got {v.shape}")
-    if not np.isfinite(v).all():
-        i = int(np.flatnonzero(~np.isfinite(v))[0])
-        joint = f" at joint {names[i]!r}" if names is not None else f" at index {i}"
-        raise NonFiniteError(f"{what} is {v[i]}{joint}: {v}")
-    return v
 
 
 def track(

@@ -254,21 +254,26 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_certified_loop_never_crosses_on_corner_plants_with_pushes(name: str) -> None:
-    r = robot(name)
+def _case(r: pb.Robot, name: str, pickup: bool = False) -> tuple[pb.JointBounds, Uncertainty]:
+    """The slowed bounds and the declared set of ``CASES[name]``."""
     w, frac, vel, push_frac = CASES[name]
-    bounds = slow_bounds(r, vel)
-    push = push_frac * r.effort_limit
     u = Uncertainty.for_robot(
         r,
         scale=(1 - w, 1 + w),
         payload_mass=frac * moving_mass(r),
         com_lower=(-0.02,) * 3,
         com_upper=(0.02,) * 3,
-        push=push,
-        pickup=True,
+        push=push_frac * r.effort_limit,
+        pickup=pickup,
     )
+    return slow_bounds(r, vel), u
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_certified_loop_never_crosses_on_corner_plants_with_pushes(name: str) -> None:
+    r = robot(name)
+    bounds, u = _case(r, name, pickup=True)
+    push = u.push
     des = pb.SumOfSines.within(bounds, 0.95, 0.4, period=1.0)
     q0, dq0, _ = des(0.0)
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.4)
@@ -348,17 +353,8 @@ class _Reckless:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_filter_stops_a_reckless_command_that_crosses_without_it(name: str) -> None:
     r = robot(name)
-    w, frac, vel, push_frac = CASES[name]
-    bounds = slow_bounds(r, vel)
-    push = push_frac * r.effort_limit
-    u = Uncertainty.for_robot(
-        r,
-        scale=(1 - w, 1 + w),
-        payload_mass=frac * moving_mass(r),
-        com_lower=(-0.02,) * 3,
-        com_upper=(0.02,) * 3,
-        push=push,
-    )
+    bounds, u = _case(r, name)
+    push = u.push
     des = pb.SumOfSines.within(bounds, 0.5, 0.3)
     q0, dq0 = des.center.copy(), np.zeros(r.nv)  # the middle of every range, at rest
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.2)

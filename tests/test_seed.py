@@ -220,3 +220,16 @@ def test_example_script_runs_headless(tmp_path: Path) -> None:
     assert (tmp_path / "sampled_barrier.npz").exists() and (tmp_path / "fig2_joint_angles_sampled.png").exists()
     text = doc.read_text()
     assert "\nold\n" not in text and text.endswith("tail\n") and "| sampled | barrier |" in text
+
+
+def test_seed_run_is_the_scenario_of_the_examples() -> None:
+    """seed.run (what examples/two_link.py and seed_sampling.py call) is track() on eqs. (46)-(49)."""
+    arm = seed.robot()
+    q0, dq0 = seed.initial_state("desired")
+    direct = pb.track(
+        arm, seed.desired(), duration=0.05, controller="barrier", bounds=seed.bounds(arm.joint_names),
+        gains=seed.gains(arm, "inverse"), theta0=seed.theta0(arm, "zero"), q0=q0, dq0=dq0,
+    )  # fmt: skip
+    via = seed.run("barrier", duration=0.05, start="desired", estimate="zero", gamma_reading="inverse")
+    np.testing.assert_array_equal(direct.q, via.q)
+    np.testing.assert_array_equal(direct.tau_cmd, via.tau_cmd)
