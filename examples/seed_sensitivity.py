@@ -50,6 +50,7 @@ def run_cell(job: dict[str, Any]) -> dict[str, Any]:
     bounds = job.get("bounds") or seed.bounds(robot.joint_names)
     if not isinstance(bounds, pb.JointBounds):
         bounds = pb.JointBounds(*bounds, robot.joint_names)
+    wide = "bounds" in job  # the ±50 rad/s probe is wider than the URDF's velocity limits on purpose
     q0, dq0 = seed.initial_state(job["initial_state"])
     theta0 = seed.theta0(robot, job["theta0"]) if job["theta0"] != "exact" else robot.theta
     g = seed.gains(robot, "gain")
@@ -58,7 +59,10 @@ def run_cell(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     if job["law"] == "paper_eq33":
         ctrl = seed.PaperLawEq33(robot, bounds, theta0=theta0, **g)
-        r = pb.track(robot, seed.desired(), duration=job["duration"], controller=ctrl, q0=q0, dq0=dq0, mode=job["mode"])
+        r = pb.track(
+            robot, seed.desired(), duration=job["duration"], controller=ctrl, q0=q0, dq0=dq0, mode=job["mode"],
+            allow_wider_bounds=wide,
+        )  # fmt: skip
     else:
         r = pb.track(
             robot,
@@ -71,6 +75,7 @@ def run_cell(job: dict[str, Any]) -> dict[str, Any]:
             q0=q0,
             dq0=dq0,
             mode=job["mode"],
+            allow_wider_bounds=wide,
         )
     c = seed.claim_numbers(r)
     c["wall"] = time.perf_counter() - t0

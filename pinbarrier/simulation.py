@@ -454,8 +454,6 @@ def track(
         elif bounds.nv != robot.nv:
             raise ShapeError(f"bounds are for {bounds.nv} joints, {robot.name} has {robot.nv}")
         bounds = bounds.with_names(robot.joint_names)
-        if not allow_wider_bounds:
-            check_within_urdf(bounds, robot)
         options = dict(gains or {})
         if uncertainty is not None:
             if controller not in ("barrier", "certified"):
@@ -470,6 +468,8 @@ def track(
             # a law that sizes its gains for the sample period must know the one it runs at
             options.setdefault("control_period", control_period)
         ctrl = make_controller(controller, robot, bounds, theta0=theta0, **options)
+    if not allow_wider_bounds:
+        check_within_urdf(ctrl.bounds, robot)
     if desired is None:
         desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
     if plant is None:
