@@ -36,6 +36,11 @@ from pinbarrier.ros.harness import closed_loop, loop_waypoints, payload_kg
 from pinbarrier.ros.sim_node import start_position
 
 
+def whole_periods(duration: float, rate: float) -> float:
+    """The trajectory's length rounded up to whole control periods (simulate refuses a fraction)."""
+    return float(np.ceil(duration * rate - 1e-9)) / rate
+
+
 def in_process(arm: str, rate: float, payload_fraction: float, velocity_fraction: float) -> dict[str, float]:
     robot = pb.Robot.from_example(arm)
     bounds = pb.JointBounds.from_robot(robot)
@@ -46,7 +51,7 @@ def in_process(arm: str, rate: float, payload_fraction: float, velocity_fraction
         ctrl,
         robot.with_payload(payload_kg(robot, payload_fraction)),
         traj,
-        duration=traj.duration,
+        duration=whole_periods(traj.duration, rate),
         control_period=1.0 / rate,
     )
     e = res.q - res.q_des
