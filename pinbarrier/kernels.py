@@ -58,6 +58,18 @@ def table(cls: type[NamedTuple], values: Mapping[str, ArrayLike], n: int) -> Flo
 
 
 @jit
+def put(out, j, v, dq_r, ddq_r, fb, w):  # type: ignore[no-untyped-def]
+    """Joint ``j``'s column of a terms kernel's ``out``: the regressor's velocity arguments
+    :math:`(\\dot q \\pm \\dot q_r)/2` (theory §3), :math:`\\ddot q_r`, :math:`\tau_{fb}`, :math:`w`, :math:`\\dot q_r`."""
+    out[V_PLUS, j] = 0.5 * (v + dq_r)
+    out[V_MINUS, j] = 0.5 * (v - dq_r)
+    out[DDQ_R, j] = ddq_r
+    out[FB, j] = fb
+    out[W, j] = w
+    out[DQ_R, j] = dq_r
+
+
+@jit
 def torque(Y, theta, fb, out):  # type: ignore[no-untyped-def]
     """``out = Y theta + fb``; True if every entry is finite (a non-finite input reaches it)."""
     finite = True
@@ -118,6 +130,7 @@ __all__ = [
     "columns",
     "jit",
     "logit",
+    "put",
     "table",
     "torque",
 ]

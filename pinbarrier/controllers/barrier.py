@@ -85,7 +85,7 @@ from numpy.typing import ArrayLike
 
 from .. import kernels
 from ..errors import ConfigError
-from ..kernels import DDQ_R, DQ_R, V_MINUS, V_PLUS, W, columns, jit, logit, table
+from ..kernels import DDQ_R, W, columns, jit, logit, put, table
 from .base import Controller, FloatArray
 
 _UNLIMITED_ACCEL = 50.0  # rad/s², braking deceleration assumed for a joint without effort limit
@@ -193,11 +193,7 @@ def barrier_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-d
             Kv = 1.0
         g = max(P[j, C.J_c] / J, P[j, C.Kv_c] / Kv)
         k = max(k, P[j, C.omega] * (g * g))
-        out[V_PLUS, j] = 0.5 * (v + dq_r)
-        out[V_MINUS, j] = 0.5 * (v - dq_r)
-        out[DDQ_R, j] = ddq_r
-        out[W, j] = v - dq_r
-        out[DQ_R, j] = dq_r
+        put(out, j, v, dq_r, ddq_r, 0.0, v - dq_r)  # tau_fb: the torque stage (5) builds it from M̂
     return k
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, table
+from ..kernels import columns, jit, put, table
 from .base import Controller, FloatArray
 
 
@@ -68,12 +68,7 @@ def clamped_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-d
         else:
             ddq_r = du
         s = v - dq_r
-        out[V_PLUS, j] = 0.5 * (v + dq_r)
-        out[V_MINUS, j] = 0.5 * s
-        out[DDQ_R, j] = ddq_r
-        out[FB, j] = -P[j, C.kd] * s
-        out[W, j] = s
-        out[DQ_R, j] = dq_r
+        put(out, j, v, dq_r, ddq_r, -P[j, C.kd] * s, s)
     return 0.0
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, logit, table
+from ..kernels import columns, jit, logit, put, table
 from .base import Controller, FloatArray
 
 
@@ -87,12 +87,7 @@ def paper_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untyped-def
         a = dphi2_d - P[j, C.lam] * e2  # eq. (38)
         dq_r = (phi2_d - P[j, C.lam] * e1) / K1  # K1^-1 v, eq. (39)
         r = e2 + P[j, C.lam] * e1  # eq. (40)
-        out[V_PLUS, j] = 0.5 * (v + dq_r)
-        out[V_MINUS, j] = 0.5 * (v - dq_r)
-        out[DDQ_R, j] = a / K2
-        out[FB, j] = -P[j, C.kd] * K2 * r  # eq. (41)
-        out[W, j] = K2 * r  # eq. (43)
-        out[DQ_R, j] = dq_r
+        put(out, j, v, dq_r, a / K2, -P[j, C.kd] * K2 * r, K2 * r)  # tau_fb of eq. (41), w of eq. (43)
     return 1.0
 
 

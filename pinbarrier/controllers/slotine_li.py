@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W, columns, jit, table
+from ..kernels import columns, jit, put, table
 from .base import Controller, FloatArray
 
 
@@ -37,12 +37,7 @@ def slotine_li_terms(q, dq, q_d, dq_d, ddq_d, P, out):  # type: ignore[no-untype
         lam = P[j, C.lam]
         dq_r = dq_d[j] - lam * (q[j] - q_d[j])
         s = dq[j] - dq_r
-        out[V_PLUS, j] = 0.5 * (dq[j] + dq_r)
-        out[V_MINUS, j] = 0.5 * s
-        out[DDQ_R, j] = ddq_d[j] - lam * (dq[j] - dq_d[j])
-        out[FB, j] = -P[j, C.kd] * s
-        out[W, j] = s
-        out[DQ_R, j] = dq_r
+        put(out, j, dq[j], dq_r, ddq_d[j] - lam * (dq[j] - dq_d[j]), -P[j, C.kd] * s, s)
     return 1.0
 
 

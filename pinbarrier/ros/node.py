@@ -457,17 +457,13 @@ def run_node(
     robot: Robot,
     bounds: JointBounds,
     *,
-    controller: str = "barrier",
-    gains: dict[str, Any] | None = None,
-    control_period: float = 2e-3,
-    watchdog: float = 0.05,
-    hold_time: float = 0.5,
-    velocity_fraction: float = 0.5,
     status_rate: float = 2.0,
     duration: float | None = None,
     record: Path | None = None,
+    **options: Any,
 ) -> int:
-    """Start the ``pinbarrier`` node and spin until Ctrl-C (or ``duration`` seconds); 0 on a clean exit."""
+    """Start the ``pinbarrier`` node and spin until Ctrl-C (or ``duration`` seconds); 0 on a clean exit.
+    ``options`` are :class:`ControlCore`'s (``controller``, ``gains``, ``control_period``, ``watchdog``, ...)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -476,9 +472,7 @@ def run_node(
     from trajectory_msgs.msg import JointTrajectory
 
     sys.setswitchinterval(2e-4)  # a trajectory being checked in its thread must not hold the GIL for 5 ms
-    core = ControlCore(
-        robot, bounds, controller, gains, control_period, watchdog, hold_time, velocity_fraction=velocity_fraction
-    )
+    core = ControlCore(robot, bounds, **options)
     log = _Record() if record is not None else None
     rclpy.init()
     node = rclpy.create_node("pinbarrier")
@@ -607,9 +601,9 @@ def run_node(
         JointState, JOINT_STATES, on_joint_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
     )
     node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, 10)
-    node.create_timer(min(0.005, watchdog / 2), on_watchdog)
+    node.create_timer(min(0.005, core.watchdog / 2), on_watchdog)
     node.create_timer(1.0 / status_rate, send_status)
-    logger.info(f"pinbarrier node on {robot.name} ({robot.nv} joints, {controller}): {JOINT_STATES} -> {COMMANDS}")
+    logger.info(f"pinbarrier node on {robot.name} ({robot.nv} joints, {core.ctrl.name}): {JOINT_STATES} -> {COMMANDS}")
     end = None if duration is None else time.monotonic() + duration
     executor = make_executor()
     executor.add_node(node)
