@@ -16,7 +16,8 @@
 arm (``panda``, ``ur5``, ...; fingers locked). ``LAW`` is any registered law
 (:data:`pinbarrier.controllers.CONTROLLERS`: barrier, slotine_li, cbf_qp, clamped, paper). Exit codes: 0 success, 2 bad input (a
 :class:`~pinbarrier.errors.PinbarrierError`, message on stderr), 3 the run stopped early (non-finite),
-4 not certified (``check``), 5 the run completed but a joint crossed a bound.
+4 not certified (``check``, or ``track`` with an ``[uncertainty]`` table), 5 the run completed but a
+joint crossed a bound.
 
 The configuration file (``--config``, TOML) is read by :mod:`pinbarrier.config`, whose docstring
 lists its keys. This module only parses arguments; every command calls the library.
@@ -34,11 +35,12 @@ import numpy as np
 
 from .config import Config, bounds_for, load_config, run
 from .controllers import CONTROLLERS
-from .errors import ConfigError, PinbarrierError
+from .errors import ConfigError, NotCertifiedError, PinbarrierError
 from .results import TrackingResult
 from .robot import Robot
+from .safety.cli import EXIT_NOT_CERTIFIED
 
-EXIT_OK, EXIT_INPUT, EXIT_STOPPED, EXIT_CROSSED = 0, 2, 3, 5
+EXIT_OK, EXIT_INPUT, EXIT_STOPPED, EXIT_CROSSED = 0, 2, 3, 5  # 4: EXIT_NOT_CERTIFIED (safety.cli)
 
 
 # ================================================================================ robots and runs
@@ -304,6 +306,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = lambda message, *_: print(f"pinbarrier: note: {message}", file=sys.stderr)
         try:
             return int(args.func(args))
+        except NotCertifiedError as exc:  # track with an [uncertainty] the certificate refuses
+            print(f"pinbarrier: not certified: {exc}", file=sys.stderr)
+            return EXIT_NOT_CERTIFIED
         except PinbarrierError as exc:
             print(f"pinbarrier: error: {exc}", file=sys.stderr)
             return EXIT_INPUT

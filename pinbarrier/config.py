@@ -18,6 +18,11 @@ Configuration file (TOML), every key optional::
     lam = 2.0
 
     allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
+    allow_uncertified = false     # true: run even where the certificate says no ([uncertainty] below)
+
+    [uncertainty]                 # given: the run is certified first (pb.Uncertainty.from_dict keys)
+    scale = [0.8, 1.2]
+    payload_mass = 0.03
 
     [joints.panda_joint4]         # per-joint bound overrides (rad, rad/s)
     upper = -0.2
@@ -52,6 +57,8 @@ _TOP = {
     "gains": dict,
     "joints": dict,
     "allow_wider_bounds": bool,
+    "allow_uncertified": bool,
+    "uncertainty": dict,
 }
 _GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
 _JOINT_KEYS = ("lower", "upper", "velocity", "velocity_lower", "velocity_upper")
@@ -74,6 +81,10 @@ class Config:
     gains: dict[str, Any] = field(default_factory=dict)
     joints: dict[str, dict[str, float]] = field(default_factory=dict)
     allow_wider_bounds: bool = False
+    allow_uncertified: bool = False
+    uncertainty: dict[str, Any] | None = None
+    """The ``[uncertainty]`` table (read by :meth:`pinbarrier.Uncertainty.from_dict` once the robot is
+    known): given, ``run`` certifies the run before it starts."""
     source: str = "defaults"
 
 
@@ -108,6 +119,8 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             cfg.lock = list(value)
         elif not isinstance(value, dict):
             raise ConfigError(f"{where}: [{key}] must be a table, got {type(value).__name__} {value!r}")
+        elif key == "uncertainty":
+            cfg.uncertainty = dict(value)
     if cfg.controller not in CONTROLLERS:
         raise ConfigError(f"{where}: controller {cfg.controller!r} is unknown; choose one of {sorted(CONTROLLERS)}")
     if cfg.trajectory not in TRAJECTORIES and not cfg.trajectory.lower().endswith(".csv"):
@@ -209,6 +222,11 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
     else:
         desired = SumOfSines.within(bounds, fraction=cfg.fraction)
     plant = robot.with_payload(cfg.payload) if cfg.payload > 0 else None
+    uncertainty = None
+    if cfg.uncertainty is not None:
+        from .safety.uncertainty import Uncertainty
+
+        uncertainty = Uncertainty.from_dict(robot, cfg.uncertainty)
     return track(
         robot,
         desired,
@@ -221,4 +239,6 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         plant=plant,
         progress=progress,
         allow_wider_bounds=cfg.allow_wider_bounds,
+        uncertainty=uncertainty,
+        allow_uncertified=cfg.allow_uncertified,
     )

@@ -459,3 +459,22 @@ def test_cli_track_exit_status_says_a_bound_was_crossed(tmp_path: Path) -> None:
     # Slotine-Li (no barrier) on sinusoids at 99 % of the range, 20 % heavier plant: it crosses
     cfg.write_text('controller = "slotine_li"\nfraction = 0.99\npayload = 30.0\nduration = 2.0\n')
     assert main(["track", "two_link", "--config", str(cfg), "--quiet"]) == EXIT_CROSSED
+
+
+def test_cli_track_reads_the_uncertainty_table_and_certifies(tmp_path: Path) -> None:
+    """The TOML [uncertainty] table: the run is certified first (exit 4 when it cannot be), or run
+    uncertified on request."""
+    from pinbarrier.cli import EXIT_NOT_CERTIFIED, EXIT_OK, main
+
+    ok = tmp_path / "ok.toml"
+    ok.write_text(
+        "duration = 0.5\nmargin = 0.05\nfraction = 0.3\npayload = 0.03\n"
+        "[joints.joint1]\nvelocity = 2.0\n[joints.joint2]\nvelocity = 2.0\n"
+        "[uncertainty]\nscale = [0.8, 1.2]\npayload_mass = 0.03\npush = 0.4\nq_error = 1e-4\ndq_error = 1e-3\n"
+    )
+    assert main(["track", "two_link", "--config", str(ok), "--quiet"]) == EXIT_OK
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = 0.2\n[uncertainty]\nscale = [0.5, 1.5]\npayload_mass = 5.0\n")
+    assert main(["track", "panda", "--config", str(bad), "--quiet"]) == EXIT_NOT_CERTIFIED
+    bad.write_text("duration = 0.2\nallow_uncertified = true\n[uncertainty]\nscale = [0.5, 1.5]\npayload_mass = 5.0\n")
+    assert main(["track", "panda", "--config", str(bad), "--quiet"]) != EXIT_NOT_CERTIFIED
