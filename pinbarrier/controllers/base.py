@@ -193,7 +193,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         self._same_q = robot.nq == robot.nv  # else the configuration needs (cos, sin) per continuous joint
         self._dt = math.nan
         self._dt_gamma = np.empty(p)
-        self._P: FloatArray | None = None  # the law's table, built at the first sample (after __init__)
+        self._P = np.zeros((n, 0))  # the law's table: built by _warm_up, once the subclass is constructed
 
     @property
     def theta_hat(self) -> FloatArray:
@@ -237,11 +237,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         """One sample: torque to hold for ``dt``; :math:`\\hat\\theta` advanced by ``dt`` (Euler, clipped)."""
         if not (type(dt) is float and 0.0 < dt < math.inf):
             dt = check_dt(dt, self.name)
-        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
-        Y, qc = self._evaluate(x)
-        tau, finite = self._command(Y, self._theta, self._aux, qc)
-        if not finite:
-            self._raise_nonfinite_torque(tau, x)
+        Y, tau = self._torque(self._inputs(q, dq, q_d, dq_d, ddq_d), self._theta)
         if self._learns():
             self._advance(Y, dt)
         return tau
@@ -257,11 +253,7 @@ class Controller(metaclass=_CompiledAtConstruction):
     ) -> tuple[FloatArray, FloatArray]:
         """Torque and (projected) :math:`\\dot{\\hat\\theta}` for the estimate ``theta_hat`` (continuous time)."""
         th = self._theta if theta_hat is None else np.ascontiguousarray(theta_hat, dtype=float)
-        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
-        Y, qc = self._evaluate(x)
-        tau, finite = self._command(Y, th, self._aux, qc)
-        if not finite:
-            self._raise_nonfinite_torque(tau, x)
+        Y, tau = self._torque(self._inputs(q, dq, q_d, dq_d, ddq_d), th)
         rate = np.zeros_like(th)
         if self._learns():
             kernels.adapt_rate(th, Y, self._rows[W], self.gamma, self.box.lower, self.box.upper, rate)
@@ -269,11 +261,7 @@ class Controller(metaclass=_CompiledAtConstruction):
 
     def law(self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike) -> LawTerms:
         """Regressor, feedback and adaptation signal at one instant (copies; the estimate is not moved)."""
-        x = self._inputs(q, dq, q_d, dq_d, ddq_d)
-        Y, qc = self._evaluate(x)
-        tau, finite = self._command(Y, self._theta, self._aux, qc)
-        if not finite:
-            self._raise_nonfinite_torque(tau, x)
+        Y, tau = self._torque(self._inputs(q, dq, q_d, dq_d, ddq_d), self._theta)
         return LawTerms(Y, tau - Y @ self._theta, self._out[W].copy())
 
     def reference(
@@ -300,10 +288,16 @@ class Controller(metaclass=_CompiledAtConstruction):
         finally:
             self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
 
+    def _torque(self, x: tuple[FloatArray, ...], theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The regressor and the (finite) torque at the checked inputs ``x`` for the estimate ``theta``."""
+        Y, qc = self._evaluate(x)
+        tau, finite = self._command(Y, theta, self._aux, qc)
+        if not finite:
+            self._raise_nonfinite_torque(tau, x)
+        return Y, tau
+
     def _evaluate(self, x: tuple[FloatArray, ...], regressor: bool = True) -> tuple[FloatArray, FloatArray]:
         """Run the terms kernel on the checked inputs ``x``; the regressor and the configuration."""
-        if self._P is None:
-            self._P = self.parameters()
         q, dq = x[0], x[1]
         self._x = x  # the inputs of this evaluation, for a law whose command needs the state
         aux = self.terms(*x, self._P, self._out)
