@@ -97,6 +97,22 @@ class JointBounds:
         v = (1.0 - margin) * robot.velocity_limit
         return cls(ql, qu, -v, v, robot.joint_names)
 
+    def wider_than(self, robot: Robot) -> list[tuple[int, str, float, float]]:
+        """Every bound wider than the URDF limits of ``robot``: ``(joint index, which bound, value,
+        limit)``, ``which`` one of "lower/upper position/velocity". A bound within 1e-9 (relative) of
+        its limit is not wider (:meth:`from_robot` rounds the limits through mid ± half)."""
+        out = []
+        for which, mine, urdf, sign in (
+            ("lower position", self.q_lower, robot.lower, -1.0),
+            ("upper position", self.q_upper, robot.upper, 1.0),
+            ("lower velocity", self.dq_lower, -robot.velocity_limit, -1.0),
+            ("upper velocity", self.dq_upper, robot.velocity_limit, 1.0),
+        ):
+            with np.errstate(invalid="ignore"):  # inf - inf of a joint without a limit: not wider
+                over = sign * (mine - urdf) > 1e-9 * (1.0 + np.abs(urdf))
+            out += [(int(j), which, float(mine[j]), float(urdf[j])) for j in np.flatnonzero(over)]
+        return sorted(out)
+
     def with_names(self, joint_names: Sequence[str]) -> JointBounds:
         return JointBounds(self.q_lower, self.q_upper, self.dq_lower, self.dq_upper, joint_names)
 

@@ -17,7 +17,7 @@ from .bounds import JointBounds
 from .controllers import Controller, ParameterBox
 from .errors import ConfigError, ShapeError
 from .robot import Robot
-from .validation import check_joint_names, check_number, check_run_timing, check_vector
+from .validation import check_joint_names, check_number, check_vector
 
 MAX_LOG_FRACTION = 0.5
 """A run may use at most this fraction of the memory available when it starts."""
@@ -41,17 +41,11 @@ def _bytes(n: float) -> str:
 
 
 def check_simulate_args(
-    controller: Any,
-    plant: Any,
-    desired: Any,
-    duration: Any,
-    control_period: Any,
-    substeps: Any,
-    noise: Any,
-    **options: Any,
+    controller: Any, plant: Any, desired: Any, duration: float, control_period: float, **options: Any
 ) -> None:
-    """Types and values of :func:`pinbarrier.simulate`'s arguments, before anything is sampled;
-    ``options`` are the others by name (``q0``, ``dq0``, ``seed``, ``progress``, ``saturate``)."""
+    """Types and values of :func:`pinbarrier.simulate`'s arguments, before anything is sampled, once
+    its timing is known to be valid (:class:`~pinbarrier.simulation.RunConfig`); ``options`` are the
+    others by name (``q0``, ``dq0``, ``progress``)."""
 
     if not isinstance(controller, Controller):
         raise ConfigError(
@@ -65,7 +59,7 @@ def check_simulate_args(
     for attr in ("nv", "theta", "effort_limit", "step"):
         if not isinstance(plant, Robot) and not hasattr(plant, attr):
             raise ConfigError(
-                f"plant must be a Robot or have nv, theta, effort_limit and step() (see pinbarrier.simulation.Plant); "
+                f"plant must be a Robot or have nv, theta, effort_limit and step() (see pinbarrier.plant.Plant); "
                 f"{type(plant).__name__} has no {attr!r}"
             )
     if plant.nv != n:
@@ -84,9 +78,7 @@ def check_simulate_args(
     theta = np.asarray(plant.theta, dtype=float)
     if theta.shape != (p,):
         raise ShapeError(f"plant.theta must have shape ({p},) (10 per body of {robot.name!r}), got {theta.shape}")
-    D, T = check_run_timing(
-        duration, control_period, substeps, noise, options.get("seed"), options.get("saturate", True)
-    )
+    D, T = duration, control_period
     steps = D / T
     for key in ("q0", "dq0"):
         if options.get(key) is not None:

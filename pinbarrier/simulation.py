@@ -172,19 +172,16 @@ def simulate(
 ) -> TrackingResult:
     """Run ``controller`` on ``plant`` (a :class:`Robot`, or any :class:`~pinbarrier.plant.Plant`);
     see the module docstring. Inputs are all checked first (:class:`RunConfig` and
-    :func:`pinbarrier.validation.check_simulate_args`). Continuous mode needs a :class:`Robot` plant."""
-    check_simulate_args(
-        controller, plant, desired, duration, control_period, substeps, noise,
-        q0=q0, dq0=dq0, seed=seed, progress=progress, saturate=saturate,
-    )  # fmt: skip
+    :func:`pinbarrier.run_checks.check_simulate_args`). Continuous mode needs a :class:`Robot` plant."""
     config = RunConfig(duration, control_period, mode, substeps, saturate, noise, seed, check)
+    check_simulate_args(
+        controller, plant, desired, float(duration), float(control_period), q0=q0, dq0=dq0, progress=progress
+    )
     desired = checked_desired(desired)
     robot, bounds = controller.robot, controller.bounds
     if mode == "continuous" and not isinstance(plant, Robot):
         raise ConfigError("continuous mode integrates a Robot's dynamics; pass a Robot as plant")
     n = robot.nv
-    if plant.nv != n:
-        raise ShapeError(f"plant has {plant.nv} joints, the controller's robot {n}")
     times = config.times()
     q_d, dq_d, ddq_d = sample_desired(desired, times, n, robot.joint_names)
     if check:
@@ -520,16 +517,10 @@ def check_within_urdf(bounds: JointBounds, robot: Robot) -> None:
     """Bounds no wider than the URDF limits, or a BoundsError naming the joint, the value and the limit."""
     from .errors import BoundsError
 
-    b = JointBounds.from_robot(robot)
-    for which, mine, urdf, wider in (
-        ("lower position", bounds.q_lower, b.q_lower, bounds.q_lower < b.q_lower),
-        ("upper position", bounds.q_upper, b.q_upper, bounds.q_upper > b.q_upper),
-        ("lower velocity", bounds.dq_lower, b.dq_lower, bounds.dq_lower < b.dq_lower),
-        ("upper velocity", bounds.dq_upper, b.dq_upper, bounds.dq_upper > b.dq_upper),
-    ):
-        if wider.any():
-            j = int(np.flatnonzero(wider)[0])
-            raise BoundsError(
-                f"joint {robot.joint_names[j]!r}: {which} bound {mine[j]:.6g} is wider than the URDF limit "
-                f"{urdf[j]:.6g}; keep the bounds inside the robot's own limits, or pass allow_wider_bounds=True"
-            )
+    wider = bounds.wider_than(robot)
+    if wider:
+        j, which, value, limit = wider[0]
+        raise BoundsError(
+            f"joint {robot.joint_names[j]!r}: {which} bound {value:.6g} is wider than the URDF limit "
+            f"{limit:.6g}; keep the bounds inside the robot's own limits, or pass allow_wider_bounds=True"
+        )

@@ -7,8 +7,9 @@ what to do.
   inertias no rigid body has. Limits the URDF leaves at 0 ("not given") are accepted and *stated*:
   the returned notes are turned into :class:`~pinbarrier.errors.PinbarrierWarning` by the loader.
 * :func:`check_moves_mass`: every joint of the loaded model moves some mass or inertia.
-* :func:`check_track_args` / :func:`check_simulate_args`: the arguments of :func:`pinbarrier.track`
-  and :func:`pinbarrier.simulate` (types, rounding, memory, a controller built for another robot).
+* :func:`check_run_timing`: a run's duration, period and options (types, whole periods); the other
+  arguments of :func:`pinbarrier.track` and :func:`pinbarrier.simulate` are checked in
+  :mod:`pinbarrier.run_checks`.
 * :func:`check_dt`: the hold time of ``Controller.step``.
 * :func:`check_output_path` and :func:`atomic_write`: where a file is going to be written.
 """

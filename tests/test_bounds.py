@@ -91,3 +91,16 @@ def test_bounds_are_read_only() -> None:
     b = pb.JointBounds([-1.0], [1.0], [-2.0], [2.0])
     with pytest.raises(ValueError, match="read-only"):
         b.q_lower[0] = 5.0
+
+
+def test_wider_than_reports_each_bound_past_the_urdf_and_tolerates_rounding(panda: pb.Robot) -> None:
+    """One comparison for track() and the certificate: bounds equal to the URDF limits (up to the rounding
+    of from_robot's mid ± half) are not wider; a widened one is named with its value and limit."""
+    v = panda.velocity_limit
+    assert pb.JointBounds.from_robot(panda).wider_than(panda) == []
+    assert pb.JointBounds(panda.lower, panda.upper, -v, v).wider_than(panda) == []
+    up = panda.upper.copy()
+    up[3] += 1e-6
+    assert pb.JointBounds(panda.lower, up, -0.5 * v, v).wider_than(panda) == [
+        (3, "upper position", up[3], panda.upper[3])
+    ]

@@ -138,18 +138,12 @@ def certify(
     u = uncertainty
     # 1. bounds
     if not allow_wider_bounds:
-        for kind, lo, hi, ulo, uhi in (
-            ("position", bounds.q_lower, bounds.q_upper, robot.lower, robot.upper),
-            ("velocity", bounds.dq_lower, bounds.dq_upper, -robot.velocity_limit, robot.velocity_limit),
-        ):
-            for j in range(robot.nv):
-                tol = 1e-9 * (1.0 + abs(ulo[j]) + abs(uhi[j]))  # JointBounds.from_robot rounds mid ± half
-                if lo[j] < ulo[j] - tol or hi[j] > uhi[j] + tol:
-                    findings.append(
-                        Finding("bounds", names[j], None, float(max(ulo[j] - lo[j], hi[j] - uhi[j])), 0.0,
-                                f"{kind} bounds ({lo[j]:.4g}, {hi[j]:.4g}) are wider than the URDF's ({ulo[j]:.4g}, {uhi[j]:.4g})",
-                                "narrow them to the URDF limits, or pass allow_wider_bounds=True (--allow-wider-bounds)")
-                    )  # fmt: skip
+        for j, which, value, limit in bounds.wider_than(robot):
+            findings.append(
+                Finding("bounds", names[j], None, abs(value - limit), 0.0,
+                        f"{which} bound {value:.4g} is wider than the URDF's {limit:.4g}",
+                        "narrow it to the URDF limit, or pass allow_wider_bounds=True (--allow-wider-bounds)")
+            )  # fmt: skip
     try:
         from .design import state_box
 
