@@ -440,17 +440,31 @@ def track(
     )
     if not isinstance(robot, Robot):
         robot = Robot.load(robot, locked_joints)
+    certificate = None
     if isinstance(controller, Controller):
         if gains or theta0 is not None or bounds is not None:
             raise ConfigError("pass gains, theta0 and bounds to the Controller you built, not to track()")
+        if uncertainty is not None:
+            raise ConfigError(
+                "pass uncertainty with a law's name (controller='certified'), not with a Controller you built; "
+                "or build the 'certified' law with safety_filter=pb.certify(...).safety_filter"
+            )
         ctrl = controller
         robot = ctrl.robot
+        if not allow_wider_bounds:
+            check_within_urdf(ctrl.bounds, robot)
+        if desired is None:
+            desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
     else:
         if bounds is None:
             bounds = JointBounds.from_robot(robot)
         elif bounds.nv != robot.nv:
             raise ShapeError(f"bounds are for {bounds.nv} joints, {robot.name} has {robot.nv}")
         bounds = bounds.with_names(robot.joint_names)
+        if not allow_wider_bounds:
+            check_within_urdf(bounds, robot)
+        if desired is None:
+            desired = SumOfSines.within(bounds, fraction=0.8)
         options = dict(gains or {})
         if uncertainty is not None:
             if controller not in ("barrier", "certified"):
@@ -458,33 +472,24 @@ def track(
                     f"a certificate covers the 'certified' law (the barrier law behind the safety filter), not "
                     f"{controller!r}; pass controller='barrier' or 'certified', or no uncertainty"
                 )
+            from .safety import require_certificate
+
             controller = "certified"
+            d0 = desired(0.0)
+            certificate = require_certificate(
+                robot, bounds, uncertainty, desired, d0[0] if q0 is None else q0, d0[1] if dq0 is None else dq0,
+                control_period, duration=duration, allow_uncertified=allow_uncertified,
+                allow_wider_bounds=allow_wider_bounds,
+            )  # fmt: skip
+            options["safety_filter"] = certificate.safety_filter  # its design is reused, not recomputed
         law = CONTROLLERS.get(controller) if isinstance(controller, str) else None
         valid_period = bool(np.isfinite(control_period) and control_period > 0)  # else simulate() says why
         if law is not None and valid_period and _accepts(law, "control_period"):
             # a law that sizes its gains for the sample period must know the one it runs at
             options.setdefault("control_period", control_period)
         ctrl = make_controller(controller, robot, bounds, theta0=theta0, **options)
-    if not allow_wider_bounds:
-        check_within_urdf(ctrl.bounds, robot)
-    if desired is None:
-        desired = SumOfSines.within(ctrl.bounds, fraction=0.8)
     if plant is None:
         plant = robot.copy()
-    certificate = None
-    if uncertainty is not None:
-        from .safety import require_certificate
-
-        d0 = desired(0.0)
-        certificate = require_certificate(
-            robot, ctrl.bounds, uncertainty, desired, d0[0] if q0 is None else q0, d0[1] if dq0 is None else dq0,
-            control_period, duration=duration, allow_uncertified=allow_uncertified,
-            allow_wider_bounds=allow_wider_bounds,
-        )  # fmt: skip
-        options.pop("uncertainty", None)
-        ctrl = make_controller(
-            "certified", robot, ctrl.bounds, theta0=theta0, safety_filter=certificate.safety_filter, **options
-        )
     result = simulate(
         ctrl,
         plant,

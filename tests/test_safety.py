@@ -478,3 +478,14 @@ def test_cli_track_reads_the_uncertainty_table_and_certifies(tmp_path: Path) -> 
     assert main(["track", "panda", "--config", str(bad), "--quiet"]) == EXIT_NOT_CERTIFIED
     bad.write_text("duration = 0.2\nallow_uncertified = true\n[uncertainty]\nscale = [0.5, 1.5]\npayload_mass = 5.0\n")
     assert main(["track", "panda", "--config", str(bad), "--quiet"]) != EXIT_NOT_CERTIFIED
+
+
+def test_track_with_uncertainty_and_a_ready_controller_is_refused_clearly() -> None:
+    robot = pb.Robot.load("two_link")
+    with pytest.raises(pb.ConfigError, match="not with a Controller you built"):
+        pb.track(
+            robot,
+            duration=0.05,
+            controller=pb.make_controller("barrier", robot),
+            uncertainty=pb.Uncertainty.for_robot(robot),
+        )
