@@ -44,11 +44,6 @@ EXIT_OK, EXIT_INPUT, EXIT_STOPPED, EXIT_CROSSED = 0, 2, 3, 5  # 4: EXIT_NOT_CERT
 
 
 # ================================================================================ robots and runs
-def load_robot(spec: str, lock: Sequence[str] = ()) -> Robot:
-    """A URDF path, or the short name of a bundled or example arm (``two_link``, ``panda``, ...)."""
-    return Robot.load(spec, tuple(lock))
-
-
 class Progress:
     """``progress(fraction)`` for :func:`pinbarrier.track`: a bar on a terminal, a line per quarter otherwise."""
 
@@ -120,7 +115,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
     cfg = load_config(args.config, {k: getattr(args, k) for k in ("controller", "trajectory", "duration")})
-    robot = load_robot(args.urdf, [*cfg.lock, *(args.lock or [])])
+    robot = Robot.load(args.urdf, [*cfg.lock, *(args.lock or [])])
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
     result = run(robot, cfg, progress)
     progress(1.0)
@@ -161,7 +156,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def cmd_limits(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    robot = load_robot(args.urdf, [*cfg.lock, *(args.lock or [])])
+    robot = Robot.load(args.urdf, [*cfg.lock, *(args.lock or [])])
     b = bounds_for(robot, cfg)
     print(f"{robot.name}: {robot.nv} actuated joints (locked: {list(robot.locked_joints) or 'none'})")
     print(

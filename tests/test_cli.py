@@ -142,7 +142,7 @@ def test_seed_trajectory_needs_two_joints(panda: pb.Robot):
 
 def test_unknown_arm_name_lists_the_known_ones():
     with pytest.raises(pb.URDFError, match="panda"):
-        cli.load_robot("pandaa")
+        pb.Robot.load("pandaa")  # the loader every command uses
 
 
 def test_progress_prints_quarters_when_not_a_terminal():
