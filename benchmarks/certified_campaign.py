@@ -132,8 +132,8 @@ def margins(names: list[str]) -> None:
         b0 = pb.JointBounds.from_robot(r, margin=0.05)
         bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
         for w in (0.2, 0.1, 0.05, 0.02):
-            for frac in (0.0, 0.01, 0.05):
-                for push in PUSH_GRID:
+            for frac in (0.0, 0.01, 0.02, 0.05, 0.1, 0.2):
+                for push in (PUSH, 0.0):
                     u = declared(r, w, frac, push)
                     m = SafetyFilter(r, bounds, u, T).design.margin
                     verdict = "passes" if (m > 0).all() else "fails"

@@ -15,6 +15,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import BoundsError
+from .plant_set import drift
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -111,12 +112,20 @@ def choose_design(
     q_s, v_s = design_states(bounds, samples, seed)
     terms = [plant_set.terms(q, v) for q, v in zip(q_s, v_s, strict=True)]
     theta_c = plant_set.theta_center
-    # two passes: G from any torque within the effort limits, then from the torques of the chosen box
+    # G from any torque within the effort limits first, then alternately the box for G and G for the box's torques;
+    # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs)
     G_q, G_v = drift_constants(plant_set, bounds)
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
-    A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=0, window=window)
-    G_q, G_v = drift_constants(plant_set, bounds, A)
-    A, margins = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=1, window=window)
+    A = a_ref
+    for rounds in (0, 1, 2):
+        A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
+        G_q, G_v = drift_constants(plant_set, bounds, A)
+    margins = np.array(
+        [
+            _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
+            for t, v in zip(terms, v_s, strict=True)
+        ]
+    )
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
 
@@ -147,13 +156,27 @@ def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, r
 
 
 def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
-    """Braking room c·A − ε, and no more than the velocity window left by the error: (Δ2 − δ2 − 4 ε_v)/(4T) − ε
-    (a period's worth of error must fit in a quarter of the velocity range, or the interval is empty mid-range)."""
-    from .plant_set import drift_bound
-
+    r"""Braking room at one design state: with every joint commanded at once within the same box :math:`m`, the
+    deceleration each joint is guaranteed (Lemma 3 additive, or Lemma 5's row bound, whichever is larger) less the
+    drift :math:`\eta`; the best of the boxes :math:`m = cA, cA/2, cA/4` (the filter searches such boxes). No more
+    than the velocity window left by the error either: (Δ2 − δ2 − 4 ε_v)/(4T) − ε (a period's worth of error must
+    fit in a quarter of the velocity range, or the interval is empty mid-range)."""
     u = plant_set.uncertainty
-    eb = plant_set.model_error(terms, theta, A)
-    eta, ok = drift_bound(G_q, G_v, dq, eb.a_box, eb.eps_model, u.q_error, u.dq_error, T)
-    eps = eb.eps_model + eta
-    room = np.minimum(eb.a_box - eps, (window - 4.0 * u.dq_error) / (4.0 * T) - eps)
-    return np.where(ok, room, -np.inf)
+    ms = plant_set.at(terms, theta)
+    m_full = ms.effort_scale(A) * A
+    a_ref = np.where(m_full > 0, A, 1.0)
+    best, best_score = None, -np.inf
+    for f in (1.0, 0.5, 0.25):
+        m = f * m_full
+        eps = ms.error(m)
+        a_mag = ms.magnitude(m, eps)
+        eta, ok = drift(G_q, G_v, dq, a_mag, u.q_error, u.dq_error, T)
+        cap = np.maximum(m - eps, ms.pc.braking_capacity(m, a_mag))
+        err = m - cap  # what the bound takes off a full command
+        room = np.minimum(cap - eta, (window - 4.0 * u.dq_error) / (4.0 * T) - err - eta)
+        room = np.where(ok, room, -np.inf)
+        score = float(np.min(room / a_ref))
+        if best is None or score > best_score:
+            best, best_score = room, score
+    assert best is not None
+    return best

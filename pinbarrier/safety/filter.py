@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from .design import Design, choose_design
-from .plant_set import PlantSet, drift_bound
+from .plant_set import ModelAtState, PlantSet, drift
 from .uncertainty import Uncertainty
 from .viability import AccelerationBox, acceleration_box
 
@@ -50,6 +50,19 @@ class FilterStep(NamedTuple):
     model: str  # "estimate" or "center"
     certified: bool
     clipped: bool
+
+
+class Interval(NamedTuple):
+    """:meth:`SafetyFilter.interval` for one magnitude bound :math:`m`."""
+
+    lower: FloatArray  # certified commands, clipped to ±m
+    upper: FloatArray
+    lower_free: FloatArray  # before the clip to ±m
+    upper_free: FloatArray
+    m: FloatArray
+    eps: FloatArray  # ε^m(m), Lemmas 2–3
+    eta: FloatArray  # drift, Lemma 4
+    ok: bool
 
 
 class SafetyFilter:
@@ -89,32 +102,72 @@ class SafetyFilter:
         self.b = np.maximum(self.design.brake, 1e-9)
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)
+        self.max_iterations = 30
         self.last: FilterStep | None = None
 
     # ------------------------------------------------------------------ pieces
-    def candidate(self, terms, q: FloatArray, dq: FloatArray, theta: FloatArray):  # type: ignore[no-untyped-def]
-        """(ErrorBound, eta, box, certified) for one model at the measured state."""
-        u, d = self.uncertainty, self.design
-        eb = self.plant_set.model_error(terms, theta, d.accel_limit)
-        eta, consistent = drift_bound(d.G_q, d.G_v, dq, eb.a_box, eb.eps_model, u.q_error, u.dq_error, self.T)
-        eps = eb.eps_model + eta
-        bd = self.bounds
-        box = acceleration_box(
-            q,
-            dq,
-            bd.q_lower,
-            bd.q_upper,
-            bd.dq_lower,
-            bd.dq_upper,
-            self.T,
-            self.b,
-            eps,
-            u.q_error,
-            u.dq_error,
-            eb.a_box,
+    def true_limits(self, q: FloatArray, dq: FloatArray) -> AccelerationBox:
+        """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off)."""
+        u, bd = self.uncertainty, self.bounds
+        return acceleration_box(
+            q, dq, bd.q_lower, bd.q_upper, bd.dq_lower, bd.dq_upper, self.T, self.b, 0.0, u.q_error, u.dq_error
         )
-        ok = bool(consistent.all() and np.isfinite(eps).all() and not box.empty.any())
-        return eb, eta, box, ok
+
+    def interval(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, m: FloatArray) -> Interval:
+        r"""Commands certified for the magnitude bound :math:`|a^*| \le m` (§8.5): the true acceleration stays in
+        ``limits`` over the period by Lemma 3 (additive) or Lemma 5 (row bound), whichever admits more, with the
+        drift :math:`\eta` of Lemma 4; then clipped to :math:`\pm m`."""
+        u, d = self.uncertainty, self.design
+        eps = ms.error(m)
+        a_mag = ms.magnitude(m, eps)
+        eta, consistent = drift(d.G_q, d.G_v, dq, a_mag, u.q_error, u.dq_error, self.T)
+        U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper) - eta
+        L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower) + eta
+        r_lo, r_hi = ms.pc.command_limits(m, a_mag, L, U)
+        with np.errstate(invalid="ignore"):
+            hi = np.maximum(U - eps, r_hi)
+            lo = np.minimum(L + eps, r_lo)
+        ok = bool(
+            consistent.all()
+            and np.isfinite(eta).all()
+            and not np.isnan(lo).any()
+            and not np.isnan(hi).any()
+            and (np.maximum(lo, -m) <= np.minimum(hi, m)).all()
+            and ms.fits_effort(m)
+        )
+        return Interval(np.maximum(lo, -m), np.minimum(hi, m), lo, hi, m, eps, eta, ok)
+
+    def search(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray) -> Interval:
+        r"""The magnitude bound :math:`m` of the sample (§8.5): the design box :math:`cA` if it is certified; else
+        the least :math:`m` that is (the iteration :math:`m \leftarrow` need(:math:`m`) from 0 increases to the least
+        fixed point, if any is within the box), and boxes between it and :math:`cA` or shaped to the nominal command;
+        of those certified, the one that changes the nominal command least."""
+        m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
+        full = self.interval(ms, dq, limits, m_full)
+        if full.ok:
+            return full
+        m = np.zeros_like(m_full)
+        fixed = None
+        for _ in range(self.max_iterations):
+            iv = self.interval(ms, dq, limits, m)
+            if iv.ok:
+                fixed = iv
+                break
+            if (iv.lower_free > iv.upper_free).any():  # empty at m: larger m only shrinks the interval
+                break
+            need = np.maximum(np.maximum(iv.lower_free, -iv.upper_free), 0.0)
+            m = np.maximum(m, need * (1.0 + 1e-3) + 1e-9 * (1.0 + m_full))
+            if (m > m_full).any():
+                break
+        if fixed is None:
+            return full
+        cands = [fixed]
+        for m_c in (fixed.m + 0.5 * (m_full - fixed.m), np.maximum(fixed.m, np.minimum(np.abs(a_nom), m_full))):
+            iv = self.interval(ms, dq, limits, m_c)
+            if iv.ok:
+                cands.append(iv)
+        scale = np.where(m_full > 0, m_full, 1.0)
+        return min(cands, key=lambda iv: float(np.sum(((np.clip(a_nom, iv.lower, iv.upper) - a_nom) / scale) ** 2)))
 
     # ------------------------------------------------------------------ the filter
     def step(
@@ -160,20 +213,23 @@ class SafetyFilter:
             if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
             cands.insert(0, ("estimate", th))
+        limits = self.true_limits(q, dq)
         results = []
         for name, th in cands:
-            eb, eta, box, ok = self.candidate(terms, q, dq, th)
+            ms = self.plant_set.at(terms, th)
+            iv = self.search(ms, dq, limits, a_nom)
             with np.errstate(divide="ignore", invalid="ignore"):
-                score = float(np.sum((eb.eps_model + eta) / eb.a_box))
-            results.append((not ok, score, name, th, eb, eta, box))
+                score = float(np.sum((iv.eps + iv.eta) / iv.m))
+            results.append((not iv.ok, score, name, ms, iv))
         results.sort(key=lambda r: (r[0], r[1]))
-        bad, _, name, _th, eb, eta, box = results[0]
+        bad, _, name, ms, iv = results[0]
         certified = not bad
         if certified:
-            a_cmd = np.clip(a_nom, box.lower, box.upper)
+            a_cmd = np.clip(a_nom, iv.lower, iv.upper)
         else:  # not certified: brake toward rest inside the effort box, without a guarantee
-            a_cmd = np.clip(-np.sign(dq) * eb.a_box, -eb.a_box, eb.a_box)
-        tau = eb.M_hat @ a_cmd + eb.h_hat
+            m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
+            a_cmd = -np.sign(dq) * m_full
+        tau = ms.M_hat @ a_cmd + ms.h_hat
         eff = self.robot.effort_limit
         # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the
         # clip below changes the torque and the sample is not certified
@@ -181,9 +237,9 @@ class SafetyFilter:
         tau = np.clip(tau, -eff, eff)
         if not np.isfinite(tau).all():
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
-        eps = eb.eps_model + eta
+        box = limits._replace(lower=iv.lower, upper=iv.upper)
         step = FilterStep(
-            tau, a_cmd, a_nom, box, eps, eb.eps_model, eta, eb.a_box, name, certified, bool((a_cmd != a_nom).any())
+            tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified, bool((a_cmd != a_nom).any())
         )
         self.last = step
         return step

@@ -102,6 +102,112 @@ class ErrorBound(NamedTuple):
     eps_model: FloatArray  # ε^m
 
 
+class Preconditioned(NamedTuple):
+    r"""Lemmas 3 and 5 (§8.2) at one state and model; :math:`R = M_c(q_m)^{-1}`, :math:`P = RM_p`."""
+
+    RMh: FloatArray  # R M̂
+    P_lo: FloatArray  # entrywise interval of P over the set
+    P_hi: FloatArray
+    K: FloatArray  # >= |P - I|
+    IK: FloatArray | None  # (I - K)^{-1}, None unless rho(K) < 1
+    D_M: FloatArray  # |R M̂ - [P]|
+    D_h: FloatArray  # |R ĥ - [R h_p]| + |R| e  (>= |β|)
+    beta_lo: FloatArray  # interval of β = R(ĥ - h_p) + R τ_ext
+    beta_hi: FloatArray
+
+    def error(self, m: FloatArray) -> FloatArray:
+        r"""Lemma 3: :math:`|a^{(m)} - a^*| \le (I - K)^{-1}(D_M m + D_h)` for :math:`|a^*| \le m`."""
+        if self.IK is None:
+            return np.full_like(self.D_h, np.inf)
+        return self.IK @ (self.D_M @ m + self.D_h)
+
+    def magnitude(self, m: FloatArray) -> FloatArray:
+        r"""Lemma 5 (i): :math:`|a^{(m)}| \le (I - K)^{-1}(|RM̂|m + D_h)` for :math:`|a^*| \le m`."""
+        if self.IK is None:
+            return np.full_like(self.D_h, np.inf)
+        return self.IK @ (np.abs(self.RMh) @ m + self.D_h)
+
+    def command_limits(
+        self, m: FloatArray, a_mag: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        r"""Lemma 5 (ii): commands :math:`a^*_j` in the returned interval give :math:`\ell_j \le a^{(m)}_j \le u_j`
+        (``lower``, ``upper``) for every plant, when :math:`|a^*| \le m` and :math:`|a^{(m)}| \le` ``a_mag``.
+
+        Row :math:`j` of :math:`Pa = RM̂a^* + \beta` is :math:`P_{jj}a_j = g_ja^*_j + n_j` with
+        :math:`g = \mathrm{diag}(RM̂)`, :math:`|n_j - \beta_j| \le o_j = \sum_{k\ne j}|RM̂|_{jk}m_k +
+        \max|[P]_{jk}|\,a_{mag,k}`; :math:`P_{jj} \in [p_{lo}, p_{hi}]` with :math:`p_{lo} > 0` keeps the sign, so
+        the upper limit is :math:`(u_j p - o_j - \beta_{hi,j})/g_j`, :math:`p = p_{lo}` if :math:`u_j \ge 0` else
+        :math:`p_{hi}`. Empty (``+inf``, ``-inf``) on a joint where :math:`p_{lo} \le 0` or :math:`g_j \le 0`."""
+        p_lo, p_hi, g, o = self._row(m, a_mag)
+        with np.errstate(invalid="ignore", over="ignore"):
+            u_t = np.where(upper >= 0, upper * p_lo, upper * p_hi)
+            l_t = np.where(lower <= 0, lower * p_lo, lower * p_hi)
+            hi = (u_t - o - self.beta_hi) / g
+            lo = (l_t + o - self.beta_lo) / g
+        ok = (p_lo > 0) & (g > 0) & np.isfinite(o)
+        return np.where(ok, lo, np.inf), np.where(ok, hi, -np.inf)
+
+    def braking_capacity(self, m: FloatArray, a_mag: FloatArray) -> FloatArray:
+        r"""Lemma 5 (ii) read the other way: the largest :math:`D_j` such that :math:`a^*_j = -m_j` gives
+        :math:`a^{(m)}_j \le -D_j` and :math:`a^*_j = m_j` gives :math:`a^{(m)}_j \ge D_j`, for every plant
+        (negative: not even 0 can be guaranteed). ``-inf`` where the row bound does not apply."""
+        p_lo, p_hi, g, o = self._row(m, a_mag)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            up = g * m - o - self.beta_hi  # a* = -m: P_jj a_j <= -up
+            dn = g * m - o + self.beta_lo  # a* = +m: P_jj a_j >= dn
+            cap = np.minimum(np.where(up >= 0, up / p_hi, up / p_lo), np.where(dn >= 0, dn / p_hi, dn / p_lo))
+        return np.where((p_lo > 0) & (g > 0) & np.isfinite(cap), cap, -np.inf)
+
+    def _row(self, m: FloatArray, a_mag: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o`."""
+        g = np.diag(self.RMh)
+        P_off = np.maximum(np.abs(self.P_lo), np.abs(self.P_hi))
+        with np.errstate(invalid="ignore"):
+            o = P_off @ a_mag - np.diag(P_off) * a_mag + np.abs(self.RMh) @ m - np.abs(g) * m
+        return np.diag(self.P_lo), np.diag(self.P_hi), g, o
+
+
+class ModelAtState(NamedTuple):
+    r"""The bounds of §8.2 for one model at one measured state, as functions of the magnitude bound :math:`m`
+    on the command (:math:`|a^*| \le m`); built by :meth:`PlantSet.at`."""
+
+    M_hat: FloatArray
+    h_hat: FloatArray
+    rho_h: FloatArray  # torque residual at a* = 0, push included (Lemma 2's box, ρ = ρ_h + W m)
+    W: FloatArray
+    N: FloatArray  # M(q_m)^{-1} of the URDF model
+    sigma: float
+    upper: float  # s̄ + κ of Lemma 1
+    effort: FloatArray
+    pc: Preconditioned
+
+    def effort_scale(self, A: FloatArray) -> float:
+        """Proposition 5: the largest :math:`c \\le 1` with :math:`|\\hat M|cA + |\\hat h| \\le \tau_{\\max}`."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c_i = np.where(
+                np.isfinite(self.effort), (self.effort - np.abs(self.h_hat)) / (np.abs(self.M_hat) @ A), np.inf
+            )
+        c = float(np.min(c_i))
+        return float(np.clip(c, 0.0, 1.0)) if np.isfinite(c) else 1.0
+
+    def fits_effort(self, m: FloatArray) -> bool:
+        """Proposition 5 for the box :math:`m`: every :math:`|a^*| \\le m` gives :math:`|\tau| \\le \tau_{\\max}`."""
+        need = np.abs(self.M_hat) @ m + np.abs(self.h_hat)
+        return bool(np.all(~np.isfinite(self.effort) | (need <= self.effort)))
+
+    def rho(self, m: FloatArray) -> FloatArray:
+        """Lemma 2's torque box :math:`\rho` for :math:`|a^*| \\le m`."""
+        return self.rho_h + self.W @ m
+
+    def error(self, m: FloatArray) -> FloatArray:
+        """:math:`\varepsilon^m = \\min(\varepsilon^{cs}, \varepsilon^{pc})` (Lemmas 2 and 3) for :math:`|a^*| \\le m`."""
+        return np.minimum(acceleration_error(self.N, self.rho(m), self.sigma, self.upper), self.pc.error(m))
+
+    def magnitude(self, m: FloatArray, eps: FloatArray) -> FloatArray:
+        """A bound on the plant's :math:`|a^{(m)}|`: the smaller of :math:`m + \varepsilon^m` and Lemma 5 (i)."""
+        return np.minimum(m + eps, self.pc.magnitude(m))
+
+
 class PlantSet:
     """The declared set of :class:`~pinbarrier.safety.Uncertainty` on one robot, with the per-state bounds."""
 
@@ -135,37 +241,78 @@ class PlantSet:
         N = np.linalg.inv(0.5 * (M + M.T))
         return StateTerms(Y0, YM, h_link, M_link, N, self.payload_kappa(qc, N))
 
-    def preconditioned_error(
-        self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray, a_box: FloatArray
-    ) -> FloatArray:
-        r""":math:`\varepsilon^m \le (I - K)^{-1}\bar y` (§8.2, Lemma 3): with :math:`R = (s_cM(q_m))^{-1}`, every plant's
-        error :math:`x = M_p^{-1}w` solves :math:`x = Rw - (RM_p - I)x`; :math:`|RM_p - I| \le K` and
-        :math:`|Rw| \le \bar y` entrywise, both exact in the scales (affine) and interval-bounded in the
-        payload's centre. ``inf`` where the spectral radius of :math:`K` is not below 1."""
+    def preconditioned(self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray) -> Preconditioned:
+        r"""The pieces of Lemmas 3 and 5 (§8.2) at one state for the model :math:`(\hat M, \hat h)`: with
+        :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the set (exact in the scales,
+        interval-bounded in the payload's centre) and what follows from them."""
         u = self.uncertainty
         s_lo, s_hi = u.scale
         M_c = np.einsum("kip,p->ik", terms.YM, self.theta_center) + np.diag(self.armature)
         R = np.linalg.inv(0.5 * (M_c + M_c.T))
         m_max, phi, L = u.payload_mass, (self.phi_lo, self.phi_hi), self.L
-        arm = np.diag(self.armature)
         RM_l = np.einsum("ji,ikl->jkl", R, terms.M_link)
         RW_M = np.einsum("ji,kip->jkp", R, terms.YM[:, :, 10 * L : 10 * L + 10])
-        lo, hi = _plant_interval(RM_l, s_lo, s_hi, RW_M, m_max, phi)
-        lo, hi = lo + R @ arm, hi + R @ arm
-        eye = np.eye(R.shape[0])
-        K = np.maximum(np.abs(hi - eye), np.abs(lo - eye))
+        P_lo, P_hi = _plant_interval(RM_l, s_lo, s_hi, RW_M, m_max, phi)
+        RD = R * self.armature  # R @ diag(armature)
+        P_lo, P_hi = P_lo + RD, P_hi + RD
+        eye = self._eye
+        K = np.maximum(np.abs(P_hi - eye), np.abs(P_lo - eye))
         RMh = R @ M_hat
-        D_M = np.maximum(np.abs(RMh - lo), np.abs(RMh - hi))
-        Rh_l = R @ terms.h_link
-        RW_h = R @ terms.Y0[:, 10 * L : 10 * L + 10]
-        h_lo, h_hi = _plant_interval(Rh_l, s_lo, s_hi, RW_h, m_max, phi)
+        D_M = np.maximum(np.abs(RMh - P_lo), np.abs(RMh - P_hi))
+        h_lo, h_hi = _plant_interval(R @ terms.h_link, s_lo, s_hi, R @ terms.Y0[:, 10 * L : 10 * L + 10], m_max, phi)
         Rhh = R @ h_hat
-        D_h = np.maximum(np.abs(Rhh - h_lo), np.abs(Rhh - h_hi))
-        y = D_M @ a_box + D_h + np.abs(R) @ u.push
-        if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
-            return np.full_like(y, np.inf)
-        x = np.linalg.solve(eye - K, y)
-        return np.where(x >= 0, x, np.inf)  # (I - K)^{-1} >= 0 when rho(K) < 1; a negative entry is round-off trouble
+        Re = np.abs(R) @ u.push
+        IK = None
+        if np.max(np.abs(np.linalg.eigvals(K))) < 1.0:
+            IK = np.linalg.inv(eye - K)
+            if (IK < -1e-12).any():  # (I - K)^{-1} >= 0 when rho(K) < 1; a negative entry is round-off trouble
+                IK = None
+        return Preconditioned(
+            RMh=RMh,
+            P_lo=P_lo,
+            P_hi=P_hi,
+            K=K,
+            IK=IK,
+            D_M=D_M,
+            D_h=np.maximum(np.abs(Rhh - h_lo), np.abs(Rhh - h_hi)) + Re,
+            beta_lo=Rhh - h_hi - Re,
+            beta_hi=Rhh - h_lo + Re,
+        )
+
+    def preconditioned_error(
+        self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray, a_box: FloatArray
+    ) -> FloatArray:
+        r""":math:`\varepsilon^m \le (I - K)^{-1}\bar y` (§8.2, Lemma 3): with :math:`R = (M_c(q_m))^{-1}`, every plant's
+        error :math:`x = M_p^{-1}w` solves :math:`x = Rw - (RM_p - I)x`; :math:`|RM_p - I| \le K` and
+        :math:`|Rw| \le \bar y` entrywise, both exact in the scales (affine) and interval-bounded in the
+        payload's centre. ``inf`` where the spectral radius of :math:`K` is not below 1."""
+        return self.preconditioned(terms, M_hat, h_hat).error(np.asarray(a_box, dtype=float))
+
+    def at(self, terms: StateTerms, theta_model: ArrayLike) -> ModelAtState:
+        """The bounds of §8.2 for the model ``theta_model`` at the state of ``terms``, as functions of the
+        command's magnitude bound :math:`m` (:class:`ModelAtState`)."""
+        u = self.uncertainty
+        M_hat, h_hat = self.model(terms, theta_model)
+        s_lo, s_hi = u.scale
+        rho_h = scale_abs_bound(h_hat, terms.h_link, s_lo, s_hi) + u.push
+        W = scale_abs_bound(M_hat - np.diag(self.armature), terms.M_link, s_lo, s_hi)  # (n_i, n_k)
+        if u.payload_mass > 0:
+            L = self.L
+            w_h = terms.Y0[:, 10 * L : 10 * L + 10]  # (n, 10)
+            w_M = terms.YM[:, :, 10 * L : 10 * L + 10]  # (k, i, 10)
+            rho_h = rho_h + u.payload_mass * interval_abs_bound(w_h, self.phi_lo, self.phi_hi)
+            W = W + u.payload_mass * interval_abs_bound(w_M, self.phi_lo, self.phi_hi).T
+        return ModelAtState(
+            M_hat=M_hat,
+            h_hat=h_hat,
+            rho_h=rho_h,
+            W=W,
+            N=terms.N,
+            sigma=u.sigma,
+            upper=max(u.scale[1], 1.0) + terms.kappa,
+            effort=self.robot.effort_limit,
+            pc=self.preconditioned(terms, M_hat, h_hat),
+        )
 
     def payload_kappa(self, qc: FloatArray, N: FloatArray) -> float:
         r""":math:`\kappa` with :math:`M_{pay}(q) \preceq \kappa M(q)` for every payload of the set (§8.2, Lemma 1):
@@ -189,35 +336,12 @@ class PlantSet:
         return np.einsum("kip,p->ik", terms.YM, th) + np.diag(self.armature), terms.Y0 @ th
 
     def model_error(self, terms: StateTerms, theta_model: ArrayLike, accel_limit: ArrayLike) -> ErrorBound:
-        r"""Torque residual and acceleration error bounds for the model ``theta_model`` (§8.2, Lemma 2).
-
-        The effort-feasible half-width is :math:`\bar A = cA` with the largest :math:`c \le 1` such that
-        :math:`\sum_k |\hat M_{ik}|\bar A_k + |\hat h_i| \le \tau_{\max,i}` for every joint.
-        """
-        u = self.uncertainty
-        M_hat, h_hat = self.model(terms, theta_model)
-        A = np.asarray(accel_limit, dtype=float)
-        eff = self.robot.effort_limit
-        with np.errstate(divide="ignore", invalid="ignore"):
-            need = np.abs(M_hat) @ A
-            room = eff - np.abs(h_hat)
-            c_i = np.where(np.isfinite(eff), room / need, np.inf)
-        scale = float(np.clip(np.min(c_i), 0.0, 1.0)) if np.isfinite(np.min(c_i)) else 1.0
-        a_box = scale * A
-        s_lo, s_hi = u.scale
-        rho_h = scale_abs_bound(h_hat, terms.h_link, s_lo, s_hi)
-        W = scale_abs_bound(M_hat - np.diag(self.armature), terms.M_link, s_lo, s_hi)  # (n_i, n_k)
-        rho = rho_h + W @ a_box + u.push
-        if u.payload_mass > 0:
-            L = self.L
-            w_h = terms.Y0[:, 10 * L : 10 * L + 10]  # (n, 10)
-            w_M = terms.YM[:, :, 10 * L : 10 * L + 10]  # (k, i, 10)
-            pay = interval_abs_bound(w_h, self.phi_lo, self.phi_hi)
-            pay = pay + interval_abs_bound(w_M, self.phi_lo, self.phi_hi).T @ a_box
-            rho = rho + u.payload_mass * pay
-        eps_cs = acceleration_error(terms.N, rho, u.sigma, max(u.scale[1], 1.0) + terms.kappa)
-        eps = np.minimum(eps_cs, self.preconditioned_error(terms, M_hat, h_hat, a_box))
-        return ErrorBound(M_hat, h_hat, a_box, scale, rho, eps)
+        r"""Torque residual and acceleration error bounds for the model ``theta_model`` over the effort-feasible box
+        :math:`\bar A = cA` (§8.2, Lemmas 2–3, Proposition 5)."""
+        ms = self.at(terms, theta_model)
+        scale = ms.effort_scale(np.asarray(accel_limit, dtype=float))
+        a_box = scale * np.asarray(accel_limit, dtype=float)
+        return ErrorBound(ms.M_hat, ms.h_hat, a_box, scale, ms.rho(a_box), ms.error(a_box))
 
 
 def _plant_interval(
@@ -280,3 +404,26 @@ def drift_bound(
     dV = eps_v + a_bar * T
     eta = G_q @ dQ + G_v @ dV
     return eta, eta < beta * (a_box + eps_model)
+
+
+def drift(
+    G_q: FloatArray,
+    G_v: FloatArray,
+    dq: FloatArray,
+    a_mag: FloatArray,
+    eps_q: FloatArray,
+    eps_v: FloatArray,
+    T: float,
+    beta: float = 0.5,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    r""":func:`drift_bound` for a bound ``a_mag`` on :math:`|a^{(m)}|`. Any larger number bounds it too, so where
+    Lemma 4's consistency :math:`\eta_j < \beta\,\bar a_j` fails the bound is raised to :math:`2\eta_j/\beta`
+    and the drift recomputed (the drift grows only by :math:`(G_qT^2/2 + G_vT)` times the raise, tiny for a
+    short period)."""
+    a = np.asarray(a_mag, dtype=float)
+    for _ in range(3):
+        eta, ok = drift_bound(G_q, G_v, dq, a, np.zeros_like(a), eps_q, eps_v, T, beta)
+        if ok.all():
+            break
+        a = np.where(ok, a, np.maximum(a, 2.0 * eta / beta))
+    return eta, ok
