@@ -201,6 +201,84 @@ def test_lemma2_3_acceleration_error_at_the_sample(name: str, seed: int) -> None
     assert (np.abs(a - a_star) <= eb.eps_model * (1 + 1e-9) + 1e-9).all()
 
 
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
+@SETTINGS
+def test_lemma5_row_bound_at_the_sample(name: str, seed: int) -> None:
+    """Lemma 5 for |a*| <= m, plants of the set (corners included), any model and push: (i) |a^(m)| <= the
+    magnitude bound; (ii) a command inside the row interval for limits [L, U] gives L <= a^(m) <= U; (iii) the
+    braking capacity: a*_j = -m_j gives a_j <= -D_j and a*_j = +m_j gives a_j >= D_j."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(
+        r,
+        scale=(0.9, 1.1),
+        payload_mass=0.05 * moving_mass(r),
+        com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3,
+        push=0.01 * r.effort_limit,
+    )
+    ps = PlantSet(r, u)
+    q, dq = _random_state(r, slow_bounds(r, 0.5), rng)
+    ms = ps.at(ps.terms(q, dq), ps.theta_center if rng.random() < 0.5 else u.sample_plant(r, rng))
+    m = rng.uniform(0, 30, r.nv)
+    eps = ms.error(m)
+    a_mag = ms.magnitude(m, eps)
+    p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.random() < 0.5)))
+
+    def true_acceleration(a_star: np.ndarray) -> np.ndarray:
+        ext = u.push * rng.choice([-1.0, 1.0], r.nv)
+        return p.forward_dynamics(q, dq, ms.M_hat @ a_star + ms.h_hat + ext)
+
+    def tol(x: np.ndarray) -> np.ndarray:
+        return 1e-9 * (1 + np.abs(x))
+
+    U = rng.uniform(-30, 30, r.nv)
+    L = U - rng.uniform(0, 60, r.nv)
+    lo, hi = ms.pc.command_limits(m, a_mag, L, U)
+    lo, hi = np.maximum(lo, -m), np.minimum(hi, m)
+    ok = lo <= hi
+    a_star = m * rng.uniform(-1, 1, r.nv)
+    pick = rng.choice(3, r.nv)
+    a_star[ok] = np.choose(pick[ok], [lo[ok], hi[ok], rng.uniform(lo[ok], hi[ok])])
+    a = true_acceleration(a_star)
+    assert (np.abs(a) <= a_mag + tol(a_mag)).all()
+    assert (a[ok] <= U[ok] + tol(U[ok])).all() and (a[ok] >= L[ok] - tol(L[ok])).all()
+    cap = ms.pc.braking_capacity(m, a_mag)
+    j, sign = int(rng.integers(r.nv)), float(rng.choice([-1.0, 1.0]))
+    a_star = m * rng.uniform(-1, 1, r.nv)
+    a_star[j] = sign * m[j]
+    a = true_acceleration(a_star)
+    assert sign * a[j] >= cap[j] - tol(cap[j])
+
+
+@given(
+    st.floats(0.05, 1.0), st.floats(1.0, 5.0), st.floats(-5, 5), st.floats(0, 5), st.floats(-50, 50), st.floats(0, 50)
+)
+@SETTINGS
+def test_lemma5_row_interval_is_exact_for_one_joint(p_lo: float, p_hi: float, beta_c: float, beta_w: float,
+                                                    U: float, width: float) -> None:  # fmt: skip
+    """One joint, no coupling: a = (a* + beta)/p over p in [p_lo, p_hi], beta in [beta_lo, beta_hi]. The row
+    interval keeps L <= a <= U at every corner and is tight: a little beyond either end, a corner leaves."""
+    from pinbarrier.safety.plant_set import Preconditioned
+
+    one = np.ones((1, 1))
+    pc = Preconditioned(one, p_lo * one, p_hi * one, 0 * one, one, 0 * one, np.zeros(1),
+                        np.array([beta_c - beta_w]), np.array([beta_c + beta_w]))  # fmt: skip
+    L = U - width
+    lo, hi = pc.command_limits(np.zeros(1), np.zeros(1), np.array([L]), np.array([U]))
+    corners = [(p, b) for p in (p_lo, p_hi) for b in (beta_c - beta_w, beta_c + beta_w)]
+
+    def a_range(a_star: float) -> tuple[float, float]:
+        a = [(a_star + b) / p for p, b in corners]
+        return min(a), max(a)
+
+    tol = 1e-9 * (1 + abs(U) + abs(L) + beta_w + abs(beta_c))
+    assert a_range(float(hi[0]))[1] <= U + tol and a_range(float(lo[0]))[0] >= L - tol
+    d = 1e-6 * (1 + abs(float(hi[0])) + abs(float(lo[0])))
+    assert a_range(float(hi[0]) + d)[1] > U and a_range(float(lo[0]) - d)[0] < L
+
+
 @functools.cache
 def _drift_filter(name: str) -> SafetyFilter:
     r = robot(name)
