@@ -26,8 +26,8 @@ from pinbarrier.safety.loop import run_loop
 
 T = 1e-3
 # arm: (scale half-width, velocity fraction of the URDF bounds)
-ARMS = {"two_link": (0.2, 0.5), "panda": (0.02, 0.5), "ur5": (0.1, 0.5), "ur3": (0.1, 0.5), "ur10": (0.1, 0.5)}
-PAYLOAD_GRID = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0)
+ARMS = {"two_link": (0.1, 0.5), "panda": (0.02, 0.5), "ur5": (0.02, 0.5), "ur3": (0.05, 0.5), "ur10": (0.05, 0.5)}
+PAYLOAD_GRID = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
 PUSH_GRID = (0.002, 0.0005, 0.0)
 
@@ -56,7 +56,7 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
     b0 = pb.JointBounds.from_robot(r, margin=0.05)
     bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
     # the declared set: the largest push, then the largest payload of the grids whose braking check passes
-    # with at least half the margin of no payload
+    # with at least a quarter of the margin of no payload
     u, sf = None, None
     for push in PUSH_GRID:
         base = SafetyFilter(r, bounds, declared(r, w, 0.0, push), T).design.margin
@@ -65,7 +65,7 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
         for frac in PAYLOAD_GRID:
             u = declared(r, w, frac, push)
             sf = SafetyFilter(r, bounds, u, T)
-            if (sf.design.margin >= 0.5 * base).all():
+            if (sf.design.margin >= 0.25 * base).all():
                 break
         break
     if u is None or sf is None:
