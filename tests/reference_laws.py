@@ -114,6 +114,47 @@ def torque_scale(tau_h: np.ndarray, tau_a: np.ndarray, limit: np.ndarray, eta_mi
     return float(np.clip(room.min(), eta_min, 1.0))
 
 
+def del_prete_limits(q, dq, q_min, q_max, dq_min, dq_max, ddq_max, dt, pos, vel, acc) -> Arrays:  # type: ignore[no-untyped-def]
+    """tsid's TaskJointPosVelAccBounds::computeAccLimits over whole vectors (``pos``, ``vel``, ``acc``: per-joint flags)."""
+    big = 1e10
+    minus = -dq / dt
+    q3_up = 2.0 / (dt * dt) * (q_max - q - dt * dq)
+    q3_lo = 2.0 / (dt * dt) * (q_min - q - dt * dq)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q2_lo = np.where(q != q_min, np.maximum(dq * dq / (2.0 * (q - q_min)), minus), 0.0)
+        q2_up = np.where(q != q_max, np.minimum(-(dq * dq) / (2.0 * (q_max - q)), minus), 0.0)
+    neg = dq <= 0.0
+    ub_pos = np.where(neg, q3_up, np.where(q3_up > minus, q3_up, q2_up))
+    lb_pos = np.where(neg, np.where(q3_lo < minus, q3_lo, q2_lo), q3_lo)
+    a, qp = 2.0 * dt * dt, q + dt * dq
+    b1, b2 = 2.0 * dt * dq + ddq_max * dt * dt, 2.0 * dt * dq - ddq_max * dt * dt
+    d1 = b1 * b1 - 2.0 * a * (dq * dq - 2.0 * ddq_max * (q_max - qp))
+    d2 = b2 * b2 - 2.0 * a * (dq * dq - 2.0 * ddq_max * (qp - q_min))
+    ub_via = np.maximum(np.where(d1 >= 0, (-b1 + np.sqrt(np.maximum(d1, 0.0))) / a, minus), minus)
+    lb_via = np.minimum(np.where(d2 >= 0, (-b2 - np.sqrt(np.maximum(d2, 0.0))) / a, minus), minus)
+    ub_pos, lb_pos = np.where(pos, ub_pos, big), np.where(pos, lb_pos, -big)
+    ub_via, lb_via = np.where(pos, ub_via, big), np.where(pos, lb_via, -big)
+    ub_vel, lb_vel = np.where(vel, (dq_max - dq) / dt, big), np.where(vel, (dq_min - dq) / dt, -big)
+    ub_acc, lb_acc = np.where(acc, ddq_max, big), np.where(acc, -ddq_max, -big)
+    lb = np.max([lb_pos, lb_via, lb_vel, lb_acc], axis=0)
+    ub = np.min([ub_pos, ub_via, ub_vel, ub_acc], axis=0)
+    clash = ub < lb
+    return np.where(clash & (ub == ub_pos), ub, lb), np.where(clash & (ub != ub_pos), lb, ub)
+
+
+def del_prete(c: Any, q, dq, q_d, dq_d, ddq_d) -> Arrays:  # type: ignore[no-untyped-def]
+    """Computed torque's reference: dq_r = dq, ddq_r = the PD acceleration clipped into Del Prete's interval."""
+    b, big = c.bounds, 1e10
+    pos = np.isfinite(b.q_lower) | np.isfinite(b.q_upper)
+    vel = np.isfinite(b.dq_lower) | np.isfinite(b.dq_upper)
+    lo, up = del_prete_limits(
+        q, dq, np.maximum(b.q_lower, -big), np.minimum(b.q_upper, big), np.maximum(b.dq_lower, -big),
+        np.minimum(b.dq_upper, big), c.acceleration_limit, 2.0 * c.control_period, pos, vel, True,
+    )  # fmt: skip
+    a = np.clip(ddq_d + c.kv * (dq_d - dq) + c.kp * (q_d - q), lo, up)
+    return dq, a, np.zeros_like(q), np.zeros_like(q)
+
+
 class ReferenceStep:
     """``step`` of a law, restated with numpy; its own estimate (and the barrier law's d̂)."""
 
@@ -144,6 +185,8 @@ class ReferenceStep:
         tau = Y @ theta + fb
         if c.name == "cbf_qp":
             tau = c.filter(q, dq, tau)
+        if c.name == "del_prete":
+            tau = np.clip(tau, -c.effort, c.effort)
         return tau, Y, w, c.adapt
 
     def step(self, q, dq, q_d, dq_d, ddq_d, dt) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -170,4 +213,5 @@ REFERENCES: dict[str, Callable[..., Arrays]] = {
     "cbf_qp": slotine_li,  # the nominal torque; ReferenceStep applies the law's own QP filter
     "barrier": barrier_reference,
     "certified": barrier_reference,  # ReferenceStep applies the law's own safety filter
+    "del_prete": del_prete,  # ReferenceStep clips the torque to the effort limits
 }

@@ -89,8 +89,10 @@ def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
             scales.add(ctrl.scale < 1.0)
     if law == "certified":  # random states: the layer overrides the command (and freezes learning) at each
         assert ctrl.filtered_samples > 0
-    else:
+    elif ctrl.adapt:  # a law that never adapts (del_prete) must keep its nominal estimate
         assert not np.allclose(ctrl.theta_hat, theta0), "the estimate must have moved for the comparison to mean much"
+    else:
+        np.testing.assert_array_equal(ctrl.theta_hat, theta0)
     if law == "barrier":
         assert scales == {True, False}, "both the scaled and the unscaled branch must be exercised"
 
