@@ -127,7 +127,7 @@ def del_prete_limits(q, dq, q_min, q_max, dq_min, dq_max, ddq_max, dt, pos, vel,
     ub_pos = np.where(neg, q3_up, np.where(q3_up > minus, q3_up, q2_up))
     lb_pos = np.where(neg, np.where(q3_lo < minus, q3_lo, q2_lo), q3_lo)
     a, qp = 2.0 * dt * dt, q + dt * dq
-    b1, b2 = 2.0 * dt * dq + ddq_max * dt * dt, 2.0 * dt * dq - ddq_max * dt * dt
+    b1, b2 = 2.0 * dt * dq + ddq_max * (dt * dt), 2.0 * dt * dq - ddq_max * (dt * dt)  # tsid's order of operations
     d1 = b1 * b1 - 2.0 * a * (dq * dq - 2.0 * ddq_max * (q_max - qp))
     d2 = b2 * b2 - 2.0 * a * (dq * dq - 2.0 * ddq_max * (qp - q_min))
     ub_via = np.maximum(np.where(d1 >= 0, (-b1 + np.sqrt(np.maximum(d1, 0.0))) / a, minus), minus)
