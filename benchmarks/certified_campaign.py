@@ -5,8 +5,9 @@ certificate's braking check, pushes, sensor errors) is fixed first; then each tr
 a plant inside the set (corners in part of the trials), a pick-up or a drop of the payload mid-run in half of
 them, pushes (square pulses at the declared bound) in half, and uniform sensor noise at the declared bound.
 Each trial is certified before it runs; accepted trials run the barrier law through the layer, and the
-unconstrained Slotine–Li law on the same plant for the RMS comparison. Every substep of the RK4 plant
-integration is checked against the bounds.
+unconstrained Slotine–Li law on the same plant for the RMS comparison, and the ``del_prete`` baseline
+(computed torque on the nominal model with Del Prete's acceleration intervals, no adaptation, no robustness)
+with its own noise stream. Every substep of the RK4 plant integration is checked against the bounds.
 
     nice -n 10 python benchmarks/certified_campaign.py --trials 12 --duration 1.0
 
@@ -74,7 +75,8 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
         frac, push = 0.0, 0.0
     rng = np.random.default_rng(seed)
     stats = dict(accepted=0, crossings=0, nonfinite=0, uncertified=0, cert_time=0.0, rms=[], rms_sl=[], sl_cross=0)
-    for _ in range(trials):
+    dp = dict(crossings=0, nonfinite=0, rms=[], rms_sl=[])  # the del_prete baseline on the same accepted trials
+    for trial in range(trials):
         des = pb.SumOfSines.within(
             bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.1, 0.5)), period=float(rng.uniform(1, 3)),
             phase=rng.uniform(0, 2 * np.pi, r.nv),
@@ -107,19 +109,32 @@ def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bo
         sl = run_loop(pb.make_controller("slotine_li", r, bounds), None, plant_at, bounds, des, q0, dq0, duration, T,
                       push=ext, noise=noise, rng=rng)  # fmt: skip
         stats["sl_cross"] += sl.crossings > 0
+        # del_prete (nominal model, no adaptation, no robustness) on the same plant, pushes and noise level; its
+        # own noise stream, so that adding it leaves the draws of every other run unchanged
+        dpr = run_loop(pb.make_controller("del_prete", r, bounds, control_period=T), None, plant_at, bounds, des, q0,
+                       dq0, duration, T, push=ext, noise=noise, rng=np.random.default_rng([seed, trial]))  # fmt: skip
+        dp["crossings"] += dpr.crossings > 0
+        dp["nonfinite"] += not dpr.finite
+        if dpr.finite and sl.finite and sl.crossings == 0:
+            dp["rms"].append(float(np.sqrt(np.mean((dpr.q - dpr.q_d) ** 2))))
+            dp["rms_sl"].append(float(np.sqrt(np.mean((sl.q - sl.q_d) ** 2))))
         if res.finite and sl.finite and sl.crossings == 0:
             stats["rms"].append(float(np.sqrt(np.mean((res.q - res.q_d) ** 2))))
             stats["rms_sl"].append(float(np.sqrt(np.mean((sl.q - sl.q_d) ** 2))))
     ratio = float(np.median(np.array(stats["rms"]) / np.array(stats["rms_sl"]))) if stats["rms"] else float("nan")
+    dp_ratio = float(np.median(np.array(dp["rms"]) / np.array(dp["rms_sl"]))) if dp["rms"] else float("nan")
     print(
         f"{name:9s} scale ±{w:.2f}  payload {frac:.3f}×{moving_mass(r):.1f} kg = {u.payload_mass:.3f} kg  "
         f"push {push:.4f}×effort  "
         f"v×{vel}  trials {trials}  accepted {stats['accepted']}  crossed {stats['crossings']}  "
         f"non-finite {stats['nonfinite']}  runs with an uncertified sample {stats['uncertified']}  "
         f"SL crossed {stats['sl_cross']}  median RMS/SL {ratio:.2f} (n={len(stats['rms'])})  "
-        f"certificate {stats['cert_time'] / trials:.2f} s/trial",
+        f"certificate {stats['cert_time'] / trials:.2f} s/trial  "
+        f"del_prete: crossed {dp['crossings']}  non-finite {dp['nonfinite']}  median RMS/SL {dp_ratio:.2f} "
+        f"(n={len(dp['rms'])})",
         flush=True,
     )
+    stats["del_prete"] = dp
     return stats
 
 

@@ -158,7 +158,10 @@ def render(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "cannot use safely on a coupled arm; `slotine_li_100` is Slotine–Li with the barrier law's base rate "
         "(100/s × effective inertia) to separate the gain from the barrier. `clamped` = Slotine–Li with the reference clamped to the limits "
         "(ros2_control joint_limits style, `pinbarrier/controllers/clamped.py`); `cbf_qp` = Slotine–Li behind an "
-        "OSQP CBF filter on the nominal model (`pinbarrier/controllers/cbf_qp.py`); `mujoco` rows simulate the "
+        "OSQP CBF filter on the nominal model (`pinbarrier/controllers/cbf_qp.py`); `del_prete` = computed torque "
+        "on the nominal model (no adaptation) with the acceleration clipped into Del Prete's per-joint interval "
+        "(tsid's `TaskJointPosVelAccBounds`, restated in `pinbarrier/controllers/del_prete.py`; no robustness to "
+        "model error): the baseline for what adaptation and robustness add; `mujoco` rows simulate the "
         "true plant with MuJoCo (`pinbarrier/mujoco_plant.py`) instead of Pinocchio.",
         "",
         campaign.format_table(table),
