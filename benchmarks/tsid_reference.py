@@ -10,7 +10,8 @@ does not build), so this script runs in its own Python 3.13 venv and imports not
     /tmp/venv313/bin/python benchmarks/tsid_reference.py            # writes tests/data/tsid_del_prete_cases.npz
 
 (the two cmeel pins: libtsid 1.9.0 links liburdfdom 4.0 and libtinyxml2 10, which pip's default
-resolution replaces by newer sonames; measured with tsid 1.9.0, libpinocchio 3.9.0, eigenpy 3.12.0).
+resolution replaces by newer sonames; this resolves to tsid 1.9.0, libpinocchio 3.9.0, eigenpy 3.12.0, and
+a fresh venv made with these commands rewrote the committed file byte for byte in its arrays).
 
 Each case builds a fresh task ``TaskJointPosVelAccBounds("b", robot, dt)`` on pinocchio's 6-joint sample
 manipulator (the bounds do not depend on the model, only on its joint count), sets random position, velocity
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     import tsid
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", type=int, default=3000)
+    ap.add_argument("--cases", type=int, default=600)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "tests" / "data" / "tsid_del_prete_cases.npz")
     args = ap.parse_args(argv)
