@@ -1,40 +1,86 @@
-"""Certified safety layer, measured: trials inside the declared set, on five arms (issue 10).
+"""Certified safety layer, measured: trials inside each arm's declared set, on every arm we have (issue 10).
 
-For each arm: the declared set (per-link scale range, the largest payload fraction of a grid that passes the
-certificate's braking check, pushes, sensor errors) is fixed first; then each trial draws a desired sinusoid,
-a plant inside the set (corners in part of the trials), a pick-up or a drop of the payload mid-run in half of
-them, pushes (square pulses at the declared bound) in half, and uniform sensor noise at the declared bound.
-Each trial is certified before it runs; accepted trials run the barrier law through the layer, and the
-unconstrained Slotine–Li law on the same plant for the RMS comparison, and the ``del_prete`` baseline
-(computed torque on the nominal model with Del Prete's acceleration intervals, no adaptation, no robustness)
-with its own noise stream. Every substep of the RK4 plant integration is checked against the bounds.
+For each arm the declared set is fixed first: with pushes if possible, the largest payload fraction of the moving
+mass, then the largest per-link scale range of the grids, whose design passes the certificate's braking check
+(:func:`choose_set`). Each trial then draws a desired sinusoid (SumOfSines within the bounds), a plant inside the
+set (corners in half the trials), a pick-up or a drop of the payload mid-run in half of them, pushes (square
+pulses at the declared bound) in half, and uniform sensor noise at the declared bound. A trial is *feasible* if
+the desired motion needs at most 90 % of every effort limit on its true plant(s) (inverse dynamics every 5 ms).
+Each trial is certified before it runs; every trial the certificate accepts runs the barrier law through the
+layer, and on the same plant, pushes and noise level: the barrier law alone, the unconstrained Slotine–Li law, and
+the ``del_prete`` baseline (computed torque on the nominal model with Del Prete's acceleration intervals, no
+adaptation, no robustness). Every substep of the RK4 plant integration is checked against the bounds.
 
-    nice -n 10 python benchmarks/certified_campaign.py --trials 12 --duration 1.0
+Rows go to ``--cache`` (JSON lines, one per trial) as they finish, so an interrupted campaign resumes;
+``--table`` prints the table from the cache. Trials are drawn from ``(seed, arm, index)``, so the table does not
+depend on how the work is split.
 
-Prints one line per arm: crossings, non-finite runs, certificate acceptance, RMS ratio.
+    nice -n 10 python benchmarks/certified_campaign.py --trials 100 --workers 2
+    python benchmarks/certified_campaign.py --table
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import json
+import multiprocessing as mp
+import tempfile
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import pinbarrier as pb
+from pinbarrier.campaign.arms import random_arm_urdf
 from pinbarrier.safety import SafetyFilter, Uncertainty, certify, moving_mass
 from pinbarrier.safety.loop import run_loop
 
+ROOT = Path(__file__).resolve().parents[1]
+PYBULLET_DATA = ROOT / ".cache" / "pybullet_data"  # tests/fetch_pybullet_data.py puts the pybullet wheel's arms here
 T = 1e-3
-# arm: (scale half-width, velocity fraction of the URDF bounds)
+VEL = 0.5  # velocity bounds: this fraction of the URDF's
+ARM_NAMES = (
+    "two_link", "panda", "ur3", "ur5", "ur10", "kinova", "xarm7", "z1", "so100", "so101", "double_pendulum",
+    "pb:kuka_iiwa/model.urdf", "pb:xarm/xarm6_robot.urdf", "pb:franka_panda/panda.urdf",
+    "random:4", "random:5", "random:6",
+)  # fmt: skip
+# kept for --margins / --timing: (scale half-width, velocity fraction)
 ARMS = {"two_link": (0.1, 0.5), "panda": (0.02, 0.5), "ur5": (0.02, 0.5), "ur3": (0.05, 0.5), "ur10": (0.05, 0.5)}
-PAYLOAD_GRID = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.0)
+PAYLOADS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.0)  # fractions of the moving mass, largest first
+SCALES = (0.1, 0.05, 0.02)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
-PUSH_GRID = (0.002, 0.0005, 0.0)
+PUSHES = (PUSH, 0.0)
+FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
 def load(name: str) -> pb.Robot:
-    return pb.Robot.from_urdf(pb.bundled_urdf("two_link")) if name == "two_link" else pb.Robot.from_example(name)
+    """``two_link``, an example arm, ``pb:<path under pybullet_data>`` or ``random:<dof>`` (revolute, seeded)."""
+    if name == "two_link":
+        return pb.Robot.from_urdf(pb.bundled_urdf("two_link"))
+    if name.startswith("pb:"):
+        path = PYBULLET_DATA / name[3:]
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: run `python tests/fetch_pybullet_data.py`")
+        locked = FINGERS if "franka" in name else ()
+        return pb.Robot.from_urdf(path, locked_joints=locked)
+    if name.startswith("random:"):
+        dof = int(name.split(":")[1])
+        text = random_arm_urdf(np.random.default_rng(500 + dof), dof, kinds=("revolute",))
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(text)
+        return pb.Robot.from_urdf(f.name)
+    return pb.Robot.from_example(name)
+
+
+def campaign_bounds(r: pb.Robot, vel: float = VEL) -> pb.JointBounds:
+    """5 % inside the URDF range, velocity bounds × ``vel``; a joint without a range (kinova's continuous joints)
+    gets the finite-range variant ±π, so that its trials are like every other joint's."""
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    q_lo = np.where(np.isfinite(b.q_lower), b.q_lower, -np.pi)
+    q_hi = np.where(np.isfinite(b.q_upper), b.q_upper, np.pi)
+    return pb.JointBounds(q_lo, q_hi, vel * b.dq_lower, vel * b.dq_upper, b.joint_names)
 
 
 def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertainty:
@@ -45,97 +91,166 @@ def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertai
         com_lower=(-0.02,) * 3,
         com_upper=(0.02,) * 3,
         pickup=True,
-        push=push * r.effort_limit,
+        push=push * np.where(np.isfinite(r.effort_limit), r.effort_limit, 0.0),
         q_error=Q_ERR,
         dq_error=DQ_ERR,
     )
 
 
-def arm_campaign(name: str, trials: int, duration: float, seed: int, verbose: bool = False) -> dict[str, float]:
+def choose_set(name: str) -> dict[str, Any]:
+    """With pushes if any set passes with them, the largest payload fraction, then scale range of the grids whose
+    design passes the braking check (every joint's margin > 0); the smallest set of the grids if none does (then
+    every trial is refused)."""
     r = load(name)
-    w, vel = ARMS[name]
-    b0 = pb.JointBounds.from_robot(r, margin=0.05)
-    bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
-    # the declared set: the largest push, then the largest payload of the grids whose braking check passes
-    # with at least a quarter of the margin of no payload
-    u, sf = None, None
-    for push in PUSH_GRID:
-        base = SafetyFilter(r, bounds, declared(r, w, 0.0, push), T).design.margin
-        if not (base > 0).all():
-            continue
-        for frac in PAYLOAD_GRID:
-            u = declared(r, w, frac, push)
-            sf = SafetyFilter(r, bounds, u, T)
-            if (sf.design.margin >= 0.25 * base).all():
-                break
-        break
-    if u is None or sf is None:
-        u = declared(r, w, 0.0, 0.0)
-        sf = SafetyFilter(r, bounds, u, T)
-        frac, push = 0.0, 0.0
-    rng = np.random.default_rng(seed)
-    stats = dict(accepted=0, crossings=0, nonfinite=0, uncertified=0, cert_time=0.0, rms=[], rms_sl=[], sl_cross=0)
-    dp = dict(crossings=0, nonfinite=0, rms=[], rms_sl=[])  # the del_prete baseline on the same accepted trials
-    for trial in range(trials):
-        des = pb.SumOfSines.within(
-            bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.1, 0.5)), period=float(rng.uniform(1, 3)),
-            phase=rng.uniform(0, 2 * np.pi, r.nv),
-        )  # fmt: skip
-        q0, dq0, _ = des(0.0)
-        t0 = time.perf_counter()
-        cert = certify(r, bounds, u, des, q0, dq0, T, duration=duration, design=sf.design, remedies=False)
-        stats["cert_time"] += time.perf_counter() - t0
-        if not cert.ok:
-            if verbose:
-                print(cert.format())
-            continue
-        stats["accepted"] += 1
-        corner = rng.random() < 0.5
-        p1 = r.with_parameters(u.sample_plant(r, rng, corner=corner))
-        theta2 = u.sample_plant(r, rng, corner=corner)
-        p2 = r.with_parameters(theta2) if rng.random() < 0.5 else p1  # pick-up / drop: another plant of the set
-        t_switch = float(rng.uniform(0.2, 0.8)) * duration
-        ext = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
+    bounds = campaign_bounds(r)
+    t0 = time.perf_counter()
+    for push in PUSHES:
+        for frac in PAYLOADS:
+            for w in SCALES:
+                m = SafetyFilter(r, bounds, declared(r, w, frac, push), T).design.margin
+                if (m > 0).all():
+                    return dict(arm=name, w=w, frac=frac, push=push, passes=True, search_s=time.perf_counter() - t0,
+                                payload_kg=frac * moving_mass(r), moving_mass=moving_mass(r))  # fmt: skip
+    return dict(arm=name, w=SCALES[-1], frac=0.0, push=0.0, passes=False, search_s=time.perf_counter() - t0,
+                payload_kg=0.0, moving_mass=moving_mass(r))  # fmt: skip
 
-        def plant_at(t: float, a=p1, b=p2, ts=t_switch) -> pb.Robot:  # type: ignore[no-untyped-def]
-            return a if t < ts else b
 
-        noise = (u.q_error, u.dq_error)
-        res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter, plant_at, bounds, des, q0, dq0,
-                       duration, T, push=ext, noise=noise, rng=rng)  # fmt: skip
-        stats["crossings"] += res.crossings > 0
-        stats["nonfinite"] += not res.finite
-        stats["uncertified"] += res.uncertified > 0
-        sl = run_loop(pb.make_controller("slotine_li", r, bounds), None, plant_at, bounds, des, q0, dq0, duration, T,
-                      push=ext, noise=noise, rng=rng)  # fmt: skip
-        stats["sl_cross"] += sl.crossings > 0
-        # del_prete (nominal model, no adaptation, no robustness) on the same plant, pushes and noise level; its
-        # own noise stream, so that adding it leaves the draws of every other run unchanged
-        dpr = run_loop(pb.make_controller("del_prete", r, bounds, control_period=T), None, plant_at, bounds, des, q0,
-                       dq0, duration, T, push=ext, noise=noise, rng=np.random.default_rng([seed, trial]))  # fmt: skip
-        dp["crossings"] += dpr.crossings > 0
-        dp["nonfinite"] += not dpr.finite
-        if dpr.finite and sl.finite and sl.crossings == 0:
-            dp["rms"].append(float(np.sqrt(np.mean((dpr.q - dpr.q_d) ** 2))))
-            dp["rms_sl"].append(float(np.sqrt(np.mean((sl.q - sl.q_d) ** 2))))
-        if res.finite and sl.finite and sl.crossings == 0:
-            stats["rms"].append(float(np.sqrt(np.mean((res.q - res.q_d) ** 2))))
-            stats["rms_sl"].append(float(np.sqrt(np.mean((sl.q - sl.q_d) ** 2))))
-    ratio = float(np.median(np.array(stats["rms"]) / np.array(stats["rms_sl"]))) if stats["rms"] else float("nan")
-    dp_ratio = float(np.median(np.array(dp["rms"]) / np.array(dp["rms_sl"]))) if dp["rms"] else float("nan")
-    print(
-        f"{name:9s} scale ±{w:.2f}  payload {frac:.3f}×{moving_mass(r):.1f} kg = {u.payload_mass:.3f} kg  "
-        f"push {push:.4f}×effort  "
-        f"v×{vel}  trials {trials}  accepted {stats['accepted']}  crossed {stats['crossings']}  "
-        f"non-finite {stats['nonfinite']}  runs with an uncertified sample {stats['uncertified']}  "
-        f"SL crossed {stats['sl_cross']}  median RMS/SL {ratio:.2f} (n={len(stats['rms'])})  "
-        f"certificate {stats['cert_time'] / trials:.2f} s/trial  "
-        f"del_prete: crossed {dp['crossings']}  non-finite {dp['nonfinite']}  median RMS/SL {dp_ratio:.2f} "
-        f"(n={len(dp['rms'])})",
-        flush=True,
-    )
-    stats["del_prete"] = dp
-    return stats
+@functools.cache
+def _arm(name: str, w: float, frac: float, push: float) -> tuple[pb.Robot, pb.JointBounds, Uncertainty, Any]:
+    r = load(name)
+    bounds = campaign_bounds(r)
+    u = declared(r, w, frac, push)
+    return r, bounds, u, SafetyFilter(r, bounds, u, T).design
+
+
+def _feasible(plants: list[pb.Robot], des, duration: float, limit: np.ndarray) -> bool:  # type: ignore[no-untyped-def]
+    for t in np.arange(0.0, duration + 1e-12, 0.005):
+        q, dq, ddq = des(float(t))
+        for p in plants:
+            if (np.abs(p.inverse_dynamics(q, dq, ddq)) > 0.9 * limit).any():
+                return False
+    return True
+
+
+def _rms(res) -> float:  # type: ignore[no-untyped-def]
+    return float(np.sqrt(np.mean((res.q - res.q_d) ** 2)))
+
+
+def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
+    """One trial (see the module docstring); ``job = (arm, w, frac, push, index, seed, duration)``."""
+    name, w, frac, push, index, seed, duration = job
+    r, bounds, u, design = _arm(name, w, frac, push)
+    rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
+    des = pb.SumOfSines.within(
+        bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.1, 0.5)), period=float(rng.uniform(1, 3)),
+        phase=rng.uniform(0, 2 * np.pi, r.nv),
+    )  # fmt: skip
+    q0, dq0, _ = des(0.0)
+    corner = rng.random() < 0.5
+    p1 = r.with_parameters(u.sample_plant(r, rng, corner=corner))
+    p2 = r.with_parameters(u.sample_plant(r, rng, corner=corner)) if rng.random() < 0.5 else p1
+    t_switch = float(rng.uniform(0.2, 0.8)) * duration
+    ext = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
+    loop_seed = int(rng.integers(2**31))
+    row: dict[str, Any] = dict(arm=name, index=index, seed=seed, duration=duration, w=w, frac=frac, push=push)
+    limit = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
+    row["feasible"] = _feasible([p1, p2] if p2 is not p1 else [p1], des, duration, limit)
+    t0 = time.perf_counter()
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=duration, design=design, remedies=False)
+    row["cert_s"] = time.perf_counter() - t0
+    row["accepted"] = bool(cert.ok)
+    row["refusal"] = sorted({f.check for f in cert.findings}) if not cert.ok else []
+    if not cert.ok:
+        return row
+
+    def plant_at(t: float) -> pb.Robot:
+        return p1 if t < t_switch else p2
+
+    noise = (u.q_error, u.dq_error)
+    runs = {
+        "certified": ("barrier", cert.safety_filter),
+        "barrier": ("barrier", None),
+        "slotine_li": ("slotine_li", None),
+        "del_prete": ("del_prete", None),
+    }
+    for key, (law, layer) in runs.items():
+        gains = {"control_period": T} if law == "del_prete" else {}
+        res = run_loop(pb.make_controller(law, r, bounds, **gains), layer, plant_at, bounds, des, q0, dq0, duration, T,
+                       push=ext, noise=noise, rng=np.random.default_rng(loop_seed))  # fmt: skip
+        row[key] = dict(crossed=res.crossings > 0, finite=bool(res.finite), uncertified=int(res.uncertified),
+                        clipped=int(res.clipped), rms=_rms(res) if res.finite else None,
+                        worst_margin=float(res.worst_margin))  # fmt: skip
+    return row
+
+
+def _key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return (row["arm"], row["index"], row["seed"], row["duration"])
+
+
+def campaign(arms: list[str], trials: int, duration: float, seed: int, workers: int, cache: Path) -> None:
+    rows = [json.loads(x) for x in cache.read_text().splitlines()] if cache.is_file() else []
+    sets_path = cache.with_suffix(".sets.json")
+    sets = json.loads(sets_path.read_text()) if sets_path.is_file() else {}
+    for name in arms:
+        if name not in sets:
+            sets[name] = choose_set(name)
+            sets_path.write_text(json.dumps(sets, indent=1))
+            print(json.dumps(sets[name]), flush=True)
+    done = {_key(r) for r in rows}
+    jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration)
+            for i in range(trials) for a in arms if (a, i, seed, duration) not in done]  # fmt: skip
+    print(f"{len(jobs)} trials to run ({len(done)} cached)", flush=True)
+    with cache.open("a") as out:
+        if workers > 1:
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for row in pool.imap_unordered(run_trial, jobs):
+                    out.write(json.dumps(row) + "\n")
+                    out.flush()
+        else:
+            for job in jobs:
+                out.write(json.dumps(run_trial(job)) + "\n")
+                out.flush()
+
+
+def table(cache: Path, arms: list[str] | None = None) -> str:
+    rows = [json.loads(x) for x in cache.read_text().splitlines()]
+    sets = json.loads(cache.with_suffix(".sets.json").read_text())
+    names = [a for a in (arms or ARM_NAMES) if any(r["arm"] == a for r in rows)]
+    out = [
+        "| arm | declared set: scale, payload (of moving mass), push | trials | feasible | accepted of feasible "
+        "| refused by | crossed (certified) | non-finite | runs with an uncertified sample | RMS certified / SL "
+        "| RMS certified / barrier alone | crossed: barrier alone, SL, del_prete |",
+        "|" + "---|" * 12,
+    ]
+    for a in names:
+        rs = [r for r in rows if r["arm"] == a]
+        s = sets[a]
+        feas = [r for r in rs if r["feasible"]]
+        acc = [r for r in rs if r["accepted"]]
+        acc_f = [r for r in feas if r["accepted"]]
+        why: dict[str, int] = {}
+        for r in feas:
+            for c in r["refusal"]:
+                why[c] = why.get(c, 0) + 1
+
+        def ratio(other: str, rows_: list[dict[str, Any]] = acc) -> str:
+            v = [r["certified"]["rms"] / r[other]["rms"] for r in rows_
+                 if r["certified"]["rms"] is not None and r[other]["rms"] and not r[other]["crossed"]]  # fmt: skip
+            return f"{np.median(v):.2f} (n={len(v)})" if v else "–"
+
+        def crossed(key: str, rows_: list[dict[str, Any]] = acc) -> str:
+            return f"{sum(r[key]['crossed'] for r in rows_)}"
+
+        pay = f"{s['frac']:.1%} ({s['payload_kg']:.3g} kg of {s['moving_mass']:.3g} kg)"
+        rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
+        out.append(
+            f"| {a} | ±{s['w']:.0%}, {pay}, {s['push']:.1%} τmax{'' if s['passes'] else ' (no set of the grids passes)'} "
+            f"| {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
+            f"| {crossed('certified')} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
+            f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} | {ratio('slotine_li')} | {ratio('barrier')} "
+            f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} |"
+        )
+    return "\n".join(out)
 
 
 def margins(names: list[str]) -> None:
@@ -219,27 +334,31 @@ def _pulses(level: np.ndarray, phase: np.ndarray):  # type: ignore[no-untyped-de
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--trials", type=int, default=12)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--trials", type=int, default=100, help="trials per arm")
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--arms", nargs="+", default=list(ARMS))
-    ap.add_argument("--verbose", action="store_true", help="print the certificate of every refused trial")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
+    ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
+    ap.add_argument("--table", action="store_true", help="only print the table from the cache")
     ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
     ap.add_argument("--timing", action="store_true", help="only time the certificate and the filter step")
     args = ap.parse_args()
     if args.timing:
-        timing(args.arms)
+        timing([a for a in args.arms if a in ARMS])
         return
     if args.bounds_demo:
         bounds_demo()
         return
     if args.margins:
-        margins(args.arms)
+        margins([a for a in args.arms if a in ARMS])
         return
-    for name in args.arms:
-        arm_campaign(name, args.trials, args.duration, args.seed, args.verbose)
+    if not args.table:
+        args.cache.parent.mkdir(parents=True, exist_ok=True)
+        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache)
+    print(table(args.cache, args.arms))
 
 
 if __name__ == "__main__":
