@@ -75,12 +75,15 @@ def load(name: str) -> pb.Robot:
 
 
 def campaign_bounds(r: pb.Robot, vel: float = VEL) -> pb.JointBounds:
-    """5 % inside the URDF range, velocity bounds × ``vel``; a joint without a range (kinova's continuous joints)
-    gets the finite-range variant ±π, so that its trials are like every other joint's."""
+    """5 % inside the URDF range, velocity bounds × ``vel``; a joint without a range (kinova's continuous joints,
+    the double pendulum) gets the finite-range variant ±π, and one without a velocity limit ±2 rad/s (before
+    ``vel``), so that its trials are like every other joint's."""
     b = pb.JointBounds.from_robot(r, margin=0.05)
     q_lo = np.where(np.isfinite(b.q_lower), b.q_lower, -np.pi)
     q_hi = np.where(np.isfinite(b.q_upper), b.q_upper, np.pi)
-    return pb.JointBounds(q_lo, q_hi, vel * b.dq_lower, vel * b.dq_upper, b.joint_names)
+    dq_lo = np.where(np.isfinite(b.dq_lower), b.dq_lower, -2.0)
+    dq_hi = np.where(np.isfinite(b.dq_upper), b.dq_upper, 2.0)
+    return pb.JointBounds(q_lo, q_hi, vel * dq_lo, vel * dq_hi, b.joint_names)
 
 
 def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertainty:

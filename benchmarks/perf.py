@@ -52,7 +52,17 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "benchmarks.md"
 START, END = "<!-- perf:start -->", "<!-- perf:end -->"
 ROBOTS = ("two_link", "ur5", "panda")
-LAWS = ("slotine_li", "paper", "barrier", "clamped")  # cbf_qp has its own column
+LAWS = ("slotine_li", "paper", "barrier", "clamped")  # cbf_qp and certified have their own columns
+
+
+def certified_set(r: pb.Robot) -> Any:
+    """The declared set of the certified law's column: links ±2 %, a payload of 1 % of the moving mass in a ±2 cm
+    box at the last joint (a set the Panda's certificate passes: benchmarks/certified_campaign.py)."""
+    from pinbarrier.safety import Uncertainty, moving_mass
+
+    return Uncertainty.for_robot(
+        r, scale=(0.98, 1.02), payload_mass=0.01 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3
+    )
 
 
 # ---------------------------------------------------------------------- timing
@@ -175,6 +185,7 @@ def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[
             cands[law] = cycling_step(make_controller(law, r, bounds), xs)
         cbf, label = cbf_qp_controller(r, bounds)
         cands["cbf_qp"] = cycling_step(cbf, xs)
+        cands["certified"] = cycling_step(make_controller("certified", r, bounds, uncertainty=certified_set(r)), xs)
         t = best_times(cands, calls, repeats)
         floor = t["floor"]
         facts[name] = {k: v for k, v in t.items()}
@@ -183,6 +194,7 @@ def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[
         row += [f"**{t[law] / floor:.1f}**" for law in LAWS]
         row.append(f"{t['cbf_qp'] / floor:.1f}")
         row.append(f"**{t['barrier'] / t['cbf_qp']:.2f}**")
+        row.append(f"**{t['certified'] / floor:.0f}**")
         rows.append(row)
     return rows, facts
 
@@ -361,6 +373,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             *(f"{law} step / call" for law in LAWS),
             "CBF-QP step / call",
             "barrier step / CBF-QP step",
+            "certified step / call",
         ],
         step_rows,
     )
@@ -381,6 +394,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     goals = [
         *(f"- Panda {law} step ≤ 6 regressor calls: {goal(panda_step[law], 6.0, True)}" for law in LAWS),
         f"- Panda barrier step ≤ 0.5 CBF-QP step: {goal(barrier_vs_cbf, 0.5, True)}",
+        f"- Panda certified step ≤ 6 regressor calls (issue 10): "
+        f"{goal(panda['certified'] / panda['floor'], 6.0, True)}",
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
@@ -399,7 +414,9 @@ Every figure is a ratio of timings taken in the same run, interleaved, best of {
 **Control step** per sample, as a multiple of one `pinocchio.computeJointTorqueRegressor` call on the
 same robot (time of that call in the second column): `Controller.step`, the one path of each law
 (its compiled kernels; `simulate()` calls the same). CBF-QP:
-{step["cbf_label"]} (Slotine–Li plus an OSQP safety filter). Random states inside 80 % of the bounds.
+{step["cbf_label"]} (Slotine–Li plus an OSQP safety filter). Certified: the barrier law through the certified
+safety layer (`pinbarrier.safety`, §8 of docs/theory.md) with the declared set of `certified_set` (links ±2 %,
+a payload of 1 % of the moving mass). Random states inside 80 % of the bounds.
 
 {step_md}
 
