@@ -140,8 +140,10 @@ def _rms(res) -> float:  # type: ignore[no-untyped-def]
 
 
 def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
-    """One trial (see the module docstring); ``job = (arm, w, frac, push, index, seed, duration)``."""
-    name, w, frac, push, index, seed, duration = job
+    """One trial (see the module docstring); ``job = (arm, w, frac, push, index, seed, duration[, plant])``; with
+    ``plant = "mujoco"`` the same trial's certified run on MuJoCo plants of the same parameters, nothing else."""
+    name, w, frac, push, index, seed, duration = job[:7]
+    plant_kind = job[7] if len(job) > 7 else "pinocchio"
     r, bounds, u, design = _arm(name, w, frac, push)
     rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
     des = pb.SumOfSines.within(
@@ -155,7 +157,8 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     t_switch = float(rng.uniform(0.2, 0.8)) * duration
     ext = _pulses(u.push, rng.uniform(0, 6, r.nv)) if rng.random() < 0.5 else None
     loop_seed = int(rng.integers(2**31))
-    row: dict[str, Any] = dict(arm=name, index=index, seed=seed, duration=duration, w=w, frac=frac, push=push)
+    row: dict[str, Any] = dict(arm=name, index=index, seed=seed, duration=duration, w=w, frac=frac, push=push,
+                               plant=plant_kind)  # fmt: skip
     limit = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
     row["feasible"] = _feasible([p1, p2] if p2 is not p1 else [p1], des, duration, limit)
     t0 = time.perf_counter()
@@ -170,6 +173,17 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
         return p1 if t < t_switch else p2
 
     noise = (u.q_error, u.dq_error)
+    if plant_kind == "mujoco":
+        from pinbarrier.mujoco_plant import MujocoPlant
+
+        m1 = MujocoPlant(p1)
+        m2 = MujocoPlant(p2) if p2 is not p1 else m1
+        res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter,
+                       lambda t: m1 if t < t_switch else m2, bounds, des, q0, dq0, duration, T, push=ext, noise=noise,
+                       rng=np.random.default_rng(loop_seed), integrate=lambda p, q, dq, tau, h: p.step(q, dq, tau, h))  # fmt: skip
+        row["certified"] = dict(crossed=res.crossings > 0, finite=bool(res.finite), uncertified=int(res.uncertified),
+                                worst_margin=float(res.worst_margin))  # fmt: skip
+        return row
     runs = {
         "certified": ("barrier", cert.safety_filter),
         "barrier": ("barrier", None),
@@ -187,10 +201,12 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
 
 
 def _key(row: dict[str, Any]) -> tuple[Any, ...]:
-    return (row["arm"], row["index"], row["seed"], row["duration"])
+    return (row["arm"], row["index"], row["seed"], row["duration"], row.get("plant", "pinocchio"))
 
 
-def campaign(arms: list[str], trials: int, duration: float, seed: int, workers: int, cache: Path) -> None:
+def campaign(
+    arms: list[str], trials: int, duration: float, seed: int, workers: int, cache: Path, mujoco: int = 0
+) -> None:
     rows = [json.loads(x) for x in cache.read_text().splitlines()] if cache.is_file() else []
     sets_path = cache.with_suffix(".sets.json")
     sets = json.loads(sets_path.read_text()) if sets_path.is_file() else {}
@@ -200,8 +216,10 @@ def campaign(arms: list[str], trials: int, duration: float, seed: int, workers: 
             sets_path.write_text(json.dumps(sets, indent=1))
             print(json.dumps(sets[name]), flush=True)
     done = {_key(r) for r in rows}
-    jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration)
-            for i in range(trials) for a in arms if (a, i, seed, duration) not in done]  # fmt: skip
+    jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "pinocchio")
+            for i in range(trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
+    jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "mujoco")
+             for i in range(mujoco) for a in arms if (a, i, seed, duration, "mujoco") not in done]  # fmt: skip
     print(f"{len(jobs)} trials to run ({len(done)} cached)", flush=True)
     with cache.open("a") as out:
         if workers > 1:
@@ -222,11 +240,12 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
     out = [
         "| arm | declared set: scale, payload (of moving mass), push | trials | feasible | accepted of feasible "
         "| refused by | crossed (certified) | non-finite | runs with an uncertified sample | RMS certified / SL "
-        "| RMS certified / barrier alone | crossed: barrier alone, SL, del_prete |",
-        "|" + "---|" * 12,
+        "| RMS certified / barrier alone | crossed: barrier alone, SL, del_prete | MuJoCo plant: crossed (certified) |",
+        "|" + "---|" * 13,
     ]
     for a in names:
-        rs = [r for r in rows if r["arm"] == a]
+        rs = [r for r in rows if r["arm"] == a and r.get("plant", "pinocchio") == "pinocchio"]
+        mj = [r for r in rows if r["arm"] == a and r.get("plant") == "mujoco" and r["accepted"]]
         s = sets[a]
         feas = [r for r in rs if r["feasible"]]
         acc = [r for r in rs if r["accepted"]]
@@ -251,7 +270,9 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             f"| {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
             f"| {crossed('certified')} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
             f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} | {ratio('slotine_li')} | {ratio('barrier')} "
-            f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} |"
+            f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} "
+            f"| {sum(r['certified']['crossed'] for r in mj)} of {len(mj)}, non-finite "
+            f"{sum(not r['certified']['finite'] for r in mj)} |"
         )
     return "\n".join(out)
 
@@ -342,6 +363,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--mujoco", type=int, default=0, help="trials per arm also run on the MuJoCo plant (certified)")
     ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
     ap.add_argument("--table", action="store_true", help="only print the table from the cache")
@@ -360,7 +382,7 @@ def main() -> None:
         return
     if not args.table:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
-        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache)
+        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco)
     print(table(args.cache, args.arms))
 
 

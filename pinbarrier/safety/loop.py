@@ -8,7 +8,7 @@ crossing between samples is seen. Used by the tests and ``benchmarks/certified_c
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,7 +47,7 @@ def rk4_hold(plant: Robot, q: FloatArray, dq: FloatArray, tau: FloatArray, h: fl
 def run_loop(
     law,  # type: ignore[no-untyped-def]
     safety: SafetyFilter | None,
-    plant_at: Callable[[float], Robot],
+    plant_at: Callable[[float], Any],
     bounds: JointBounds,
     desired: Callable[[float], tuple[FloatArray, FloatArray, FloatArray]],
     q0: ArrayLike,
@@ -58,9 +58,12 @@ def run_loop(
     push: Callable[[float], FloatArray] | None = None,
     noise: tuple[FloatArray, FloatArray] | None = None,
     rng: np.random.Generator | None = None,
+    integrate: Callable[[Any, FloatArray, FloatArray, FloatArray, float], tuple[FloatArray, FloatArray]] = rk4_hold,
 ) -> LoopResult:
     """Run ``duration`` s; ``plant_at(t)`` gives the true plant (pick-up/drop), ``push(t)`` the external torque
-    (held per substep), ``noise = (eps_q, eps_v)`` uniform sensor errors."""
+    (held per substep), ``noise = (eps_q, eps_v)`` uniform sensor errors; ``integrate(plant, q, dq, tau, h)``
+    advances the plant by one substep (default RK4 on Pinocchio's forward dynamics; e.g.
+    ``lambda p, q, dq, tau, h: p.step(q, dq, tau, h)`` for a :class:`~pinbarrier.mujoco_plant.MujocoPlant`)."""
     rng = rng or np.random.default_rng(0)
     q, dq = np.array(q0, dtype=float), np.array(dq0, dtype=float)
     steps = int(round(duration / T))
@@ -91,7 +94,7 @@ def run_loop(
             ti = t + i * h
             plant = plant_at(ti)
             ext = push(ti) if push is not None else 0.0
-            q, dq = rk4_hold(plant, q, dq, tau + ext, h)
+            q, dq = integrate(plant, q, dq, tau + ext, h)
             if not (np.isfinite(q).all() and np.isfinite(dq).all()):
                 finite = False
                 break
