@@ -18,8 +18,13 @@ from .design import TrialSpec, campaign_bounds, load_robot, make_trial, true_pla
 VARIANTS: dict[str, tuple[str, dict[str, float]]] = {"slotine_li_100": ("slotine_li", {"bandwidth": 100.0})}
 """Campaign-only gain variants: ``slotine_li_100`` is Slotine–Li with the barrier law's base damping
 rate (100/s × effective inertia instead of 20/s), to separate the effect of the gain from the barrier's."""
-LAWS = (*CONTROLLERS, *VARIANTS)
-"""Every registered law (a new law file joins the campaign by being defined), then the variants."""
+OWN_CAMPAIGN = ("certified",)
+"""Laws measured by their own campaign: ``certified`` needs a declared set its trials are drawn from
+(``benchmarks/certified_campaign.py``); this campaign's trials (±30 % links, 0–3 kg payloads) lie outside any set
+it certifies."""
+LAWS = (*(name for name in CONTROLLERS if name not in OWN_CAMPAIGN), *VARIANTS)
+"""Every registered law (a new law file joins the campaign by being defined) except :data:`OWN_CAMPAIGN`, then the
+variants."""
 
 
 def build_controller(law: str, robot: Robot, bounds: JointBounds) -> Any:
