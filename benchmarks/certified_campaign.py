@@ -118,6 +118,21 @@ def choose_set(name: str) -> dict[str, Any]:
                 payload_kg=0.0, moving_mass=moving_mass(r))  # fmt: skip
 
 
+def holding_payload(name: str, w: float, effort_fraction: float = 0.9) -> float:
+    """The largest payload (fraction of the moving mass) whose heaviest plant of the scale range ±``w`` still holds
+    itself everywhere within ``effort_fraction`` of the effort limits, by Proposition 6 (check 2 of the
+    certificate): what gravity alone allows, beside what the certificate passes."""
+    from pinbarrier.safety.certificate import G0, lever_arms
+
+    r = load(name)
+    R, R_pay = lever_arms(r, declared(r, w, 0.0, 0.0))
+    masses = np.array([r.model.inertias[i].mass for i in range(1, r.model.njoints)])
+    room = effort_fraction * r.effort_limit / G0 - R @ ((1 + w) * masses)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = np.where(R_pay > 0, room / R_pay, np.where(room >= 0, np.inf, -np.inf))
+    return float(max(np.min(m), 0.0) / moving_mass(r))
+
+
 @functools.cache
 def _arm(name: str, w: float, frac: float, push: float) -> tuple[pb.Robot, pb.JointBounds, Uncertainty, Any]:
     r = load(name)
@@ -238,10 +253,11 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
     sets = json.loads(cache.with_suffix(".sets.json").read_text())
     names = [a for a in (arms or ARM_NAMES) if any(r["arm"] == a for r in rows)]
     out = [
-        "| arm | declared set: scale, payload (of moving mass), push | trials | feasible | accepted of feasible "
+        "| arm | declared set: scale, payload (of moving mass), push | payload holding allows | trials | feasible "
+        "| accepted of feasible "
         "| refused by | crossed (certified) | non-finite | runs with an uncertified sample | RMS certified / SL "
         "| RMS certified / barrier alone | crossed: barrier alone, SL, del_prete | MuJoCo plant: crossed (certified) |",
-        "|" + "---|" * 13,
+        "|" + "---|" * 14,
     ]
     for a in names:
         rs = [r for r in rows if r["arm"] == a and r.get("plant", "pinocchio") == "pinocchio"]
@@ -267,7 +283,7 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
         rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
         out.append(
             f"| {a} | ±{s['w']:.0%}, {pay}, {s['push']:.1%} τmax{'' if s['passes'] else ' (no set of the grids passes)'} "
-            f"| {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
+            f"| {holding_payload(a, s['w']):.0%} | {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
             f"| {crossed('certified')} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
             f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} | {ratio('slotine_li')} | {ratio('barrier')} "
             f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} "
