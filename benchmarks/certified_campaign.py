@@ -2,7 +2,8 @@
 
 For each arm the declared set is fixed first: with pushes if possible, the largest payload fraction of the moving
 mass, then the largest per-link scale range of the grids, whose design passes the certificate's braking check
-(:func:`choose_set`). Each trial then draws a desired sinusoid (SumOfSines within the bounds), a plant inside the
+(:func:`choose_set`). Each trial then draws a desired sinusoid (SumOfSines within the bounds: 50–95 % of each
+half-range, peak speed up to 30–90 % of each velocity bound), a plant inside the
 set (corners in half the trials), a pick-up or a drop of the payload mid-run in half of them, pushes (square
 pulses at the declared bound) in half, and uniform sensor noise at the declared bound. A trial is *feasible* if
 the desired motion needs at most 90 % of every effort limit on its true plant(s) (inverse dynamics every 5 ms).
@@ -162,7 +163,7 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     r, bounds, u, design = _arm(name, w, frac, push)
     rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
     des = pb.SumOfSines.within(
-        bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.1, 0.5)), period=float(rng.uniform(1, 3)),
+        bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.3, 0.9)), period=float(rng.uniform(1, 3)),
         phase=rng.uniform(0, 2 * np.pi, r.nv),
     )  # fmt: skip
     q0, dq0, _ = des(0.0)
