@@ -12,8 +12,9 @@ At each sample, from the measured state and the estimate :math:`\hat\theta`:
 3. :math:`a^* = \mathrm{clip}(a^*_{nom}, \ell, u)`, :math:`\tau = \hat M a^* + \hat h` with that model.
 
 If no candidate has a non-empty interval, the state is *not certified*: the filter still returns a
-torque (the braking command of the centre model, saturated to the effort limits), and records
-``certified = False``; Theorem 1 says nothing about that sample.
+torque (per joint the nominal command clipped into its interval where that is not empty, else the middle of
+the empty interval, within the effort box), and records ``certified = False``; Theorem 1 says nothing about
+that sample.
 """
 
 from __future__ import annotations
@@ -226,9 +227,13 @@ class SafetyFilter:
         certified = not bad
         if certified:
             a_cmd = np.clip(a_nom, iv.lower, iv.upper)
-        else:  # not certified: brake toward rest inside the effort box, without a guarantee
+        else:  # not certified, best effort without a guarantee: per joint the nominal command clipped into its
+            # interval where that is not empty, else the middle of the empty interval (the command that exceeds
+            # its two ends least), within the effort box
             m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
-            a_cmd = -np.sign(dq) * m_full
+            with np.errstate(invalid="ignore"):
+                a_cmd = np.where(iv.lower <= iv.upper, np.clip(a_nom, iv.lower, iv.upper), 0.5 * (iv.lower + iv.upper))
+            a_cmd = np.clip(np.where(np.isfinite(a_cmd), a_cmd, -np.sign(dq) * m_full), -m_full, m_full)
         tau = ms.M_hat @ a_cmd + ms.h_hat
         eff = self.robot.effort_limit
         # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the

@@ -187,7 +187,8 @@ class ModelAtState(NamedTuple):
             c_i = np.where(
                 np.isfinite(self.effort), (self.effort - np.abs(self.h_hat)) / (np.abs(self.M_hat) @ A), np.inf
             )
-        c = float(np.min(c_i))
+        # 1 - 1e-12: c·A must pass fits_effort, which rounding at the tight row would otherwise miss by an ulp
+        c = float(np.min(c_i)) * (1.0 - 1e-12)
         return float(np.clip(c, 0.0, 1.0)) if np.isfinite(c) else 1.0
 
     def fits_effort(self, m: FloatArray) -> bool:
