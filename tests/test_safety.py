@@ -279,6 +279,25 @@ def test_lemma5_row_interval_is_exact_for_one_joint(p_lo: float, p_hi: float, be
     assert a_range(float(hi[0]) + d)[1] > U and a_range(float(lo[0]) - d)[0] < L
 
 
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
+@SETTINGS
+def test_proposition5_effort_scaled_box_passes_the_effort_check(name: str, seed: int) -> None:
+    """c·A passes fits_effort whatever the state (a z1 campaign trial found c·A failing it by an ulp at the
+    tight row, which left effort-limited states uncertified), and every command in it keeps |tau| <= tau_max."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(r, scale=(0.95, 1.05), payload_mass=0.02 * moving_mass(r))
+    ps = PlantSet(r, u)
+    q, dq = _random_state(r, slow_bounds(r, 0.9), rng)
+    ms = ps.at(ps.terms(q, dq), ps.theta_center)
+    A = np.exp(rng.uniform(0, 8, r.nv))  # boxes from 1 to 3000 rad/s², so that c < 1 often
+    m = ms.effort_scale(A) * A
+    assert ms.fits_effort(m)
+    a_star = m * rng.choice([-1.0, 1.0], r.nv)
+    assert (np.abs(ms.M_hat @ a_star + ms.h_hat) <= r.effort_limit * (1 + 1e-12)).all()
+
+
 @functools.cache
 def _drift_filter(name: str) -> SafetyFilter:
     r = robot(name)
