@@ -95,6 +95,8 @@ def main() -> None:
     p.add_argument("--payload-fraction", type=float, default=0.2)
     p.add_argument("--velocity-fraction", type=float, default=0.5)
     p.add_argument("--no-realtime", action="store_true", help="run without SCHED_FIFO")
+    p.add_argument("--affinity", action="store_true", help="the node on CPU 0, the plant on CPU 1")
+    p.add_argument("--cpu-latency-qos", action="store_true", help="both nodes hold a 0 us CPU latency request (root)")
     p.add_argument("--json", type=Path, help="also write the rows here")
     p.add_argument("--delays", nargs="+", type=int, help="instead: in-process runs with this many samples of delay")
     p.add_argument("--law-period", type=float, default=1.0, help="with --delays: the law is told K sample periods")
@@ -122,17 +124,19 @@ def main() -> None:
                     rate=rate,
                     payload_fraction=args.payload_fraction,
                     velocity_fraction=args.velocity_fraction,
+                    affinity=args.affinity,
+                    cpu_latency_qos=args.cpu_latency_qos,
                 )
             ref = in_process(arm, rate, args.payload_fraction, args.velocity_fraction)
             rows.append({"arm": arm, "rate": rate, **{k: v for k, v in s.items() if k != "final_status"}, "ref": ref})
             print(json.dumps(rows[-1]), flush=True)
     head = (
         "| arm | rate | payload | latency median | latency p99 | p99 of those answered in time | late ticks "
-        "| node busy median | RMS ROS loop | RMS in-process | crossings ROS / in-process |"
+        "| node busy median / p99 | of it ControlCore | RMS ROS loop | RMS in-process | crossings ROS / in-process |"
     )
     print()
     print(head)
-    print("|" + "---|" * 11)
+    print("|" + "---|" * 12)
 
     def ms(x: float, rate: float) -> str:
         return f"{x:.3f} ms" if np.isfinite(x) else f"> {1e3 / rate:g} ms (late)"
@@ -141,7 +145,8 @@ def main() -> None:
         print(
             f"| {r['arm']} | {r['rate']:g} Hz | {r['payload_kg']:.2f} kg | {ms(r['latency_median_ms'], r['rate'])} "
             f"| {ms(r['latency_p99_ms'], r['rate'])} | {r['latency_p99_answered_ms']:.3f} ms "
-            f"| {r['late_ticks']} / {r['ticks']} | {r['node_busy_median_ms']:.3f} ms "
+            f"| {r['late_ticks']} / {r['ticks']} | {r['node_busy_median_ms']:.3f} / {r['node_busy_p99_ms']:.3f} ms "
+            f"| {r['node_core_median_ms']:.3f} ms "
             f"| {r['rms_rad']:.4f} rad | {r['ref']['rms_rad']:.4f} rad | {r['crossings']} / {r['ref']['crossings']} |"
         )
     if args.json:

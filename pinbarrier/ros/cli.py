@@ -42,6 +42,8 @@ def cmd_ros(args: argparse.Namespace) -> int:
         velocity_fraction=args.velocity_fraction,
         duration=args.duration,
         record=args.record,
+        cpu=args.cpu,
+        cpu_latency_qos=args.cpu_latency_qos,
     )
 
 
@@ -60,6 +62,17 @@ def cmd_ros_sim(args: argparse.Namespace) -> int:
         stop_after=args.stop_after,
         shuffle=args.shuffle,
         record=args.record,
+        cpu=args.cpu,
+        cpu_latency_qos=args.cpu_latency_qos,
+    )
+
+
+def _add_realtime(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cpu", type=int, metavar="N", help="run on CPU N only (pinbarrier.ros.realtime.pin_cpu)")
+    p.add_argument(
+        "--cpu-latency-qos",
+        action="store_true",
+        help="hold a 0 us CPU latency request (/dev/cpu_dma_latency, root) while running: idle CPUs poll",
     )
 
 
@@ -74,6 +87,7 @@ def add_commands(sub: argparse._SubParsersAction, add_robot: Callable[[argparse.
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="untimed trajectories: speed limit")
     p.add_argument("--duration", type=float, metavar="S", help="exit after S s (default: until Ctrl-C)")
     p.add_argument("--record", type=Path, metavar="NODE.npz", help="save every command on exit")
+    _add_realtime(p)
     p.set_defaults(func=cmd_ros)
 
     p = sub.add_parser("ros-sim", help="a simulated arm on ROS 2 topics (needs pinbarrier[ros])")
@@ -85,4 +99,5 @@ def add_commands(sub: argparse._SubParsersAction, add_robot: Callable[[argparse.
     p.add_argument("--stop-after", type=float, metavar="S", help="stop publishing states after S s")
     p.add_argument("--shuffle", action="store_true", help=argparse.SUPPRESS)  # reversed names + one extra (tests)
     p.add_argument("--record", type=Path, metavar="SIM.npz", help="save the true states on exit")
+    _add_realtime(p)
     p.set_defaults(func=cmd_ros_sim)

@@ -91,6 +91,14 @@ def analyse(out: Path, bounds: Any) -> dict[str, Any]:
     # a tick is served late when the command it applies is older than the previous state's publication
     late = int((cmd_t[k0 + 1 :] < pub_t[k0:-1])[published[1:]].sum())
     margins = np.array([lo - bounds.q_lower, bounds.q_upper - hi, dlo - bounds.dq_lower, bounds.dq_upper - dhi])
+    # where the latency goes: plant publish -> node callback starts (hop to the node) -> node has published
+    # (busy) -> plant's command callback starts (hop back); per answered state, on the one monotonic clock
+    t_pub = (pub_t[k0:] + float(sim["t_start"]))[published]
+    t_in = node["t"]
+    i = np.clip(np.searchsorted(t_in, t_pub), 0, len(t_in) - 1)  # the node's first callback after the state
+    hop_to = t_in[i] - t_pub
+    hop_back = lat - hop_to - node["busy"][i]
+    chain = answered & (hop_to >= 0) & (hop_to < lat)
     return {
         "crossings": crossings,
         "worst_margin": float(np.min(margins)),
@@ -102,6 +110,12 @@ def analyse(out: Path, bounds: Any) -> dict[str, Any]:
         "latency_p99_ms": float(np.percentile(np.where(answered, lat, np.inf), 99) * 1e3) if lat.size else None,
         "latency_p99_answered_ms": float(np.percentile(lat[answered], 99) * 1e3) if answered.any() else None,
         "node_busy_median_ms": float(np.median(node["busy"][follow]) * 1e3) if follow.any() else None,
+        "node_busy_p99_ms": float(np.percentile(node["busy"][follow], 99) * 1e3) if follow.any() else None,
+        "node_core_median_ms": float(np.median(node["core"][follow]) * 1e3) if follow.any() else None,
+        "hop_to_node_median_ms": float(np.median(hop_to[chain]) * 1e3) if chain.any() else None,
+        "hop_to_node_p99_ms": float(np.percentile(hop_to[chain], 99) * 1e3) if chain.any() else None,
+        "hop_back_median_ms": float(np.median(hop_back[chain]) * 1e3) if chain.any() else None,
+        "hop_back_p99_ms": float(np.percentile(hop_back[chain], 99) * 1e3) if chain.any() else None,
         "unanswered_states": int((~answered).sum()),
         "late_ticks": late,
         "ticks": int(len(pub_t) - k0),
@@ -127,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--spacing", type=float, help="send the points S s apart (timed), not untimed")
     p.add_argument("--shuffle", action="store_true", help="the plant publishes reversed names + an extra joint")
     p.add_argument("--hold", type=float, default=0.0, help="seconds to hold before sending the trajectory")
+    p.add_argument("--affinity", action="store_true", help="the node on CPU 0, the plant on CPU 1 (if there are two)")
+    p.add_argument("--cpu-latency-qos", action="store_true", help="both nodes hold a 0 us CPU latency request")
     args = p.parse_args(argv)
     assert_isolated()  # before any DDS participant exists
     import rclpy
@@ -148,6 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     node_args += ["--velocity-fraction", f"{args.velocity_fraction}"]
     if args.shuffle:
         sim_args.append("--shuffle")
+    cpus = sorted(os.sched_getaffinity(0))
+    if args.affinity and len(cpus) >= 2:
+        node_args += ["--cpu", str(cpus[0])]
+        sim_args += ["--cpu", str(cpus[1])]
+    if args.cpu_latency_qos:
+        node_args.append("--cpu-latency-qos")
+        sim_args.append("--cpu-latency-qos")
     logs = {name: (out / f"{name}.log").open("w") for name in ("node", "sim")}
     node = subprocess.Popen(_python(*node_args), stdout=logs["node"], stderr=subprocess.STDOUT)
     sim = None

@@ -131,6 +131,9 @@ class ControlCore:
         self.velocity_fraction = velocity_fraction
         self.limit = robot.effort_limit.copy()
         self.v_bound = np.minimum(-bounds.dq_lower, bounds.dq_upper)
+        self._jump_rate = 2.0 * self.v_bound  # a jump: a step larger than twice what the bound allows
+        self._lower = np.concatenate((bounds.q_lower, bounds.dq_lower))  # for the stacked margins of on_state
+        self._upper = np.concatenate((bounds.q_upper, bounds.dq_upper))
         self.n = robot.nv
         self.zeros = np.zeros(self.n)
         self.q_good: FloatArray | None = None
@@ -171,45 +174,57 @@ class ControlCore:
         The period is measured between the states' ``stamp`` (their sampling times, from the header)
         when they carry one, else between their receive times ``t``.
         """
-        self.counts["states"] += 1
+        counts = self.counts
+        counts["states"] += 1
         sample_t = t if stamp is None else stamp
         dt = self.T if self.t_prev is None else sample_t - self.t_prev
         self.t_prev = sample_t
         if dt > 0:
             self.periods.append(dt)
         if dt > 1.5 * self.T:
-            self.counts["late"] += 1
-        reason = why or self._unusable(q, dq, dt)
-        if q is not None and dq is not None and np.isfinite(q).all() and np.isfinite(dq).all():
-            self.q_prev = q.copy()  # jumps are measured from the previous finite sample
-        if reason:
-            return self._bad(reason, t)
-        assert q is not None and dq is not None
-        if not self.bounds_hold(q, dq):
+            counts["late"] += 1
+        if why or q is None or dq is None:
+            return self._bad(why or "no position or velocity", t)
+        # the common case in a few array operations (this runs once per joint state): the smallest of the
+        # margins of JointBounds.margins, stacked; > 0 means finite (NaN compares false) and inside
+        x = np.concatenate((q, dq))
+        worst = float(np.minimum(x - self._lower, self._upper - x).min())
+        if not worst > 0.0:  # not finite, or outside: the detailed checks, with their messages
+            reason = self._unusable(q, dq, dt)
+            if np.isfinite(x).all():
+                self.q_prev = q.copy()  # jumps are measured from the previous finite sample
+            if reason:
+                return self._bad(reason, t)
             return self._recover(q, dq, t)
+        q_prev, q = self.q_prev, q.copy()
+        self.q_prev = q
+        if q_prev is not None and (np.abs(q - q_prev) > self._jump_rate * max(dt, self.T) + 1e-3).any():
+            return self._bad(self._unusable(q, dq, dt, q_prev), t)
         if self.tripped_at is not None or self.q_hold is None or self.recovering:
             # first state, or back after a watchdog trip or a recovery: hold where the arm is now
-            self.q_hold, self.traj, self.tripped_at, self.recovering = q.copy(), None, None, False
+            self.q_hold, self.traj, self.tripped_at, self.recovering = q, None, None, False
         q_d, dq_d, ddq_d = self.reference(t)
         self.command_mode, self.last_q_d = self.mode, q_d
         try:
             tau = self.law.step(q, dq, q_d, dq_d, ddq_d, min(dt, self.max_dt) if dt > 0 else self.T)
         except NonFiniteError as exc:
             return self._bad(f"law output not finite: {exc}", t)
-        self.q_good, self.dq_good, self.t_good = q.copy(), dq.copy(), t
-        self.counts["good"] += 1
-        self._margins(q, dq)
+        self.q_good, self.dq_good, self.t_good = q, dq.copy(), t
+        counts["good"] += 1
+        if worst < self.worst[0]:
+            self._margins(q, dq)  # a new worst margin: which joint and bound (rare)
         return np.clip(tau, -self.limit, self.limit)
 
-    def _unusable(self, q: FloatArray | None, dq: FloatArray | None, dt: float) -> str:
-        if q is None or dq is None:
-            return "no position or velocity"
+    def _unusable(self, q: FloatArray, dq: FloatArray, dt: float, q_prev: FloatArray | None = None) -> str:
+        """Why a state is not usable ("" if it is): not finite, or a jump from ``q_prev`` (default: the
+        previous finite sample) of more than twice what the velocity bound allows in ``dt``, plus 1 mrad."""
+        q_prev = self.q_prev if q_prev is None else q_prev
         if not (np.isfinite(q).all() and np.isfinite(dq).all()):
             j = int(np.flatnonzero(~(np.isfinite(q) & np.isfinite(dq)))[0])
             return f"joint {self.robot.joint_names[j]!r} position {q[j]} / velocity {dq[j]} not finite"
-        if self.q_prev is not None:
-            step = np.abs(q - self.q_prev)
-            allowed = 2.0 * self.v_bound * max(dt, self.T) + 1e-3
+        if q_prev is not None:
+            step = np.abs(q - q_prev)
+            allowed = self._jump_rate * max(dt, self.T) + 1e-3
             if (step > allowed).any():
                 j = int(np.flatnonzero(step > allowed)[0])
                 return f"joint {self.robot.joint_names[j]!r} jumped {step[j]:.4g} (more than {allowed[j]:.4g})"
@@ -421,26 +436,29 @@ class _Record:
     """What the node did, per published command, for tests and benchmarks (``--record run.npz``)."""
 
     def __init__(self) -> None:
-        self.rows: list[tuple[float, int, float]] = []  # (time, mode index, callback seconds)
+        self.rows: list[tuple[float, int, float, float]] = []  # (time, mode, callback s, of it ControlCore s)
         self.q: list[FloatArray] = []
         self.q_d: list[FloatArray] = []
         self.tau: list[FloatArray] = []
         self.refusals: list[str] = []
 
-    def add(self, t: float, mode: str, busy: float, q: FloatArray, q_d: FloatArray, tau: FloatArray) -> None:
-        self.rows.append((t, MODES.index(mode), busy))
+    def add(
+        self, t: float, mode: str, busy: float, q: FloatArray, q_d: FloatArray, tau: FloatArray, core_s: float = 0.0
+    ) -> None:
+        self.rows.append((t, MODES.index(mode), busy, core_s))
         self.q.append(q)
         self.q_d.append(q_d)
         self.tau.append(tau)
 
     def save(self, path: Path, core: ControlCore) -> None:
-        rows = np.array(self.rows).reshape(-1, 3)
+        rows = np.array(self.rows).reshape(-1, 4)
         n = core.n
         np.savez(
             path,
             t=rows[:, 0],
             mode=rows[:, 1].astype(int),
             busy=rows[:, 2],
+            core=rows[:, 3],
             q=np.array(self.q).reshape(-1, n),
             q_d=np.array(self.q_d).reshape(-1, n),
             tau=np.array(self.tau).reshape(-1, n),
@@ -460,18 +478,30 @@ def run_node(
     status_rate: float = 2.0,
     duration: float | None = None,
     record: Path | None = None,
+    cpu: int | None = None,
+    cpu_latency_qos: bool = False,
     **options: Any,
 ) -> int:
     """Start the ``pinbarrier`` node and spin until Ctrl-C (or ``duration`` seconds); 0 on a clean exit.
-    ``options`` are :class:`ControlCore`'s (``controller``, ``gains``, ``control_period``, ``watchdog``, ...)."""
+    ``options`` are :class:`ControlCore`'s (``controller``, ``gains``, ``control_period``, ``watchdog``, ...).
+    ``cpu``: run on that CPU only; ``cpu_latency_qos``: hold a 0 µs CPU latency request while running
+    (root; :mod:`.realtime`). The garbage collector is frozen after start-up and collected only in the
+    status timer, never inside a joint-state callback."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
     from trajectory_msgs.msg import JointTrajectory
 
+    from .cdr import Float64ArrayWriter, JointStateReader
+    from .realtime import CpuLatencyRequest, collect_young, pin_cpu, quiet_gc
+
     sys.setswitchinterval(2e-4)  # a trajectory being checked in its thread must not hold the GIL for 5 ms
+    if cpu is not None:
+        pin_cpu(cpu)
+    latency_request = CpuLatencyRequest(0) if cpu_latency_qos else None
     core = ControlCore(robot, bounds, **options)
     log = _Record() if record is not None else None
     rclpy.init()
@@ -485,36 +515,52 @@ def run_node(
     names = robot.joint_names
     index_cache: dict[tuple[str, ...], list[int] | str] = {}
 
+    identity = list(range(len(names)))
+
     def indices(msg_names: tuple[str, ...]) -> list[int] | str:
         if msg_names not in index_cache:
             missing = [j for j in names if j not in msg_names]
+            order = [msg_names.index(j) for j in names]
             index_cache[msg_names] = (
-                f"joint(s) {missing} missing from /joint_states" if missing else [msg_names.index(j) for j in names]
+                f"joint(s) {missing} missing from /joint_states"
+                if missing
+                else identity
+                if order == identity and len(msg_names) == len(names)
+                else order
             )
         return index_cache[msg_names]
 
-    def publish(tau: FloatArray, t_in: float, q: FloatArray) -> None:
-        out = Float64MultiArray()
-        out.data = tau.tolist()
-        pub.publish(out)
-        if log is not None:
-            log.add(t_in, core.command_mode, time.monotonic() - t_in, q, core.last_q_d, tau)
+    # the loop's two messages as CDR bytes (cdr.py): no rclpy message objects per joint state
+    reader, writer = JointStateReader(), Float64ArrayWriter(core.n)
 
-    def on_joint_state(msg: JointState) -> None:
+    def publish(tau: FloatArray, t_in: float, q: FloatArray, core_s: float = 0.0) -> None:
+        pub.publish(writer.message(tau))
+        if log is not None:
+            log.add(t_in, core.command_mode, time.monotonic() - t_in, q, core.last_q_d, tau, core_s)
+
+    def on_joint_state(raw: bytes) -> None:
         t_in = time.monotonic()
-        idx = indices(tuple(msg.name))
+        parsed = reader.read(raw)
+        if parsed is None:  # bytes of a layout cdr.py does not read: rclpy's own deserialization
+            msg = deserialize_message(raw, JointState)
+            parsed = (tuple(msg.name), np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float))
+            parsed += (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,)
+        msg_names, position, velocity, stamp = parsed
+        idx = indices(msg_names)
         q = dq = None
         why = ""
         if isinstance(idx, str):
             why = idx
-        elif len(msg.position) != len(msg.name) or len(msg.velocity) != len(msg.name):
+        elif len(position) != len(msg_names) or len(velocity) != len(msg_names):
             why = "position and velocity are required for every joint"
+        elif idx is identity:  # the robot's joints in its order, nothing else: no reordering copy
+            q, dq = position, velocity  # read-only views of the bytes; ControlCore keeps copies
         else:
-            q = np.asarray(msg.position, dtype=float)[idx]
-            dq = np.asarray(msg.velocity, dtype=float)[idx]
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            q, dq = position[idx], velocity[idx]
+        t_core = time.monotonic()
         tau = core.on_state(t_in, q, dq, why, stamp if stamp > 0 else None)
-        publish(tau, t_in, q if q is not None else np.full(core.n, np.nan))
+        core_s = time.monotonic() - t_core
+        publish(tau, t_in, q if q is not None else np.full(core.n, np.nan), core_s)
         if core.command_mode == "bad":
             logger.warning(f"bad joint state ({core.last_bad}): braking command", throttle_duration_sec=1.0)
 
@@ -584,9 +630,7 @@ def run_node(
         t = time.monotonic()
         tau = core.on_timer(t)
         if tau is not None:
-            out = Float64MultiArray()
-            out.data = tau.tolist()
-            pub.publish(out)
+            pub.publish(writer.message(tau))
             if log is not None:
                 q = core.q_good if core.q_good is not None else np.full(core.n, np.nan)
                 log.add(t, core.mode, 0.0, q, q, tau)
@@ -597,22 +641,33 @@ def run_node(
     def send_status() -> None:
         status_pub.publish(String(data=json.dumps(core.status(time.monotonic()))))
 
+    def on_status_timer() -> None:
+        send_status()
+        collect_young()  # the garbage collector's only pass: between states, not inside a callback
+
     node.create_subscription(
-        JointState, JOINT_STATES, on_joint_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        JointState,
+        JOINT_STATES,
+        on_joint_state,
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+        raw=True,  # bytes, read by cdr.JointStateReader
     )
     node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, 10)
     node.create_timer(min(0.005, core.watchdog / 2), on_watchdog)
-    node.create_timer(1.0 / status_rate, send_status)
+    node.create_timer(1.0 / status_rate, on_status_timer)
     logger.info(f"pinbarrier node on {robot.name} ({robot.nv} joints, {core.ctrl.name}): {JOINT_STATES} -> {COMMANDS}")
     end = None if duration is None else time.monotonic() + duration
     executor = make_executor()
     executor.add_node(node)
+    quiet_gc()  # everything built so far is frozen (never scanned again); no automatic passes from here
     try:
         while rclpy.ok() and (end is None or time.monotonic() < end):
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if latency_request is not None:
+            latency_request.release()
         if log is not None and record is not None:
             log.save(record, core)
         node.destroy_node()

@@ -53,22 +53,32 @@ def run_sim(
     stop_after: float | None = None,
     shuffle: bool = False,
     record: Path | None = None,
+    cpu: int | None = None,
+    cpu_latency_qos: bool = False,
 ) -> int:
     """Run the plant node until Ctrl-C (or ``duration`` s). ``stop_after`` s: stop publishing states
     (the plant keeps integrating the commands it gets: how a stalled sensor looks to the controller).
     ``shuffle``: publish the joints in reverse order with one unrelated joint added (tests name matching).
+    ``cpu``, ``cpu_latency_qos``: as for the controller node (:mod:`.realtime`); the garbage collector
+    is frozen after start-up and collected only right after a tick's command has arrived.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from ..plant import RigidBodyPlant
+    from .cdr import JointStateWriter, read_float64_array
     from .node import make_executor
+    from .realtime import CpuLatencyRequest, collect_young, pin_cpu, quiet_gc
 
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be finite and > 0, got {rate}")
+    if cpu is not None:
+        pin_cpu(cpu)
+    latency_request = CpuLatencyRequest(0) if cpu_latency_qos else None
     truth = robot.with_payload(payload) if payload > 0 else robot.copy()
     plant = RigidBodyPlant(truth)
     n, h = robot.nv, 1.0 / rate
@@ -87,9 +97,11 @@ def run_sim(
     pub = node.create_publisher(JointState, JOINT_STATES, qos)
     cmd: dict[str, Any] = {"tau": np.zeros(n), "t": -np.inf, "bad": 0, "count": 0}
 
-    def on_command(msg: Float64MultiArray) -> None:
+    def on_command(raw: bytes) -> None:
         t = time.monotonic()
-        tau = np.asarray(msg.data, dtype=float)
+        tau = read_float64_array(raw)
+        if tau is None:  # a layout cdr.py does not read (e.g. with dimensions): rclpy's deserialization
+            tau = np.asarray(deserialize_message(raw, Float64MultiArray).data, dtype=float)
         if tau.shape != (n,) or not np.isfinite(tau).all():
             cmd["bad"] += 1  # keep the previous command
             return
@@ -97,7 +109,11 @@ def run_sim(
         cmd["count"] += 1
 
     node.create_subscription(
-        Float64MultiArray, COMMANDS, on_command, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        Float64MultiArray,
+        COMMANDS,
+        on_command,
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+        raw=True,  # bytes, read by cdr.read_float64_array
     )
     executor = make_executor()
     executor.add_node(node)
@@ -113,6 +129,9 @@ def run_sim(
     overruns, k = 0, 0
     last_pub = -np.inf
     pending: int | None = None  # index of the tick whose answer is awaited
+    states = JointStateWriter(names)  # the state's CDR bytes, numbers refilled per tick (cdr.py)
+    pad = [0.0] if shuffle else []
+    quiet_gc()  # everything built so far is frozen; no automatic passes from here
     try:
         while rclpy.ok():
             while (rem := next_t - time.monotonic()) > 0:
@@ -120,6 +139,8 @@ def run_sim(
                 if pending is not None and cmd["t"] > last_pub:
                     rows[pending] = (rows[pending][0], cmd["t"] - last_pub, rows[pending][2], rows[pending][3])
                     pending = None
+                    if k % 256 == 0:
+                        collect_young()  # the answer is in: the slack before the next tick
             now = time.monotonic()
             elapsed = now - t_start
             if duration is not None and elapsed >= duration:
@@ -138,15 +159,13 @@ def run_sim(
                     np.maximum(ext[3], dq_next, out=ext[3])
             publish = stop_after is None or elapsed < stop_after
             if publish:
-                msg = JointState()
                 # stamped with its sampling time: the plant's time k h from the clock at the start
                 stamp = stamp0 + k * h
-                msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), int((stamp % 1.0) * 1e9)
-                msg.name = names
-                pos, vel = q[order].tolist(), dq[order].tolist()
-                msg.position = [*pos, 0.0] if shuffle else pos
-                msg.velocity = [*vel, 0.0] if shuffle else vel
-                pub.publish(msg)
+                if shuffle:
+                    pos, vel = [*q[order], *pad], [*dq[order], *pad]
+                else:
+                    pos, vel = q, dq
+                pub.publish(states.message(int(stamp), int((stamp % 1.0) * 1e9), pos, vel))
                 last_pub = time.monotonic()
             rows.append((last_pub if publish else now, np.nan, cmd_t, int(publish)))
             pending = len(rows) - 1 if publish else None
@@ -165,11 +184,14 @@ def run_sim(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if latency_request is not None:
+            latency_request.release()
         if record is not None:
             r = np.array(rows).reshape(-1, 4)
             np.savez(
                 record,
                 t=r[:, 0] - t_start,
+                t_start=t_start,  # the monotonic clock is system-wide: the node's record lines up with this
                 latency=r[:, 1],
                 command_time=r[:, 2] - t_start,
                 published=r[:, 3].astype(bool),
