@@ -561,6 +561,8 @@ def run_node(
         tau = core.on_state(t_in, q, dq, why, stamp if stamp > 0 else None)
         core_s = time.monotonic() - t_core
         publish(tau, t_in, q if q is not None else np.full(core.n, np.nan), core_s)
+        if t_in >= status_due[0]:
+            housekeeping(t_in)
         if core.command_mode == "bad":
             logger.warning(f"bad joint state ({core.last_bad}): braking command", throttle_duration_sec=1.0)
 
@@ -638,12 +640,24 @@ def run_node(
                 f"no good joint state for {t - (core.t_good or t):.3f} s: {core.mode}", throttle_duration_sec=1.0
             )
 
+    status_every = 1.0 / status_rate
+    status_due = [0.0]  # when the next status (and garbage collection) is due
+
     def send_status() -> None:
         status_pub.publish(String(data=json.dumps(core.status(time.monotonic()))))
 
-    def on_status_timer() -> None:
+    def housekeeping(now: float) -> None:
+        """The status and the garbage collector's only pass (together ~0.3 ms warm): run right after a
+        command went out, in the slack before the next state, not from a timer that can fire just before
+        a state arrives and delay its command; the timer does it only while no states come."""
+        status_due[0] = now + status_every
         send_status()
-        collect_young()  # the garbage collector's only pass: between states, not inside a callback
+        collect_young()
+
+    def on_status_timer() -> None:
+        now = time.monotonic()
+        if now >= status_due[0] + 0.5 * status_every:  # no state callback did it: states are not arriving
+            housekeeping(now)
 
     node.create_subscription(
         JointState,
