@@ -50,12 +50,17 @@ def test_joint_state_reader_reads_what_rclpy_wrote(names, frame, pos, vel, pos2,
 @given(names=names_st, pos=st.lists(floats, max_size=8), cut=st.integers(0, 400), data=st.binary(max_size=64))
 def test_joint_state_reader_never_guesses(names, pos, cut, data) -> None:
     """Truncated bytes, another encapsulation, garbage: None (the node then uses rclpy), never an exception
-    and never numbers read past the end."""
+    and never numbers read past the end. (The serializer's buffer can run past the message's last
+    field, so a cut there alone still leaves the whole message: then the same content.)"""
     raw = _state(names, pos, pos, "", 1, 2)
     reader = JointStateReader()
-    assert reader.read(raw) is not None  # cached layout, then truncated input must still be refused
+    full = reader.read(raw)
+    assert full is not None  # cached layout, then truncated input must still be refused
+    assert JointStateReader().read(raw[: len(raw) // 2]) is None  # half a message: its sequences are cut
     if cut < len(raw):
-        assert reader.read(raw[:cut]) is None
+        cut_short = reader.read(raw[:cut])
+        if cut_short is not None:
+            assert cut_short[0] == full[0] and _same(cut_short[1], list(full[1])) and _same(cut_short[2], list(full[2]))
     assert JointStateReader().read(b"\x00\x07" + raw[2:]) is None  # XCDR2: not read here
     reader.read(data)  # must not raise
 

@@ -41,7 +41,7 @@ def _align(offset: int, k: int) -> int:
     return _HEAD + rel + (-rel) % k
 
 
-def _doubles(buf: bytes, offset: int) -> tuple[int, int, int] | None:
+def _doubles(buf: bytes | bytearray, offset: int) -> tuple[int, int, int] | None:
     """(count, first byte, end) of a float64 sequence whose 4-aligned count starts at ``offset``."""
     offset = _align(offset, 4)
     if offset + 4 > len(buf):

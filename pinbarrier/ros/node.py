@@ -51,6 +51,12 @@ bad sample (``bad``)
 After a watchdog trip the current trajectory is dropped and, when good states return, the node holds
 the first position it then measures (the trajectory's clock ran on without the arm).
 
+Per joint state the node runs as little Python as it can: the state is read from its CDR bytes and
+the command written into pre-built bytes (:mod:`.cdr`; rclpy's deserialization only for a layout it
+does not read), the garbage collector is frozen after start-up and collected, with the status, right
+after a command went out (:mod:`.realtime`); ``--cpu`` and ``--cpu-latency-qos`` are opt-in process
+settings. What that buys is measured in docs/benchmarks.md (ROS 2 closed loop).
+
 Guaranteed (by construction, tested in ``tests/test_ros.py``): one command per received joint state; no
 non-finite command ever published; every published command clipped at the URDF effort limits; a
 trajectory is followed only if it passed the bounds check; the watchdog sequence above. *Not*
@@ -543,8 +549,12 @@ def run_node(
         parsed = reader.read(raw)
         if parsed is None:  # bytes of a layout cdr.py does not read: rclpy's own deserialization
             msg = deserialize_message(raw, JointState)
-            parsed = (tuple(msg.name), np.asarray(msg.position, dtype=float), np.asarray(msg.velocity, dtype=float))
-            parsed += (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,)
+            parsed = (
+                tuple(msg.name),
+                np.asarray(msg.position, dtype=np.float64),
+                np.asarray(msg.velocity, dtype=np.float64),
+                msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+            )
         msg_names, position, velocity, stamp = parsed
         idx = indices(msg_names)
         q = dq = None

@@ -162,7 +162,7 @@ def run_sim(
                 # stamped with its sampling time: the plant's time k h from the clock at the start
                 stamp = stamp0 + k * h
                 if shuffle:
-                    pos, vel = [*q[order], *pad], [*dq[order], *pad]
+                    pos, vel = np.append(q[order], pad), np.append(dq[order], pad)
                 else:
                     pos, vel = q, dq
                 pub.publish(states.message(int(stamp), int((stamp % 1.0) * 1e9), pos, vel))
