@@ -203,6 +203,10 @@ def main(argv: list[str] | None = None) -> int:
         spin_until(lambda: bool(statuses) and traj_pub.get_subscription_count() > 0, 60, "the pinbarrier node")
         t_sim0 = time.monotonic()
         sim = subprocess.Popen(_python(*sim_args), stdout=logs["sim"], stderr=subprocess.STDOUT)
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            # the two nodes inherited the real-time priority; this driver (trajectory, status) is not
+            # part of the loop and must not compete with them for a CPU
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         spin_until(lambda: statuses[-1]["counts"]["good"] > 10, 60, "joint states from the plant node")
         summary["startup_s"] = time.monotonic() - t_sim0
         end_hold = time.monotonic() + args.hold
