@@ -192,8 +192,12 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     if plant_kind == "mujoco":
         from pinbarrier.mujoco_plant import MujocoPlant
 
-        m1 = MujocoPlant(p1)
-        m2 = MujocoPlant(p2) if p2 is not p1 else m1
+        try:
+            m1 = MujocoPlant(p1)
+            m2 = MujocoPlant(p2) if p2 is not p1 else m1
+        except pb.PinbarrierError as exc:  # e.g. MuJoCo refuses pybullet's xarm6 (inertia breaks A + B >= C)
+            row["mujoco_error"] = str(exc).splitlines()[0][-160:]
+            return row
         res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter,
                        lambda t: m1 if t < t_switch else m2, bounds, des, q0, dq0, duration, T, push=ext, noise=noise,
                        rng=np.random.default_rng(loop_seed), integrate=lambda p, q, dq, tau, h: p.step(q, dq, tau, h))  # fmt: skip
@@ -262,7 +266,8 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
     ]
     for a in names:
         rs = [r for r in rows if r["arm"] == a and r.get("plant", "pinocchio") == "pinocchio"]
-        mj = [r for r in rows if r["arm"] == a and r.get("plant") == "mujoco" and r["accepted"]]
+        mj_all = [r for r in rows if r["arm"] == a and r.get("plant") == "mujoco" and r["accepted"]]
+        mj = [r for r in mj_all if "certified" in r]
         s = sets[a]
         feas = [r for r in rs if r["feasible"]]
         acc = [r for r in rs if r["accepted"]]
@@ -289,7 +294,8 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} | {ratio('slotine_li')} | {ratio('barrier')} "
             f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} "
             f"| {sum(r['certified']['crossed'] for r in mj)} of {len(mj)}, non-finite "
-            f"{sum(not r['certified']['finite'] for r in mj)} |"
+            f"{sum(not r['certified']['finite'] for r in mj)}"
+            f"{' (MuJoCo refuses the URDF)' if len(mj) < len(mj_all) else ''} |"
         )
     return "\n".join(out)
 
