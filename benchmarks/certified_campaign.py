@@ -225,7 +225,14 @@ def _key(row: dict[str, Any]) -> tuple[Any, ...]:
 
 
 def campaign(
-    arms: list[str], trials: int, duration: float, seed: int, workers: int, cache: Path, mujoco: int = 0
+    arms: list[str],
+    trials: int,
+    duration: float,
+    seed: int,
+    workers: int,
+    cache: Path,
+    mujoco: int = 0,
+    first: int = 0,
 ) -> None:
     rows = [json.loads(x) for x in cache.read_text().splitlines()] if cache.is_file() else []
     sets_path = cache.with_suffix(".sets.json")
@@ -237,7 +244,7 @@ def campaign(
             print(json.dumps(sets[name]), flush=True)
     done = {_key(r) for r in rows}
     jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "pinocchio")
-            for i in range(trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
+            for i in range(first, trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
     jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "mujoco")
              for i in range(mujoco) for a in arms if (a, i, seed, duration, "mujoco") not in done]  # fmt: skip
     print(f"{len(jobs)} trials to run ({len(done)} cached)", flush=True)
@@ -386,6 +393,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--first", type=int, default=0, help="first trial index (split a long run over processes)")
     ap.add_argument("--mujoco", type=int, default=0, help="trials per arm also run on the MuJoCo plant (certified)")
     ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
@@ -405,7 +413,7 @@ def main() -> None:
         return
     if not args.table:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
-        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco)
+        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco, args.first)
     print(table(args.cache, args.arms))
 
 
