@@ -44,10 +44,10 @@ class FilterStep(NamedTuple):
     a_cmd: FloatArray
     a_nominal: FloatArray
     box: AccelerationBox
-    epsilon: FloatArray  # ε = ε^m + η, the bound on |a(t) − a*| over the period
-    eps_model: FloatArray
-    drift: FloatArray
-    a_box: FloatArray
+    epsilon: FloatArray  # ε = ε^m + η, the additive bound on |a(t) − a*| over the period (Lemma 5 may admit more)
+    eps_model: FloatArray  # ε^m for the chosen box (Lemmas 2–3)
+    drift: FloatArray  # η (Lemma 4)
+    a_box: FloatArray  # the magnitude box m of the sample (|a*| <= m), chosen by SafetyFilter.search
     model: str  # "estimate" or "center"
     certified: bool
     clipped: bool
