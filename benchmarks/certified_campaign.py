@@ -56,8 +56,10 @@ PUSHES = (PUSH, 0.0)
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
+@functools.cache
 def load(name: str) -> pb.Robot:
-    """``two_link``, an example arm, ``pb:<path under pybullet_data>`` or ``random:<dof>`` (revolute, seeded)."""
+    """``two_link``, an example arm, ``pb:<path under pybullet_data>`` or ``random:<dof>`` (revolute, seeded); loaded
+    once per process (the set search, the table and every trial share it; a random arm writes one URDF file)."""
     if name == "two_link":
         return pb.Robot.from_urdf(pb.bundled_urdf("two_link"))
     if name.startswith("pb:"):

@@ -15,7 +15,6 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import BoundsError
-from .plant_set import drift
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -168,9 +167,7 @@ def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> Fl
     best, best_score = None, -np.inf
     for f in (1.0, 0.5, 0.25):
         m = f * m_full
-        eps = ms.error(m)
-        a_mag = ms.magnitude(m, eps)
-        eta, ok = drift(G_q, G_v, dq, a_mag, u.q_error, u.dq_error, T)
+        eps, a_mag, eta, ok = ms.over_period(m, G_q, G_v, dq, u.q_error, u.dq_error, T)
         cap = np.maximum(m - eps, ms.pc.braking_capacity(m, a_mag))
         err = m - cap  # what the bound takes off a full command
         room = np.minimum(cap - eta, (window - 4.0 * u.dq_error) / (4.0 * T) - err - eta)

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from .design import Design, choose_design
-from .plant_set import ModelAtState, PlantSet, drift
+from .plant_set import ModelAtState, PlantSet
 from .uncertainty import Uncertainty
 from .viability import AccelerationBox, acceleration_box
 
@@ -119,9 +119,7 @@ class SafetyFilter:
         ``limits`` over the period by Lemma 3 (additive) or Lemma 5 (row bound), whichever admits more, with the
         drift :math:`\eta` of Lemma 4; then clipped to :math:`\pm m`."""
         u, d = self.uncertainty, self.design
-        eps = ms.error(m)
-        a_mag = ms.magnitude(m, eps)
-        eta, consistent = drift(d.G_q, d.G_v, dq, a_mag, u.q_error, u.dq_error, self.T)
+        eps, a_mag, eta, consistent = ms.over_period(m, d.G_q, d.G_v, dq, u.q_error, u.dq_error, self.T)
         U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper) - eta
         L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower) + eta
         r_lo, r_hi = ms.pc.command_limits(m, a_mag, L, U)
@@ -230,7 +228,7 @@ class SafetyFilter:
         else:  # not certified, best effort without a guarantee: per joint the nominal command clipped into its
             # interval where that is not empty, else the middle of the empty interval (the command that exceeds
             # its two ends least), within the effort box
-            m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
+            m_full = iv.m  # search returns the design box c·A whenever nothing is certified
             with np.errstate(invalid="ignore"):
                 a_cmd = np.where(iv.lower <= iv.upper, np.clip(a_nom, iv.lower, iv.upper), 0.5 * (iv.lower + iv.upper))
             a_cmd = np.clip(np.where(np.isfinite(a_cmd), a_cmd, -np.sign(dq) * m_full), -m_full, m_full)

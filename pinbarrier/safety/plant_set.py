@@ -204,6 +204,24 @@ class ModelAtState(NamedTuple):
         """:math:`\varepsilon^m = \\min(\varepsilon^{cs}, \varepsilon^{pc})` (Lemmas 2 and 3) for :math:`|a^*| \\le m`."""
         return np.minimum(acceleration_error(self.N, self.rho(m), self.sigma, self.upper), self.pc.error(m))
 
+    def over_period(
+        self,
+        m: FloatArray,
+        G_q: FloatArray,
+        G_v: FloatArray,
+        dq: FloatArray,
+        eps_q: FloatArray,
+        eps_v: FloatArray,
+        T: float,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+        r"""For the box :math:`|a^*| \le m`: :math:`\varepsilon^m` (Lemmas 2–3), the bound on :math:`|a^{(m)}|` (Lemma 5
+        (i)) and the drift :math:`\eta` over the period with its consistency (Lemma 4), as the filter and the
+        design use them."""
+        eps = self.error(m)
+        a_mag = self.magnitude(m, eps)
+        eta, consistent = drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T)
+        return eps, a_mag, eta, consistent
+
     def magnitude(self, m: FloatArray, eps: FloatArray) -> FloatArray:
         """A bound on the plant's :math:`|a^{(m)}|`: the smaller of :math:`m + \varepsilon^m` and Lemma 5 (i)."""
         return np.minimum(m + eps, self.pc.magnitude(m))
@@ -279,15 +297,6 @@ class PlantSet:
             beta_lo=Rhh - h_hi - Re,
             beta_hi=Rhh - h_lo + Re,
         )
-
-    def preconditioned_error(
-        self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray, a_box: FloatArray
-    ) -> FloatArray:
-        r""":math:`\varepsilon^m \le (I - K)^{-1}\bar y` (§8.2, Lemma 3): with :math:`R = (M_c(q_m))^{-1}`, every plant's
-        error :math:`x = M_p^{-1}w` solves :math:`x = Rw - (RM_p - I)x`; :math:`|RM_p - I| \le K` and
-        :math:`|Rw| \le \bar y` entrywise, both exact in the scales (affine) and interval-bounded in the
-        payload's centre. ``inf`` where the spectral radius of :math:`K` is not below 1."""
-        return self.preconditioned(terms, M_hat, h_hat).error(np.asarray(a_box, dtype=float))
 
     def at(self, terms: StateTerms, theta_model: ArrayLike) -> ModelAtState:
         """The bounds of §8.2 for the model ``theta_model`` at the state of ``terms``, as functions of the
