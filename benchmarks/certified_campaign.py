@@ -35,7 +35,7 @@ import numpy as np
 
 import pinbarrier as pb
 from pinbarrier.campaign.arms import random_arm_urdf
-from pinbarrier.safety import SafetyFilter, Uncertainty, certify, moving_mass
+from pinbarrier.safety import SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
 from pinbarrier.safety.loop import run_loop
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,15 +125,14 @@ def holding_payload(name: str, w: float, effort_fraction: float = 0.9) -> float:
     """The largest payload (fraction of the moving mass) whose heaviest plant of the scale range ±``w`` still holds
     itself everywhere within ``effort_fraction`` of the effort limits, by Proposition 6 (check 2 of the
     certificate): what gravity alone allows, beside what the certificate passes."""
-    from pinbarrier.safety.certificate import G0, lever_arms
-
     r = load(name)
-    R, R_pay = lever_arms(r, declared(r, w, 0.0, 0.0))
-    masses = np.array([r.model.inertias[i].mass for i in range(1, r.model.njoints)])
-    room = effort_fraction * r.effort_limit / G0 - R @ ((1 + w) * masses)
+    mass = moving_mass(r)
+    g_arm = holding_bound(r, declared(r, w, 0.0, 0.0))
+    g_per_kg = holding_bound(r, declared(r, w, 1.0 / mass, 0.0)) - g_arm  # Proposition 6 is affine in the payload
+    room = effort_fraction * r.effort_limit - g_arm
     with np.errstate(divide="ignore", invalid="ignore"):
-        m = np.where(R_pay > 0, room / R_pay, np.where(room >= 0, np.inf, -np.inf))
-    return float(max(np.min(m), 0.0) / moving_mass(r))
+        m = np.where(g_per_kg > 0, room / g_per_kg, np.where(room >= 0, np.inf, -np.inf))
+    return float(max(np.min(m), 0.0) / mass)
 
 
 @functools.cache
