@@ -169,6 +169,18 @@ def test_lemma1_mass_matrix_sandwich(name: str, seed: int) -> None:
     assert np.linalg.eigvalsh(terms.kappa * M - Mpay).min() >= -1e-9 * np.abs(M).max()
 
 
+def _error_test_set(r: pb.Robot, payload_fraction: float) -> Uncertainty:
+    """The declared set of the error-bound tests: links ±10 %, a payload in a ±2 cm box, pushes of 1 % effort."""
+    return Uncertainty.for_robot(
+        r,
+        scale=(0.9, 1.1),
+        payload_mass=payload_fraction * moving_mass(r),
+        com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3,
+        push=0.01 * r.effort_limit,
+    )
+
+
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
 @SETTINGS
@@ -176,14 +188,7 @@ def test_lemma2_3_acceleration_error_at_the_sample(name: str, seed: int) -> None
     """|M_p^{-1}(tau + tau_ext - h_p) - a*| <= eps^m for a plant of the set, any model, |a*| <= the box, any push."""
     r = robot(name)
     rng = np.random.default_rng(seed)
-    u = Uncertainty.for_robot(
-        r,
-        scale=(0.9, 1.1),
-        payload_mass=0.03 * moving_mass(r),
-        com_lower=(-0.02,) * 3,
-        com_upper=(0.02,) * 3,
-        push=0.01 * r.effort_limit,
-    )
+    u = _error_test_set(r, 0.03)
     ps = PlantSet(r, u)
     bounds = slow_bounds(r, 0.5)
     q, dq = _random_state(r, bounds, rng)
@@ -210,14 +215,7 @@ def test_lemma5_row_bound_at_the_sample(name: str, seed: int) -> None:
     braking capacity: a*_j = -m_j gives a_j <= -D_j and a*_j = +m_j gives a_j >= D_j."""
     r = robot(name)
     rng = np.random.default_rng(seed)
-    u = Uncertainty.for_robot(
-        r,
-        scale=(0.9, 1.1),
-        payload_mass=0.05 * moving_mass(r),
-        com_lower=(-0.02,) * 3,
-        com_upper=(0.02,) * 3,
-        push=0.01 * r.effort_limit,
-    )
+    u = _error_test_set(r, 0.05)
     ps = PlantSet(r, u)
     q, dq = _random_state(r, slow_bounds(r, 0.5), rng)
     ms = ps.at(ps.terms(q, dq), ps.theta_center if rng.random() < 0.5 else u.sample_plant(r, rng))
