@@ -206,6 +206,67 @@ def test_lemma2_3_acceleration_error_at_the_sample(name: str, seed: int) -> None
     assert (np.abs(a - a_star) <= eb.eps_model * (1 + 1e-9) + 1e-9).all()
 
 
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "xarm7"])
+@given(seed=seeds)
+@SETTINGS
+def test_lemma6_payload_force_error_at_the_sample(name: str, seed: int) -> None:
+    """Lemma 6 with a payload of 20 % of the moving mass in a ±2 cm box, picked up or not, links ±10 %, pushes:
+    |a^(m) - a*| <= the bound for |a*| <= m, and for the one command a* (exact u), on plants of the set (corners
+    included) under the centre's torque."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = _error_test_set(r, 0.2)
+    ps = PlantSet(r, u)
+    q, dq = _random_state(r, slow_bounds(r, 1.0), rng)
+    ms = ps.at(ps.terms(q, dq), ps.theta_center)
+    assert ms.pf is not None
+    m = rng.uniform(0, 30, r.nv) * 10.0 ** rng.uniform(-2, 1)
+    a_star = m * rng.choice([-1.0, 1.0, rng.uniform(-1, 1)], r.nv)
+    p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.random() < 0.5)))
+    ext = u.push * rng.choice([-1.0, 1.0], r.nv)
+    a = p.forward_dynamics(q, dq, ms.M_hat @ a_star + ms.h_hat + ext)
+    err = np.abs(a - a_star)
+    assert (err <= ms.pf.error(m) * (1 + 1e-9) + 1e-9).all()
+    assert (err <= ms.pf.error(m, a_star) * (1 + 1e-9) + 1e-9).all()
+    assert (ms.pf.error(m, a_star) <= ms.pf.error(np.abs(a_star)) * (1 + 1e-12) + 1e-12).all()  # exact u is tighter
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "xarm7"])
+@given(seed=seeds)
+@SETTINGS
+def test_lemma6_decomposition_is_exact(name: str, seed: int) -> None:
+    """The identity of Lemma 6's proof, M_p e = r_s - (m/2) E^T u + J_c^T [(m/2 - m_p) u - m_p du], against
+    Pinocchio's forward dynamics of a plant of the set (kinematics of the point c from a one-point box)."""
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    u = _error_test_set(r, 0.2)
+    ps = PlantSet(r, u)
+    q, dq = _random_state(r, slow_bounds(r, 1.0), rng)
+    terms = ps.terms(q, dq)
+    ms = ps.at(terms, ps.theta_center)
+    nb = r.n_parameters // 10
+    s = rng.uniform(*u.scale, nb)
+    m_p = u.payload_mass * float(rng.choice([0.0, 1.0, rng.random()]))
+    c = rng.uniform(u.com_lower, u.com_upper)
+    p = r.with_parameters(u.plant_theta(r, s, m_p, c))
+    a_star = rng.uniform(-20, 20, r.nv)
+    ext = u.push * rng.uniform(-1, 1, r.nv)
+    e = p.forward_dynamics(q, dq, ms.M_hat @ a_star + ms.h_hat + ext) - a_star
+    k0 = terms.kin
+    at_c = PlantSet(r, Uncertainty.for_robot(r, payload_mass=1.0, com_lower=tuple(c), com_upper=tuple(c)))
+    kc = at_c.terms(q, dq).kin
+    assert k0 is not None and kc is not None
+    s_c = 0.5 * sum(u.scale)
+    M_link, h_link = terms.M_link, terms.h_link
+    r_s = (M_link @ (s_c - s)) @ a_star + h_link @ (s_c - s) + ext
+    uu = k0.J0 @ a_star + k0.alpha0 - k0.gravity
+    E = kc.J0 - k0.J0
+    du = E @ a_star + kc.alpha0 - k0.alpha0
+    h = 0.5 * u.payload_mass
+    rhs = r_s - h * E.T @ uu + kc.J0.T @ ((h - m_p) * uu - m_p * du)
+    assert np.allclose(p.mass_matrix(q) @ e, rhs, rtol=1e-8, atol=1e-8 * (1 + np.abs(rhs).max()))
+
+
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
 @SETTINGS

@@ -165,8 +165,11 @@ def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> Fl
     m_full = ms.effort_scale(A) * A
     a_ref = np.where(m_full > 0, A, 1.0)
     best, best_score = None, -np.inf
-    for f in (1.0, 0.5, 0.25):
-        m = f * m_full
+    boxes = [f * m_full for f in (1.0, 0.5, 0.25)]
+    least = least_braking_box(ms, G_q, G_v, dq, u.q_error, u.dq_error, T)
+    if least is not None:  # the filter's search finds this state's own least box too (§8.5): try it and wider ones
+        boxes += [f * least for f in (1.0, 1.5, 2.0, 3.0) if ms.fits_effort(f * least)]
+    for m in boxes:
         eps, a_mag, eta, ok = ms.over_period(m, G_q, G_v, dq, u.q_error, u.dq_error, T)
         cap = np.maximum(m - eps, ms.pc.braking_capacity(m, a_mag))
         err = m - cap  # what the bound takes off a full command
@@ -177,3 +180,26 @@ def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> Fl
             best, best_score = room, score
     assert best is not None
     return best
+
+
+def least_braking_box(ms, G_q, G_v, dq, eps_q, eps_v, T, iterations: int = 60):  # type: ignore[no-untyped-def]
+    r"""The least box :math:`m` in which every joint can be guaranteed to brake both ways by more than the drift
+    (additive bound or Lemma 5's row bound), by the monotone iteration :math:`m \leftarrow` need(:math:`m`) from 0;
+    None if it leaves the effort box or does not settle."""
+    m = np.zeros_like(dq)
+    for _ in range(iterations):
+        eps, a_mag, eta, ok = ms.over_period(m, G_q, G_v, dq, eps_q, eps_v, T)
+        if not ok.all():
+            return None
+        p_lo, p_hi, g, o = ms.pc._row(m, a_mag)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            row = np.maximum(o + ms.pc.beta_hi, o - ms.pc.beta_lo) + eta * p_hi
+            row = np.where((p_lo > 0) & (g > 0), row / g, np.inf)
+        need = np.minimum(eps + eta, row)
+        new = np.maximum(m, need * (1.0 + 1e-6))
+        if not (np.isfinite(new).all() and ms.fits_effort(new)):
+            return None
+        if np.allclose(new, m, rtol=1e-6, atol=1e-12):
+            return new
+        m = new
+    return None

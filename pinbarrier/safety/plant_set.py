@@ -80,6 +80,16 @@ def scale_abs_bound(c: FloatArray, contrib: FloatArray, s_lo: float, s_hi: float
     return np.maximum(np.abs(c - lo), np.abs(c - hi))
 
 
+class PayloadKinematics(NamedTuple):
+    """Kinematics of the payload's body at one measured state (world-aligned axes), for Lemma 6."""
+
+    J0: FloatArray  # (3, n): translational Jacobian of the centre c0 of the payload's box
+    Jw: FloatArray  # (3, n): angular Jacobian of the body
+    alpha0: FloatArray  # (3,): classical acceleration of c0 at zero joint acceleration
+    spin: float  # |ω̇ at zero joint acceleration| + |ω|², so that |α_c − α_0| <= spin·|δ|
+    gravity: FloatArray  # (3,): g of the model
+
+
 class StateTerms(NamedTuple):
     """Regressor pieces at one measured state, computed once and shared by every candidate model."""
 
@@ -89,6 +99,7 @@ class StateTerms(NamedTuple):
     M_link: FloatArray  # (n_i, n_k, nb): URDF body l's contribution to M_ik
     N: FloatArray  # (n, n): M(q_m)^{-1} of the URDF model (armature included)
     kappa: float  # payload mass matrix <= kappa * M(q_m) (Lemma 1)
+    kin: PayloadKinematics | None = None  # None without a payload
 
 
 class ErrorBound(NamedTuple):
@@ -167,6 +178,49 @@ class Preconditioned(NamedTuple):
         return np.diag(self.P_lo), np.diag(self.P_hi), g, o
 
 
+class PayloadForce(NamedTuple):
+    r"""Lemma 6 (§8.2) at one state, the set's centre as model: the payload as a force at a point.
+
+    :math:`|a^{(m)}_j - a^*_j| \le \varepsilon^{(1)}_j + \varepsilon^{(2)}_j` for :math:`|a^*| \le m` (:meth:`error`):
+    :math:`\varepsilon^{(1)}` is Lemma 2 on the residual of the scales, the push and the centre's offset,
+    :math:`\varepsilon^{(2)}_j = \nu_j(\tfrac{\bar m}{2}|u| + \bar m|\Delta u|)` the payload's force."""
+
+    N: FloatArray  # M(q_m)^{-1} of the URDF model (Lemma 2)
+    sigma: float
+    upper: float
+    rho_h: FloatArray  # |h_sc − h_s| over the scales, push included
+    W: FloatArray  # |M_sc − M_s| over the scales (armature excluded, it is not scaled)
+    nu: FloatArray  # >= |row_j(M_s^{-1} J_c^T)| over the scales and the box
+    IR: FloatArray  # (I − K_s)^{-1}|M_sc^{-1}| >= |M_s^{-1}| entrywise
+    J0: FloatArray
+    alpha_g: FloatArray  # α_0 − g
+    absJ0: FloatArray  # |J_0|
+    u0: FloatArray  # |α_0 − g|
+    absJw: FloatArray  # |J_ω|
+    jw: FloatArray  # column norms of J_ω
+    spin: float
+    d: float  # max |c − c0| over the box
+    m_bar: float
+
+    def error(self, m: FloatArray, a_star: FloatArray | None = None) -> FloatArray:
+        r""":math:`\varepsilon^{(1)} + \varepsilon^{(2)}` of Lemma 6 for :math:`|a^*| \le m`, or for the one command
+        ``a_star`` (then :math:`m = |a^*|` and :math:`u` is exact)."""
+        h = 0.5 * self.m_bar
+        if a_star is not None:
+            m = np.abs(a_star)
+            u = float(np.linalg.norm(self.J0 @ a_star + self.alpha_g))
+        else:
+            u = float(np.linalg.norm(self.u0 + self.absJ0 @ m))  # >= |u|, u = J_0 a* + α_0 − g
+        du = self.d * (float(np.linalg.norm(self.absJw @ m)) + self.spin)  # >= |Δu|
+        z = self.rho_h + self.W @ m + h * self.jw * self.d * u  # >= |r_s − (m̄/2) E^T u|
+        x = self.IR @ z  # >= |M_s^{-1} z|
+        Jx = float(np.linalg.norm(self.absJ0 @ x)) + self.d * float(
+            np.linalg.norm(self.absJw @ x)
+        )  # >= |J_c M_s^{-1}z|
+        e1 = np.minimum(acceleration_error(self.N, z, self.sigma, self.upper), x + self.nu * self.m_bar * Jx)
+        return e1 + self.nu * (h * u + self.m_bar * du)
+
+
 class ModelAtState(NamedTuple):
     r"""The bounds of §8.2 for one model at one measured state, as functions of the magnitude bound :math:`m`
     on the command (:math:`|a^*| \le m`); built by :meth:`PlantSet.at`."""
@@ -180,6 +234,7 @@ class ModelAtState(NamedTuple):
     upper: float  # s̄ + κ of Lemma 1
     effort: FloatArray
     pc: Preconditioned
+    pf: PayloadForce | None = None  # Lemma 6, for the set's centre as model with a payload
 
     def effort_scale(self, A: FloatArray) -> float:
         """Proposition 5: the largest :math:`c \\le 1` with :math:`|\\hat M|cA + |\\hat h| \\le \tau_{\\max}`."""
@@ -202,7 +257,8 @@ class ModelAtState(NamedTuple):
 
     def error(self, m: FloatArray) -> FloatArray:
         """:math:`\varepsilon^m = \\min(\varepsilon^{cs}, \varepsilon^{pc})` (Lemmas 2 and 3) for :math:`|a^*| \\le m`."""
-        return np.minimum(acceleration_error(self.N, self.rho(m), self.sigma, self.upper), self.pc.error(m))
+        eps = np.minimum(acceleration_error(self.N, self.rho(m), self.sigma, self.upper), self.pc.error(m))
+        return eps if self.pf is None else np.minimum(eps, self.pf.error(m))
 
     def over_period(
         self,
@@ -244,6 +300,8 @@ class PlantSet:
         self._corners = [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
         self._eye = np.eye(robot.nv)
         self._zero = np.zeros(robot.nv)
+        self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload
+        self._delta = float(np.linalg.norm(0.5 * (hi - lo)))  # max |c - c0| over the box
 
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
@@ -258,7 +316,62 @@ class PlantSet:
         M_link = np.einsum("kilp,lp->ikl", YM.reshape(n, n, self.nb, 10), tb)
         M = M_link.sum(axis=2) + np.diag(self.armature)
         N = np.linalg.inv(0.5 * (M + M.T))
-        return StateTerms(Y0, YM, h_link, M_link, N, self.payload_kappa(qc, N))
+        kin = self.payload_kinematics(qc, np.asarray(dq, dtype=float)) if self.uncertainty.payload_mass > 0 else None
+        return StateTerms(Y0, YM, h_link, M_link, N, self.payload_kappa(qc, N), kin)
+
+    def payload_kinematics(self, qc: FloatArray, dq: FloatArray) -> PayloadKinematics:
+        """:class:`PayloadKinematics` of the payload's body at the configuration ``qc`` and velocity ``dq``."""
+        r, jid, frame = self.robot, self.L + 1, pin.LOCAL_WORLD_ALIGNED
+        pin.computeJointJacobians(r.model, r.data, qc)
+        pin.forwardKinematics(r.model, r.data, qc, dq, self._zero)
+        J = pin.getJointJacobian(r.model, r.data, jid, frame)
+        acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
+        w = pin.getVelocity(r.model, r.data, jid, frame).angular
+        rc = r.data.oMi[jid].rotation @ self._c0  # c0 in world-aligned axes, from the joint's origin
+        J0 = J[:3] - pin.skew(rc) @ J[3:]
+        alpha0 = acc.linear + np.cross(acc.angular, rc) + np.cross(w, np.cross(w, rc))
+        spin = float(np.linalg.norm(acc.angular) + w @ w)
+        return PayloadKinematics(J0, J[3:].copy(), alpha0, spin, r.model.gravity.linear.copy())
+
+    def payload_force(self, terms: StateTerms) -> PayloadForce | None:
+        r"""Lemma 6's pieces at one state (:class:`PayloadForce`), or None without a payload or where
+        :math:`\rho(|P^s - I|) \ge 1` (:math:`P^s = M_{sc}^{-1}M_s` over the scales)."""
+        kin, u = terms.kin, self.uncertainty
+        if kin is None or u.payload_mass == 0:
+            return None
+        s_lo, s_hi = u.scale
+        s_c = 0.5 * (s_lo + s_hi)
+        arm = np.diag(self.armature)
+        M_sc = s_c * terms.M_link.sum(axis=2)
+        R = np.linalg.inv(M_sc + arm)
+        no_payload = (self.phi_lo, self.phi_hi)
+        P_lo, P_hi = _plant_interval(np.einsum("ji,ikl->jkl", R, terms.M_link), s_lo, s_hi, None, 0.0, no_payload)
+        K = np.maximum(np.abs(P_hi + R @ arm - self._eye), np.abs(P_lo + R @ arm - self._eye))
+        if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
+            return None
+        IK = np.linalg.inv(self._eye - K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
+        if (IK < -1e-12).any():
+            return None
+        d = self._delta
+        nu = IK @ (np.linalg.norm(R @ kin.J0.T, axis=1) + d * np.linalg.norm(R @ kin.Jw.T, axis=1))
+        return PayloadForce(
+            N=terms.N,
+            sigma=u.sigma,
+            upper=max(s_hi, 1.0) + terms.kappa,
+            rho_h=scale_abs_bound(s_c * terms.h_link.sum(axis=1), terms.h_link, s_lo, s_hi) + u.push,
+            W=scale_abs_bound(M_sc, terms.M_link, s_lo, s_hi),
+            nu=nu,
+            IR=IK @ np.abs(R),
+            J0=kin.J0,
+            alpha_g=kin.alpha0 - kin.gravity,
+            absJ0=np.abs(kin.J0),
+            u0=np.abs(kin.alpha0 - kin.gravity),
+            absJw=np.abs(kin.Jw),
+            jw=np.linalg.norm(kin.Jw, axis=0),
+            spin=kin.spin,
+            d=d,
+            m_bar=u.payload_mass,
+        )
 
     def preconditioned(self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray) -> Preconditioned:
         r"""The pieces of Lemmas 3 and 5 (§8.2) at one state for the model :math:`(\hat M, \hat h)`: with
@@ -322,6 +435,8 @@ class PlantSet:
             upper=max(u.scale[1], 1.0) + terms.kappa,
             effort=self.robot.effort_limit,
             pc=self.preconditioned(terms, M_hat, h_hat),
+            # Lemma 6 takes the torque to be the set centre's; for any other model only Lemmas 2, 3 and 5 hold
+            pf=self.payload_force(terms) if np.array_equal(theta_model, self.theta_center) else None,
         )
 
     def payload_kappa(self, qc: FloatArray, N: FloatArray) -> float:
