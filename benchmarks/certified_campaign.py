@@ -104,14 +104,14 @@ def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertai
 
 
 def choose_set(name: str) -> dict[str, Any]:
-    """With pushes if any set passes with them, the largest payload fraction, then scale range of the grids whose
-    design passes the braking check (every joint's margin > 0); the smallest set of the grids if none does (then
-    every trial is refused)."""
+    """The largest payload fraction, then with pushes if a set passes with them, then the largest scale range of
+    the grids whose design passes the braking check (every joint's margin > 0); the smallest set of the grids if
+    none does (then every trial is refused)."""
     r = load(name)
     bounds = campaign_bounds(r)
     t0 = time.perf_counter()
-    for push in PUSHES:
-        for frac in PAYLOADS:
+    for frac in PAYLOADS:
+        for push in PUSHES:
             for w in SCALES:
                 m = SafetyFilter(r, bounds, declared(r, w, frac, push), T).design.margin
                 if (m > 0).all():
