@@ -53,6 +53,7 @@ PAYLOADS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.0)  # fractions of the moving m
 SCALES = (0.1, 0.05, 0.02)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
 PUSHES = (PUSH, 0.0)
+PROBES, PROBE_SEED = 10, 1  # the set search's probe trials (another seed than the campaign's 0)
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
@@ -103,9 +104,11 @@ def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertai
     )
 
 
-def choose_set(name: str) -> dict[str, Any]:
+def choose_set(name: str, probes: int = PROBES, probe_seed: int = PROBE_SEED) -> dict[str, Any]:
     """The largest payload fraction, then with pushes if a set passes with them, then the largest scale range of
-    the grids whose design passes the braking check (every joint's margin > 0); the smallest set of the grids if
+    the grids whose design passes the braking check (every joint's margin > 0) and whose certificate accepts at
+    least 90 % of ``probes`` probe trials drawn with ``probe_seed`` (not the campaign's seed; a set whose braking
+    margin is positive but tiny passes check 3 and then refuses every motion); the smallest set of the grids if
     none does (then every trial is refused)."""
     r = load(name)
     bounds = campaign_bounds(r)
@@ -113,12 +116,31 @@ def choose_set(name: str) -> dict[str, Any]:
     for frac in PAYLOADS:
         for push in PUSHES:
             for w in SCALES:
-                m = SafetyFilter(r, bounds, declared(r, w, frac, push), T).design.margin
-                if (m > 0).all():
+                u = declared(r, w, frac, push)
+                design = SafetyFilter(r, bounds, u, T).design
+                if not (design.margin > 0).all():
+                    continue
+                accepted = 0
+                for i in range(probes):
+                    des, q0, dq0 = draw_trial(name, bounds, i, probe_seed)[:3]
+                    accepted += certify(r, bounds, u, des, q0, dq0, T, duration=1.0, design=design, remedies=False).ok
+                if accepted >= 0.9 * probes:
                     return dict(arm=name, w=w, frac=frac, push=push, passes=True, search_s=time.perf_counter() - t0,
-                                payload_kg=frac * moving_mass(r), moving_mass=moving_mass(r))  # fmt: skip
+                                payload_kg=frac * moving_mass(r), moving_mass=moving_mass(r),
+                                probes_accepted=f"{accepted}/{probes}")  # fmt: skip
     return dict(arm=name, w=SCALES[-1], frac=0.0, push=0.0, passes=False, search_s=time.perf_counter() - t0,
                 payload_kg=0.0, moving_mass=moving_mass(r))  # fmt: skip
+
+
+def draw_trial(name: str, bounds: pb.JointBounds, index: int, seed: int):  # type: ignore[no-untyped-def]
+    """The desired motion, start and random stream of trial ``(seed, arm, index)``: (des, q0, dq0, rng)."""
+    rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
+    des = pb.SumOfSines.within(
+        bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.3, 0.9)), period=float(rng.uniform(1, 3)),
+        phase=rng.uniform(0, 2 * np.pi, bounds.nv),
+    )  # fmt: skip
+    q0, dq0, _ = des(0.0)
+    return des, q0, dq0, rng
 
 
 def holding_payload(name: str, w: float, effort_fraction: float = 0.9) -> float:
@@ -162,12 +184,7 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     name, w, frac, push, index, seed, duration = job[:7]
     plant_kind = job[7] if len(job) > 7 else "pinocchio"
     r, bounds, u, design = _arm(name, w, frac, push)
-    rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
-    des = pb.SumOfSines.within(
-        bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.3, 0.9)), period=float(rng.uniform(1, 3)),
-        phase=rng.uniform(0, 2 * np.pi, r.nv),
-    )  # fmt: skip
-    q0, dq0, _ = des(0.0)
+    des, q0, dq0, rng = draw_trial(name, bounds, index, seed)
     corner = rng.random() < 0.5
     p1 = r.with_parameters(u.sample_plant(r, rng, corner=corner))
     p2 = r.with_parameters(u.sample_plant(r, rng, corner=corner)) if rng.random() < 0.5 else p1

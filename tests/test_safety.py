@@ -366,6 +366,50 @@ def _drift_filter(name: str) -> SafetyFilter:
 
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_least_braking_box_lets_every_joint_brake_both_ways(name: str, seed: int) -> None:
+    """Where ``least_braking_box`` returns a box, every joint is guaranteed to brake both ways by more than the
+    drift there (the additive bound or Lemma 5's row bound), and the box fits the effort limits."""
+    from pinbarrier.safety.design import least_braking_box
+
+    rng = np.random.default_rng(seed)
+    f = _braking_filter(name, float(rng.choice([0.0, 0.01, 0.05])))
+    r, u, bounds = f.robot, f.uncertainty, f.bounds
+    q, dq = _random_state(r, bounds, rng)
+    ms = f.plant_set.at(f.plant_set.terms(q, dq), f.plant_set.theta_center)
+    d = f.design
+    m = least_braking_box(ms, d.G_q, d.G_v, dq, u.q_error, u.dq_error, T)
+    if m is None:
+        return
+    eps, a_mag, eta, ok = ms.over_period(m, d.G_q, d.G_v, dq, u.q_error, u.dq_error, T)
+    cap = np.maximum(m - eps, ms.pc.braking_capacity(m, a_mag))
+    assert ok.all() and ms.fits_effort(m)
+    assert (cap >= eta * (1 - 1e-6)).all()
+
+
+def test_least_braking_box_is_found_on_some_states() -> None:
+    """The property test above is not vacuous: on the 2-link arm without payload the box exists at most states."""
+    from pinbarrier.safety.design import least_braking_box
+
+    f = _braking_filter("two_link", 0.0)
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(20):
+        q, dq = _random_state(f.robot, f.bounds, rng)
+        ms = f.plant_set.at(f.plant_set.terms(q, dq), f.plant_set.theta_center)
+        d, u = f.design, f.uncertainty
+        found += least_braking_box(ms, d.G_q, d.G_v, dq, u.q_error, u.dq_error, T) is not None
+    assert found >= 10
+
+
+@functools.cache
+def _braking_filter(name: str, payload_fraction: float) -> SafetyFilter:
+    r = robot(name)
+    return SafetyFilter(r, slow_bounds(r, 0.5), _error_test_set(r, payload_fraction), T)
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
+@given(seed=seeds)
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_assumption_a2_drift_within_a_period(name: str, seed: int) -> None:
     """Assumption A2 (sampled constant): over the period the acceleration moves from its value at the measured

@@ -189,11 +189,17 @@ def certify(
                 q0 + sq * eq, dq0 + sv * ev, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, sf.b
             )
     for j in map(int, np.flatnonzero(~holds)):
+        # the deceleration this start needs: v²/(2d) toward the bound it moves to, at the worst sensor corner
+        v = abs(dq0[j]) + ev[j]
+        dist = (bounds.q_upper[j] - q0[j] if dq0[j] >= 0 else q0[j] - bounds.q_lower[j]) - eq[j]
+        need = v**2 / (2.0 * dist) if dist > 0 else float("inf")
         findings.append(
-            Finding("start", names[j], 0.0, float(dq0[j]), 0.0,
+            Finding("start", names[j], 0.0, float(need), float(sf.b[j]),
                     f"the start q = {q0[j]:.4g}, dq = {dq0[j]:.4g} (± sensor error) is outside the bounds or cannot "
-                    f"stop inside the range at b = {sf.b[j]:.3g} rad/s²",
-                    "start at rest further inside the bounds")
+                    f"stop inside the range at b = {sf.b[j]:.3g} rad/s² (it needs {need:.3g} rad/s²; b is half the "
+                    f"braking margin {d.margin[j]:.3g} rad/s² the declared set leaves over the design states)",
+                    "start at rest further inside the bounds, or declare a smaller uncertainty (payload, push, scale "
+                    "range) so that more braking is left")
         )  # fmt: skip
     st = sf.step(q0, dq0, np.zeros(robot.nv), None)
     if not st.certified:
