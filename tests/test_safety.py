@@ -689,3 +689,28 @@ def test_track_with_uncertainty_and_a_ready_controller_is_refused_clearly() -> N
             controller=pb.make_controller("barrier", robot),
             uncertainty=pb.Uncertainty.for_robot(robot),
         )
+
+
+@functools.cache
+def _campaign_module():  # type: ignore[no-untyped-def]
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "certified_campaign.py"
+    spec = importlib.util.spec_from_file_location("certified_campaign", path)
+    assert spec is not None and spec.loader is not None
+    cc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cc)
+    return cc
+
+
+@pytest.mark.parametrize("index", [3, 9, 16])
+def test_campaign_kinova_trials_stay_certified(index: int) -> None:
+    """Regression, from the certified campaign at af533f2 (kinova, links ±2 %, payload 2 %): these trials had
+    35–975 uncertified samples and crossed. Three causes, each fixed: the filter's box search stopped at the design
+    box c·A although the design's braking check may use a larger box (now: up to the effort box); the drift's
+    consistency needed more than 3 raises; and a velocity ending right at its bound left the next sample's worst
+    sensor corner outside (now the end velocity is kept 2 ε_v inside)."""
+    row = _campaign_module().run_trial(("kinova", 0.02, 0.02, 0.0, index, 0, 1.0))
+    assert row["accepted"]
+    assert row["certified"]["uncertified"] == 0
+    assert not row["certified"]["crossed"]

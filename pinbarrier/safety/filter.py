@@ -110,9 +110,11 @@ class SafetyFilter:
     def true_limits(self, q: FloatArray, dq: FloatArray) -> AccelerationBox:
         """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off)."""
         u, bd = self.uncertainty, self.bounds
+        # the end velocity 2 ε_v inside, so that the next sample's worst sensor corner is inside again (§8.5)
         return acceleration_box(
-            q, dq, bd.q_lower, bd.q_upper, bd.dq_lower, bd.dq_upper, self.T, self.b, 0.0, u.q_error, u.dq_error
-        )
+            q, dq, bd.q_lower, bd.q_upper, bd.dq_lower, bd.dq_upper, self.T, self.b, 0.0, u.q_error, u.dq_error,
+            end_margin_v=2.0 * u.dq_error,
+        )  # fmt: skip
 
     def interval(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, m: FloatArray) -> Interval:
         r"""Commands certified for the magnitude bound :math:`|a^*| \le m` (§8.5): the true acceleration stays in
@@ -139,7 +141,7 @@ class SafetyFilter:
     def search(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray) -> Interval:
         r"""The magnitude bound :math:`m` of the sample (§8.5): the design box :math:`cA` if it is certified; else
         the least :math:`m` that is (the iteration :math:`m \leftarrow` need(:math:`m`) from 0 increases to the least
-        fixed point, if any is within the box), and boxes between it and :math:`cA` or shaped to the nominal command;
+        fixed point, if any is within the effort box of Proposition 5), and boxes between it and :math:`cA` or shaped to the nominal command;
         of those certified, the one that changes the nominal command least."""
         m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
         full = self.interval(ms, dq, limits, m_full)
@@ -156,7 +158,7 @@ class SafetyFilter:
                 break
             need = np.maximum(np.maximum(iv.lower_free, -iv.upper_free), 0.0)
             m = np.maximum(m, need * (1.0 + 1e-3) + 1e-9 * (1.0 + m_full))
-            if (m > m_full).any():
+            if not ms.fits_effort(m):  # beyond c·A is fine (the design's least braking box may be), beyond effort not
                 break
         if fixed is None:
             return full

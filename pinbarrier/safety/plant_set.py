@@ -546,7 +546,7 @@ def drift(
     and the drift recomputed (the drift grows only by :math:`(G_qT^2/2 + G_vT)` times the raise, tiny for a
     short period)."""
     a = np.asarray(a_mag, dtype=float)
-    for _ in range(3):
+    for _ in range(10):  # each raise can make another joint's drift inconsistent; a few rounds settle it
         eta, ok = drift_bound(G_q, G_v, dq, a, np.zeros_like(a), eps_q, eps_v, T, beta)
         if ok.all():
             break

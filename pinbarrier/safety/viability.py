@@ -123,22 +123,28 @@ def acceleration_box(
     eps_q: ArrayLike = 0.0,
     eps_v: ArrayLike = 0.0,
     a_max: ArrayLike = np.inf,
+    end_margin_v: ArrayLike = 0.0,
 ) -> AccelerationBox:
     r"""Commands :math:`a^* \in [\ell, u]` (§8.4, Theorem 1): measured state ``(q, dq)``, true state within
     ``(eps_q, eps_v)`` of it, true acceleration within ``eps_a`` of :math:`a^*` over the period, and
-    :math:`|a^*| \le` ``a_max`` (the effort-feasible box, §8.5)."""
+    :math:`|a^*| \le` ``a_max`` (the effort-feasible box, §8.5). ``end_margin_v``: the velocity at the end of the
+    period is kept that much inside the velocity bounds and the viability curve (the filter passes
+    :math:`2\varepsilon_v`, so that the next sample's worst sensor corner is inside again, §8.5)."""
     q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
     eps_q, eps_v, eps_a = (np.asarray(x, dtype=float) for x in (eps_q, eps_v, eps_a))
     # The limits decrease in q and in dq (upper side), so the worst true start is the corner (q+, dq+).
     qp, vp = q + eps_q, dq + eps_v
     qm, vm = q - eps_q, dq - eps_v
+    e_v = np.asarray(end_margin_v, dtype=float)
     with np.errstate(invalid="ignore"):
         pu = position_limit(np.asarray(q_hi) - qp, vp, T)
-        vu = velocity_limit(np.asarray(dq_hi) - vp, T)
-        bu = viability_limit(np.asarray(q_hi) - qp, vp, T, b)
+        # the end velocity kept e_v inside: (dq_hi - vp)/T - e_v/T (still -inf only if the start is outside); on the
+        # viability curve the start is read as vp + e_v: then the end velocity plus e_v is viable (§8.5)
+        vu = velocity_limit(np.asarray(dq_hi) - vp, T) - e_v / T
+        bu = viability_limit(np.asarray(q_hi) - qp, vp + e_v, T, b)
         pl = -position_limit(qm - np.asarray(q_lo), -vm, T)
-        vl = -velocity_limit(vm - np.asarray(dq_lo), T)
-        bl = -viability_limit(qm - np.asarray(q_lo), -vm, T, b)
+        vl = -velocity_limit(vm - np.asarray(dq_lo), T) + e_v / T
+        bl = -viability_limit(qm - np.asarray(q_lo), -vm + e_v, T, b)
     a_max = np.asarray(a_max, dtype=float)
     upper = np.minimum(np.minimum(np.minimum(pu, vu), bu) - eps_a, a_max)
     lower = np.maximum(np.maximum(np.maximum(pl, vl), bl) + eps_a, -a_max)
