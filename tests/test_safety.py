@@ -714,3 +714,22 @@ def test_campaign_kinova_trials_stay_certified(index: int) -> None:
     assert row["accepted"]
     assert row["certified"]["uncertified"] == 0
     assert not row["certified"]["crossed"]
+
+
+@given(
+    st.floats(1e-6, 2.0),  # distance to the upper bound
+    st.floats(0.0, 1.0),  # fraction of the viable speed
+    st.floats(0.01, 50.0),  # b
+    st.floats(0.0, 1e-2),  # velocity pad e
+)
+@SETTINGS
+def test_lemma7_a_viable_start_never_needs_more_than_b(d: float, frac: float, b: float, e: float) -> None:
+    """Lemma 7: from a state inside and viable for b with the velocity padded by e (v + e <= sqrt(2 b d)), the
+    position and viability limits are >= -b and the velocity limit with the end margin e is >= 0 (for
+    v <= dq_hi - e): braking at b, or holding the velocity, is always admissible."""
+    vmax = float(np.sqrt(2.0 * b * d))
+    v = frac * vmax - e
+    assert float(position_limit(d, v, T)) >= -b * (1 + 1e-9) - 1e-9
+    assert float(viability_limit(d, v + e, T, b)) >= -b * (1 + 1e-9) - 1e-9
+    dq_hi = v + e + frac  # any velocity bound with v <= dq_hi - e
+    assert float(acceleration_box(0.0, v, -10.0, d, -10.0, dq_hi, T, b, 0.0, end_margin_v=e).velocity_upper) >= -1e-6

@@ -46,12 +46,15 @@ class CertifiedBarrier(BarrierLaw):
         self.uncertified_samples = 0
         self.filtered_samples = 0
         self._clipped = False
+        self._stepped = False
 
     def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
         tau, finite = super()._command(Y, theta, aux, qc)
         if not finite:
             return tau, False
-        step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau)
+        # a sample after the first follows the last by one period (the law is stepped once per period)
+        step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau, successor=self._stepped)
+        self._stepped = True
         self.uncertified_samples += not step.certified
         self.filtered_samples += step.clipped
         self._clipped = step.clipped
@@ -64,3 +67,4 @@ class CertifiedBarrier(BarrierLaw):
     def reset(self, theta0: Any = None) -> None:
         super().reset(theta0)
         self.uncertified_samples = self.filtered_samples = 0
+        self._stepped = False

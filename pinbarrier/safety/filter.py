@@ -107,13 +107,14 @@ class SafetyFilter:
         self.last: FilterStep | None = None
 
     # ------------------------------------------------------------------ pieces
-    def true_limits(self, q: FloatArray, dq: FloatArray) -> AccelerationBox:
-        """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off)."""
+    def true_limits(self, q: FloatArray, dq: FloatArray, viable_start: bool = False) -> AccelerationBox:
+        """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off);
+        ``viable_start``: the true state is known inside and viable (the previous period was certified, Lemma 7)."""
         u, bd = self.uncertainty, self.bounds
         # the end velocity 2 ε_v inside, so that the next sample's worst sensor corner is inside again (§8.5)
         return acceleration_box(
             q, dq, bd.q_lower, bd.q_upper, bd.dq_lower, bd.dq_upper, self.T, self.b, 0.0, u.q_error, u.dq_error,
-            end_margin_v=2.0 * u.dq_error,
+            end_margin_v=2.0 * u.dq_error, viable_start=viable_start,
         )  # fmt: skip
 
     def interval(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, m: FloatArray) -> Interval:
@@ -144,8 +145,20 @@ class SafetyFilter:
         fixed point, if any is within the effort box of Proposition 5), and boxes between it and :math:`cA` or shaped to the nominal command;
         of those certified, the one that changes the nominal command least."""
         m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
+        scale = np.where(m_full > 0, m_full, 1.0)
+
+        def change(iv: Interval) -> float:
+            return float(np.sum(((np.clip(a_nom, iv.lower, iv.upper) - a_nom) / scale) ** 2))
+
+        # the nominal command's own box, beyond c·A where it asks for more, within the effort box (Proposition 5)
+        m_nom = np.maximum(m_full, np.abs(a_nom))
+        wider = (m_nom > m_full).any() and ms.fits_effort(m_nom)
         full = self.interval(ms, dq, limits, m_full)
         if full.ok:
+            if wider:
+                iv = self.interval(ms, dq, limits, m_nom)
+                if iv.ok:
+                    return min((full, iv), key=change)
             return full
         m = np.zeros_like(m_full)
         fixed = None
@@ -163,12 +176,14 @@ class SafetyFilter:
         if fixed is None:
             return full
         cands = [fixed]
-        for m_c in (fixed.m + 0.5 * (m_full - fixed.m), np.maximum(fixed.m, np.minimum(np.abs(a_nom), m_full))):
+        shaped = np.maximum(fixed.m, np.abs(a_nom))
+        if not ms.fits_effort(shaped):
+            shaped = np.maximum(fixed.m, np.minimum(np.abs(a_nom), m_full))
+        for m_c in (np.maximum(fixed.m, fixed.m + 0.5 * (m_full - fixed.m)), shaped):
             iv = self.interval(ms, dq, limits, m_c)
             if iv.ok:
                 cands.append(iv)
-        scale = np.where(m_full > 0, m_full, 1.0)
-        return min(cands, key=lambda iv: float(np.sum(((np.clip(a_nom, iv.lower, iv.upper) - a_nom) / scale) ** 2)))
+        return min(cands, key=change)
 
     # ------------------------------------------------------------------ the filter
     def step(
@@ -179,8 +194,11 @@ class SafetyFilter:
         theta_hat: ArrayLike | None = None,
         *,
         tau_nominal: ArrayLike | None = None,
+        successor: bool = False,
     ) -> FilterStep:
-        r"""Filter the nominal command at the measured state; see the module docstring.
+        r"""Filter the nominal command at the measured state; see the module docstring. ``successor``: this sample
+        follows the last one by exactly one period on the same arm (a loop); if that one was certified, the true
+        state is inside and viable (Theorem 2's induction) and Lemma 7 relaxes the limits.
 
         The nominal command is ``a_star``, or the torque ``tau_nominal`` of the nominal law, converted to
         :math:`a^* = \hat M^{-1}(\tau - \hat h)` in the estimate ``theta_hat`` (the URDF model if None).
@@ -214,7 +232,8 @@ class SafetyFilter:
             if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
             cands.insert(0, ("estimate", th))
-        limits = self.true_limits(q, dq)
+        chained = successor and self.last is not None and self.last.certified
+        limits = self.true_limits(q, dq, viable_start=chained)
         results = []
         for name, th in cands:
             ms = self.plant_set.at(terms, th)

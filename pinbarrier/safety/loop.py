@@ -84,7 +84,7 @@ def run_loop(
             vm += noise[1] * rng.uniform(-1, 1, n)
         tau_nom = law.step(qm, vm, q_d, dq_d, ddq_d, T)
         if safety is not None:
-            st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom)
+            st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom, successor=k > 0)
             tau = st.tau
             uncertified += not st.certified
             clipped += st.clipped

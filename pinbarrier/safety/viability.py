@@ -124,12 +124,16 @@ def acceleration_box(
     eps_v: ArrayLike = 0.0,
     a_max: ArrayLike = np.inf,
     end_margin_v: ArrayLike = 0.0,
+    viable_start: bool = False,
 ) -> AccelerationBox:
     r"""Commands :math:`a^* \in [\ell, u]` (§8.4, Theorem 1): measured state ``(q, dq)``, true state within
     ``(eps_q, eps_v)`` of it, true acceleration within ``eps_a`` of :math:`a^*` over the period, and
     :math:`|a^*| \le` ``a_max`` (the effort-feasible box, §8.5). ``end_margin_v``: the velocity at the end of the
     period is kept that much inside the velocity bounds and the viability curve (the filter passes
-    :math:`2\varepsilon_v`, so that the next sample's worst sensor corner is inside again, §8.5)."""
+    :math:`2\varepsilon_v`, so that the next sample's worst sensor corner is inside again, §8.5).
+    ``viable_start``: the true start is known to be inside the bounds and viable for ``b`` with the velocity
+    padded by ``end_margin_v`` (what the previous certified period guaranteed, Theorem 2's induction); then no
+    limit needs more than braking at ``b`` (position and viability) or than holding the velocity (§8.5, Lemma 7)."""
     q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
     eps_q, eps_v, eps_a = (np.asarray(x, dtype=float) for x in (eps_q, eps_v, eps_a))
     # The limits decrease in q and in dq (upper side), so the worst true start is the corner (q+, dq+).
@@ -145,6 +149,10 @@ def acceleration_box(
         pl = -position_limit(qm - np.asarray(q_lo), -vm, T)
         vl = -velocity_limit(vm - np.asarray(dq_lo), T) + e_v / T
         bl = -viability_limit(qm - np.asarray(q_lo), -vm + e_v, T, b)
+    if viable_start:  # Lemma 7: over the viable set the corner's demand is at most b (or 0 for the velocity)
+        b_arr = np.asarray(b, dtype=float)
+        pu, bu, vu = np.maximum(pu, -b_arr), np.maximum(bu, -b_arr), np.maximum(vu, 0.0)
+        pl, bl, vl = np.minimum(pl, b_arr), np.minimum(bl, b_arr), np.minimum(vl, 0.0)
     a_max = np.asarray(a_max, dtype=float)
     upper = np.minimum(np.minimum(np.minimum(pu, vu), bu) - eps_a, a_max)
     lower = np.maximum(np.maximum(np.maximum(pl, vl), bl) + eps_a, -a_max)
