@@ -320,9 +320,18 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} "
             f"| {sum(r['certified']['crossed'] for r in mj)} of {len(mj)}, non-finite "
             f"{sum(not r['certified']['finite'] for r in mj)}"
-            f"{' (MuJoCo refuses the URDF)' if len(mj) < len(mj_all) else ''} |"
+            f"{_mujoco_note([r for r in mj_all if 'mujoco_error' in r])} |"
         )
     return "\n".join(out)
+
+
+def _mujoco_note(refused: list[dict[str, Any]]) -> str:
+    """Why the MuJoCo plant was not built, from the rows' errors (none: empty)."""
+    if not refused:
+        return ""
+    err = refused[0]["mujoco_error"]
+    why = "continuous joints" if "continuous" in err else "MuJoCo refuses the URDF" if "could not load" in err else err
+    return f" ({len(refused)} refused: {why})"
 
 
 def margins(names: list[str]) -> None:

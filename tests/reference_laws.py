@@ -177,7 +177,7 @@ class ReferenceStep:
             self.scale = torque_scale(hold, accel, c.effort, c.min_scale)
             tau = hold + self.scale * accel
             if c.name == "certified":  # the barrier law's torque through the law's own safety filter
-                step = c.safety.step(q, dq, tau_nominal=tau)
+                step = c.safety.step(q, dq, tau_nominal=tau, successor=c.chain_samples and c._prev_certified)
                 return step.tau, Y, s, c.adapt and self.scale >= 1.0 and not step.clipped
             return tau, Y, s, c.adapt and self.scale >= 1.0
         dq_r, ddq_r, fb, w = REFERENCES[c.name](c, q, dq, q_d, dq_d, ddq_d)

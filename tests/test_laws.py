@@ -76,6 +76,8 @@ def test_every_registered_law_has_a_reference() -> None:
 def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
     robot = load_robot(name)
     ctrl, ref = _pair(law, robot, gamma=5.0)  # a large gain, so the estimate moves visibly
+    if law == "certified":  # random states do not follow each other: no Lemma 7 chaining
+        ctrl.chain_samples = False  # type: ignore[attr-defined]
     rng = np.random.default_rng(7)
     theta0 = ctrl.theta_hat.copy()
     scales = set()

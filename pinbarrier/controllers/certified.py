@@ -46,15 +46,18 @@ class CertifiedBarrier(BarrierLaw):
         self.uncertified_samples = 0
         self.filtered_samples = 0
         self._clipped = False
-        self._stepped = False
+        self._prev_certified = False
+        # stepped once per period along one motion (a simulation or a robot's loop); False for unrelated states
+        self.chain_samples = True
 
     def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
         tau, finite = super()._command(Y, theta, aux, qc)
         if not finite:
             return tau, False
-        # a sample after the first follows the last by one period (the law is stepped once per period)
-        step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau, successor=self._stepped)
-        self._stepped = True
+        # the law is stepped once per period: after a certified sample the next one follows it (Lemma 7)
+        chained = self.chain_samples and self._prev_certified
+        step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau, successor=chained)
+        self._prev_certified = step.certified
         self.uncertified_samples += not step.certified
         self.filtered_samples += step.clipped
         self._clipped = step.clipped
@@ -67,4 +70,4 @@ class CertifiedBarrier(BarrierLaw):
     def reset(self, theta0: Any = None) -> None:
         super().reset(theta0)
         self.uncertified_samples = self.filtered_samples = 0
-        self._stepped = False
+        self._prev_certified = False

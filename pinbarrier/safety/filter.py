@@ -196,9 +196,9 @@ class SafetyFilter:
         tau_nominal: ArrayLike | None = None,
         successor: bool = False,
     ) -> FilterStep:
-        r"""Filter the nominal command at the measured state; see the module docstring. ``successor``: this sample
-        follows the last one by exactly one period on the same arm (a loop); if that one was certified, the true
-        state is inside and viable (Theorem 2's induction) and Lemma 7 relaxes the limits.
+        r"""Filter the nominal command at the measured state; see the module docstring. ``successor``: the caller
+        states that this sample follows a *certified* one by exactly one period on the same arm (a loop); then the
+        true state is inside and viable (Theorem 2's induction) and Lemma 7 relaxes the limits.
 
         The nominal command is ``a_star``, or the torque ``tau_nominal`` of the nominal law, converted to
         :math:`a^* = \hat M^{-1}(\tau - \hat h)` in the estimate ``theta_hat`` (the URDF model if None).
@@ -232,8 +232,7 @@ class SafetyFilter:
             if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
             cands.insert(0, ("estimate", th))
-        chained = successor and self.last is not None and self.last.certified
-        limits = self.true_limits(q, dq, viable_start=chained)
+        limits = self.true_limits(q, dq, viable_start=bool(successor))
         results = []
         for name, th in cands:
             ms = self.plant_set.at(terms, th)

@@ -71,6 +71,7 @@ def run_loop(
     Q, V, QD = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
     Q[0], V[0] = q, dq
     crossings = uncertified = clipped = 0
+    prev_certified = False  # Lemma 7 only after a certified sample one period earlier
     worst = np.inf
     finite = True
     h = T / substeps
@@ -84,7 +85,8 @@ def run_loop(
             vm += noise[1] * rng.uniform(-1, 1, n)
         tau_nom = law.step(qm, vm, q_d, dq_d, ddq_d, T)
         if safety is not None:
-            st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom, successor=k > 0)
+            st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom, successor=prev_certified)
+            prev_certified = st.certified
             tau = st.tau
             uncertified += not st.certified
             clipped += st.clipped
