@@ -316,13 +316,16 @@ class PlantSet:
         M_link = np.einsum("kilp,lp->ikl", YM.reshape(n, n, self.nb, 10), tb)
         M = M_link.sum(axis=2) + np.diag(self.armature)
         N = np.linalg.inv(0.5 * (M + M.T))
-        kin = self.payload_kinematics(qc, np.asarray(dq, dtype=float)) if self.uncertainty.payload_mass > 0 else None
-        return StateTerms(Y0, YM, h_link, M_link, N, self.payload_kappa(qc, N), kin)
+        if self.uncertainty.payload_mass == 0:
+            return StateTerms(Y0, YM, h_link, M_link, N, 0.0, None)
+        pin.computeJointJacobians(r.model, r.data, qc)  # once, for both kappa and the payload's kinematics
+        kappa = self.payload_kappa(N)
+        return StateTerms(Y0, YM, h_link, M_link, N, kappa, self.payload_kinematics(qc, np.asarray(dq, dtype=float)))
 
     def payload_kinematics(self, qc: FloatArray, dq: FloatArray) -> PayloadKinematics:
-        """:class:`PayloadKinematics` of the payload's body at the configuration ``qc`` and velocity ``dq``."""
+        """:class:`PayloadKinematics` of the payload's body at the configuration ``qc`` and velocity ``dq``, after
+        ``computeJointJacobians`` at ``qc`` (:meth:`terms` does it)."""
         r, jid, frame = self.robot, self.L + 1, pin.LOCAL_WORLD_ALIGNED
-        pin.computeJointJacobians(r.model, r.data, qc)
         pin.forwardKinematics(r.model, r.data, qc, dq, self._zero)
         J = pin.getJointJacobian(r.model, r.data, jid, frame)
         acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
@@ -347,10 +350,8 @@ class PlantSet:
         no_payload = (self.phi_lo, self.phi_hi)
         P_lo, P_hi = _plant_interval(np.einsum("ji,ikl->jkl", R, terms.M_link), s_lo, s_hi, None, 0.0, no_payload)
         K = np.maximum(np.abs(P_hi + R @ arm - self._eye), np.abs(P_lo + R @ arm - self._eye))
-        if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
-            return None
-        IK = np.linalg.inv(self._eye - K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
-        if (IK < -1e-12).any():
+        IK = _neumann_inverse(K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
+        if IK is None:
             return None
         d = self._delta
         nu = IK @ (np.linalg.norm(R @ kin.J0.T, axis=1) + d * np.linalg.norm(R @ kin.Jw.T, axis=1))
@@ -394,11 +395,7 @@ class PlantSet:
         h_lo, h_hi = _plant_interval(R @ terms.h_link, s_lo, s_hi, R @ terms.Y0[:, 10 * L : 10 * L + 10], m_max, phi)
         Rhh = R @ h_hat
         Re = np.abs(R) @ u.push
-        IK = None
-        if np.max(np.abs(np.linalg.eigvals(K))) < 1.0:
-            IK = np.linalg.inv(eye - K)
-            if (IK < -1e-12).any():  # (I - K)^{-1} >= 0 when rho(K) < 1; a negative entry is round-off trouble
-                IK = None
+        IK = _neumann_inverse(K)
         return Preconditioned(
             RMh=RMh,
             P_lo=P_lo,
@@ -439,15 +436,15 @@ class PlantSet:
             pf=self.payload_force(terms) if np.array_equal(theta_model, self.theta_center) else None,
         )
 
-    def payload_kappa(self, qc: FloatArray, N: FloatArray) -> float:
+    def payload_kappa(self, N: FloatArray) -> float:
         r""":math:`\kappa` with :math:`M_{pay}(q) \preceq \kappa M(q)` for every payload of the set (§8.2, Lemma 1):
         :math:`m_{\max}\max_c \lambda_{\max}(J_c N J_c^T)`, :math:`J_c` the point's translational Jacobian; the
-        maximum over the centre box is at a corner (the map is convex in :math:`c`)."""
+        maximum over the centre box is at a corner (the map is convex in :math:`c`). After ``computeJointJacobians``
+        at the state's configuration (:meth:`terms` does it)."""
         u, r = self.uncertainty, self.robot
         if u.payload_mass == 0:
             return 0.0
         jid = self.L + 1
-        pin.computeJointJacobians(r.model, r.data, qc)
         J = pin.getJointJacobian(r.model, r.data, jid, pin.LOCAL)
         best = 0.0
         for c in self._corners:
@@ -467,6 +464,15 @@ class PlantSet:
         scale = ms.effort_scale(np.asarray(accel_limit, dtype=float))
         a_box = scale * np.asarray(accel_limit, dtype=float)
         return ErrorBound(ms.M_hat, ms.h_hat, a_box, scale, ms.rho(a_box), ms.error(a_box))
+
+
+def _neumann_inverse(K: FloatArray) -> FloatArray | None:
+    r""":math:`(I - K)^{-1} = \sum_i K^i \ge 0` for :math:`K \ge 0` with spectral radius below 1, else None (also
+    None when round-off leaves a negative entry)."""
+    if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
+        return None
+    IK = np.asarray(np.linalg.inv(np.eye(K.shape[0]) - K), dtype=np.float64)
+    return None if (IK < -1e-12).any() else IK
 
 
 def _plant_interval(
