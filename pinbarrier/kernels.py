@@ -26,10 +26,18 @@ try:
 
     jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
     COMPILED = True
+
+    def vectorize(signature: str) -> Callable[[Any], Any]:
+        """A scalar function compiled into a numpy ufunc (broadcasting from Python, scalar calls from kernels)."""
+        return numba.vectorize([signature], cache=True, nopython=True)  # type: ignore[no-any-return]
+
 except ImportError:  # pragma: no cover - numba is a dependency
 
     def jit(f: Any) -> Any:
         return f
+
+    def vectorize(signature: str) -> Callable[[Any], Any]:
+        return np.vectorize  # type: ignore[return-value]
 
     COMPILED = False
 

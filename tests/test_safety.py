@@ -733,3 +733,37 @@ def test_lemma7_a_viable_start_never_needs_more_than_b(d: float, frac: float, b:
     assert float(viability_limit(d, v + e, T, b)) >= -b * (1 + 1e-9) - 1e-9
     dq_hi = v + e + frac  # any velocity bound with v <= dq_hi - e
     assert float(acceleration_box(0.0, v, -10.0, d, -10.0, dq_hi, T, b, 0.0, end_margin_v=e).velocity_upper) >= -1e-6
+
+
+@given(seeds, st.integers(1, 7), st.floats(0.05, 2.0), st.floats(0.0, 0.7))
+@SETTINGS
+def test_neumann_inverse_decides_the_spectral_radius_as_the_eigenvalues_do(
+    seed: int, n: int, size: float, sparsity: float
+) -> None:
+    """The M-matrix test (positive pivots of I - K) decides rho(K) < 1 like the eigenvalues, and then returns
+    (I - K)^{-1} >= 0; a random nonnegative K, dense or sparse, well inside or beyond radius 1."""
+    from pinbarrier.safety.plant_set import neumann_inverse
+
+    rng = np.random.default_rng(seed)
+    K = rng.random((n, n)) * size / n * (rng.random((n, n)) >= sparsity)
+    rho = float(np.max(np.abs(np.linalg.eigvals(K))))
+    if abs(rho - 1.0) < 1e-6:  # round-off decides there, either answer is fine
+        return
+    IK, ok = neumann_inverse(K)
+    assert ok == (rho < 1.0), (rho, K)
+    if ok:
+        np.testing.assert_allclose(IK, np.linalg.inv(np.eye(n) - K), rtol=1e-9, atol=1e-12)
+        assert (IK >= -1e-12).all()
+
+
+@given(seeds, st.floats(-6, 3))
+@SETTINGS
+def test_largest_eigenvalue_3_matches_lapack(seed: int, log_scale: float) -> None:
+    """Lemma 1's kappa uses a closed-form largest eigenvalue of a 3x3 PSD matrix: LAPACK's to round-off."""
+    from pinbarrier.safety.plant_set import largest_eigenvalue_3
+
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((3, 3)) * 10**log_scale
+    for S in (A @ A.T, np.diag(np.abs(np.diag(A))), np.eye(3) * abs(A[0, 0]) + 1e-9 * A @ A.T):
+        lam = float(np.linalg.eigvalsh(S)[-1])
+        assert abs(largest_eigenvalue_3(S) - lam) <= 1e-12 * abs(lam) + 1e-300

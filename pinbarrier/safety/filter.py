@@ -25,10 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError, NonFiniteError, ShapeError
+from ..kernels import jit
 from .design import Design, choose_design
-from .plant_set import ModelAtState, PlantSet
+from .plant_set import ModelAtState, PlantSet, ms_effort_scale, ms_fits_effort, ms_over_period, pc_command_limits
 from .uncertainty import Uncertainty
-from .viability import AccelerationBox, acceleration_box
+from .viability import AccelerationBox, box_rows
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -105,85 +106,46 @@ class SafetyFilter:
         self.use_estimate = bool(use_estimate)
         self.max_iterations = 30
         self.last: FilterStep | None = None
+        n = robot.nv
+        f = np.float64
+        # the per-joint arrays of true_limits, as the compiled box takes them
+        self._box_args = tuple(
+            np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
+            for x in (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)
+        )
+        self._box_err = tuple(
+            np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
+            for x in (self.b, 0.0, uncertainty.q_error, uncertainty.dq_error, np.inf, 2.0 * uncertainty.dq_error)
+        )
+        self._theta_urdf = robot.theta  # a property that builds the vector
+        self._eff_tol = robot.effort_limit * (1 + 1e-12)
+        self._design_args = tuple(
+            np.asarray(x, dtype=f) for x in (self.design.accel_limit, self.design.G_q, self.design.G_v)
+        )
 
     # ------------------------------------------------------------------ pieces
     def true_limits(self, q: FloatArray, dq: FloatArray, viable_start: bool = False) -> AccelerationBox:
         """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off);
-        ``viable_start``: the true state is known inside and viable (the previous period was certified, Lemma 7)."""
-        u, bd = self.uncertainty, self.bounds
-        # the end velocity 2 ε_v inside, so that the next sample's worst sensor corner is inside again (§8.5)
-        return acceleration_box(
-            q, dq, bd.q_lower, bd.q_upper, bd.dq_lower, bd.dq_upper, self.T, self.b, 0.0, u.q_error, u.dq_error,
-            end_margin_v=2.0 * u.dq_error, viable_start=viable_start,
-        )  # fmt: skip
+        ``viable_start``: the true state is known inside and viable (the previous period was certified, Lemma 7).
+        The end velocity is kept 2 ε_v inside, so that the next sample's worst sensor corner is inside again
+        (§8.5)."""
+        q, dq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq))
+        return AccelerationBox(*box_rows(q, dq, *self._box_args, self.T, *self._box_err, bool(viable_start)))
 
     def interval(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, m: FloatArray) -> Interval:
-        r"""Commands certified for the magnitude bound :math:`|a^*| \le m` (§8.5): the true acceleration stays in
-        ``limits`` over the period by Lemma 3 (additive) or Lemma 5 (row bound), whichever admits more, with the
-        drift :math:`\eta` of Lemma 4; then clipped to :math:`\pm m`."""
+        r"""Commands certified for the magnitude bound :math:`|a^*| \le m` (§8.5, :func:`certified_interval`)."""
         u, d = self.uncertainty, self.design
-        eps, a_mag, eta, consistent = ms.over_period(m, d.G_q, d.G_v, dq, u.q_error, u.dq_error, self.T)
-        U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper) - eta
-        L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower) + eta
-        r_lo, r_hi = ms.pc.command_limits(m, a_mag, L, U)
-        with np.errstate(invalid="ignore"):
-            hi = np.maximum(U - eps, r_hi)
-            lo = np.minimum(L + eps, r_lo)
-        ok = bool(
-            consistent.all()
-            and np.isfinite(eta).all()
-            and not np.isnan(lo).any()
-            and not np.isnan(hi).any()
-            and (np.maximum(lo, -m) <= np.minimum(hi, m)).all()
-            and ms.fits_effort(m)
-        )
-        return Interval(np.maximum(lo, -m), np.minimum(hi, m), lo, hi, m, eps, eta, ok)
+        args = (np.asarray(x, dtype=np.float64) for x in (dq, m, d.G_q, d.G_v, u.q_error, u.dq_error))
+        return Interval(*certified_interval(ms, ms.pf, limits, *args, self.T))
 
     def search(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray) -> Interval:
-        r"""The magnitude bound :math:`m` of the sample (§8.5): the design box :math:`cA` if it is certified; else
-        the least :math:`m` that is (the iteration :math:`m \leftarrow` need(:math:`m`) from 0 increases to the least
-        fixed point, if any is within the effort box of Proposition 5), and boxes between it and :math:`cA` or shaped to the nominal command;
-        of those certified, the one that changes the nominal command least."""
-        m_full = ms.effort_scale(self.design.accel_limit) * self.design.accel_limit
-        scale = np.where(m_full > 0, m_full, 1.0)
-
-        def change(iv: Interval) -> float:
-            return float(np.sum(((np.clip(a_nom, iv.lower, iv.upper) - a_nom) / scale) ** 2))
-
-        # the nominal command's own box, beyond c·A where it asks for more, within the effort box (Proposition 5)
-        m_nom = np.maximum(m_full, np.abs(a_nom))
-        wider = (m_nom > m_full).any() and ms.fits_effort(m_nom)
-        full = self.interval(ms, dq, limits, m_full)
-        if full.ok:
-            if wider:
-                iv = self.interval(ms, dq, limits, m_nom)
-                if iv.ok:
-                    return min((full, iv), key=change)
-            return full
-        m = np.zeros_like(m_full)
-        fixed = None
-        for _ in range(self.max_iterations):
-            iv = self.interval(ms, dq, limits, m)
-            if iv.ok:
-                fixed = iv
-                break
-            if (iv.lower_free > iv.upper_free).any():  # empty at m: larger m only shrinks the interval
-                break
-            need = np.maximum(np.maximum(iv.lower_free, -iv.upper_free), 0.0)
-            m = np.maximum(m, need * (1.0 + 1e-3) + 1e-9 * (1.0 + m_full))
-            if not ms.fits_effort(m):  # beyond c·A is fine (the design's least braking box may be), beyond effort not
-                break
-        if fixed is None:
-            return full
-        cands = [fixed]
-        shaped = np.maximum(fixed.m, np.abs(a_nom))
-        if not ms.fits_effort(shaped):
-            shaped = np.maximum(fixed.m, np.minimum(np.abs(a_nom), m_full))
-        for m_c in (np.maximum(fixed.m, fixed.m + 0.5 * (m_full - fixed.m)), shaped):
-            iv = self.interval(ms, dq, limits, m_c)
-            if iv.ok:
-                cands.append(iv)
-        return min(cands, key=change)
+        r"""The magnitude bound :math:`m` of the sample and its interval (§8.5, :func:`search_box`)."""
+        u = self.uncertainty
+        A, G_q, G_v = self._design_args
+        dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
+        return Interval(
+            *search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, u.q_error, u.dq_error, self.T, self.max_iterations)
+        )
 
     # ------------------------------------------------------------------ the filter
     def step(
@@ -212,17 +174,17 @@ class SafetyFilter:
             tau_n = np.asarray(tau_nominal, dtype=float)
             if terms is None or tau_n.shape != (n,):
                 raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
-            M_e, h_e = self.plant_set.model(terms, self.robot.theta if theta_hat is None else theta_hat)
+            M_e, h_e = self.plant_set.model(terms, self._theta_urdf if theta_hat is None else theta_hat)
             try:
                 a_star = np.linalg.solve(M_e, tau_n - h_e)
             except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
-                M_u, h_u = self.plant_set.model(terms, self.robot.theta)
+                M_u, h_u = self.plant_set.model(terms, self._theta_urdf)
                 a_star = np.linalg.solve(M_u, tau_n - h_u)
         a_nom = np.asarray(a_star, dtype=float)
         for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
             if x.shape != (n,):
                 raise ShapeError(f"{name} must have shape ({n},), got {x.shape}")
-            if not np.isfinite(x).all():
+            if not np.isfinite(x.sum()) and not np.isfinite(x).all():  # the sum: one cheap test when all is well
                 j = int(np.flatnonzero(~np.isfinite(x))[0])
                 raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
         assert terms is not None
@@ -237,14 +199,16 @@ class SafetyFilter:
         for name, th in cands:
             ms = self.plant_set.at(terms, th)
             iv = self.search(ms, dq, limits, a_nom)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                score = float(np.sum((iv.eps + iv.eta) / iv.m))
+            score = 0.0
+            if len(cands) > 1:  # the score only ranks candidates
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    score = float(np.sum((iv.eps + iv.eta) / iv.m))
             results.append((not iv.ok, score, name, ms, iv))
         results.sort(key=lambda r: (r[0], r[1]))
         bad, _, name, ms, iv = results[0]
         certified = not bad
         if certified:
-            a_cmd = np.clip(a_nom, iv.lower, iv.upper)
+            a_cmd = np.minimum(np.maximum(a_nom, iv.lower), iv.upper)  # np.clip, without its overhead
         else:  # not certified, best effort without a guarantee: per joint the nominal command clipped into its
             # interval where that is not empty, else the middle of the empty interval (the command that exceeds
             # its two ends least), within the effort box
@@ -256,8 +220,8 @@ class SafetyFilter:
         eff = self.robot.effort_limit
         # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the
         # clip below changes the torque and the sample is not certified
-        certified = certified and bool((np.abs(tau) <= eff * (1 + 1e-12)).all())
-        tau = np.clip(tau, -eff, eff)
+        certified = certified and bool((np.abs(tau) <= self._eff_tol).all())
+        tau = np.minimum(np.maximum(tau, -eff), eff)
         if not np.isfinite(tau).all():
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
         box = limits._replace(lower=iv.lower, upper=iv.upper)
@@ -278,3 +242,85 @@ class SafetyFilter:
     ) -> FloatArray:
         """Torque to hold for one period; details of the decision in :attr:`last`."""
         return self.step(q, dq, a_star, theta_hat, tau_nominal=tau_nominal).tau
+
+
+# ---------------------------------------------------------------------- compiled (numba)
+@jit
+def certified_interval(ms, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
+    r"""The fields of :class:`Interval`: commands certified for :math:`|a^*| \le m` (§8.5). The true acceleration
+    stays in ``lim`` over the period by Lemma 3 (additive) or Lemma 5 (row bound), whichever admits more, with
+    the drift :math:`\eta` of Lemma 4; then clipped to :math:`\pm m`."""
+    eps, a_mag, eta, consistent = ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T)
+    U = np.minimum(np.minimum(lim.position_upper, lim.velocity_upper), lim.viability_upper) - eta
+    L = np.maximum(np.maximum(lim.position_lower, lim.velocity_lower), lim.viability_lower) + eta
+    r_lo, r_hi = pc_command_limits(ms.pc, m, a_mag, L, U)
+    hi = np.maximum(U - eps, r_hi)
+    lo = np.minimum(L + eps, r_lo)
+    lower, upper = np.maximum(lo, -m), np.minimum(hi, m)
+    ok = (
+        consistent.all()
+        and np.isfinite(eta).all()
+        and not np.isnan(lo).any()
+        and not np.isnan(hi).any()
+        and (lower <= upper).all()
+        and ms_fits_effort(ms, m)
+    )
+    return lower, upper, lo, hi, m, eps, eta, ok
+
+
+@jit
+def _change(iv, a_nom, scale):  # type: ignore[no-untyped-def]
+    """How much the interval ``iv`` changes the nominal command (scaled squared clip)."""
+    c = 0.0
+    for j in range(a_nom.shape[0]):
+        x = (min(max(a_nom[j], iv[0][j]), iv[1][j]) - a_nom[j]) / scale[j]
+        c += x * x
+    return c
+
+
+@jit
+def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterations):  # type: ignore[no-untyped-def]
+    r"""The magnitude bound :math:`m` of the sample (§8.5): the design box :math:`cA` if it is certified (or the
+    nominal command's own box beyond it, within the effort box of Proposition 5, if that changes the command
+    less); else the least :math:`m` that is (the iteration :math:`m \leftarrow` need(:math:`m`) from 0 increases
+    to the least fixed point, if any is within the effort box), and boxes between it and :math:`cA` or shaped to
+    the nominal command; of those certified, the one that changes the nominal command least. If none is
+    certified: the interval of :math:`cA` (not ok)."""
+    m_full = ms_effort_scale(ms, A) * A
+    scale = np.where(m_full > 0, m_full, 1.0)
+    m_nom = np.maximum(m_full, np.abs(a_nom))
+    wider = (m_nom > m_full).any() and ms_fits_effort(ms, m_nom)
+    full = certified_interval(ms, pf, lim, dq, m_full, G_q, G_v, eps_q, eps_v, T)
+    if full[7]:
+        if wider:
+            iv = certified_interval(ms, pf, lim, dq, m_nom, G_q, G_v, eps_q, eps_v, T)
+            if iv[7] and _change(iv, a_nom, scale) < _change(full, a_nom, scale):
+                return iv
+        return full
+    m = np.zeros_like(m_full)
+    fixed, found = full, False
+    for _ in range(max_iterations):
+        iv = certified_interval(ms, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, T)
+        if iv[7]:
+            fixed, found = iv, True
+            break
+        if (iv[2] > iv[3]).any():  # empty at m: larger m only shrinks the interval
+            break
+        need = np.maximum(np.maximum(iv[2], -iv[3]), 0.0)
+        m = np.maximum(m, need * (1.0 + 1e-3) + 1e-9 * (1.0 + m_full))
+        if not ms_fits_effort(ms, m):  # beyond c·A is fine (the design's least braking box may be), beyond effort not
+            break
+    if not found:
+        return full
+    best, best_change = fixed, _change(fixed, a_nom, scale)
+    m_f = fixed[4]
+    shaped = np.maximum(m_f, np.abs(a_nom))
+    if not ms_fits_effort(ms, shaped):
+        shaped = np.maximum(m_f, np.minimum(np.abs(a_nom), m_full))
+    for m_c in (np.maximum(m_f, m_f + 0.5 * (m_full - m_f)), shaped):
+        iv = certified_interval(ms, pf, lim, dq, m_c, G_q, G_v, eps_q, eps_v, T)
+        if iv[7]:
+            c = _change(iv, a_nom, scale)
+            if c < best_change:
+                best, best_change = iv, c
+    return best

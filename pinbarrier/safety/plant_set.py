@@ -23,6 +23,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from ..kernels import jit
+
 if TYPE_CHECKING:
     from ..robot import Robot
     from .uncertainty import Uncertainty
@@ -64,19 +66,35 @@ def payload_monomials(com_lower: ArrayLike, com_upper: ArrayLike) -> tuple[Float
     return arr[:, 0].copy(), arr[:, 1].copy()
 
 
-def interval_abs_bound(w: FloatArray, phi_lo: FloatArray, phi_hi: FloatArray) -> FloatArray:
+@jit
+def box_sum(w, lo, hi):  # type: ignore[no-untyped-def]
+    r"""Interval ``(lo, hi)`` of :math:`\sum_l w_l x_l` over the box :math:`x_l \in [lo_l, hi_l]`, the sum over the last
+    axis of ``w`` (exact: the sum is affine in each :math:`x_l`)."""
+    flat = np.ascontiguousarray(w).reshape((-1, w.shape[-1]))
+    s_lo, s_hi = np.empty(flat.shape[0]), np.empty(flat.shape[0])
+    for r in range(flat.shape[0]):
+        a, b = 0.0, 0.0
+        for k in range(flat.shape[1]):
+            x, y = flat[r, k] * lo[k], flat[r, k] * hi[k]
+            a += min(x, y)
+            b += max(x, y)
+        s_lo[r], s_hi[r] = a, b
+    return s_lo.reshape(w.shape[:-1]), s_hi.reshape(w.shape[:-1])
+
+
+@jit
+def interval_abs_bound(w, phi_lo, phi_hi):  # type: ignore[no-untyped-def]
     r""":math:`\max |w\cdot\varphi|` over :math:`\varphi` in the box ``[phi_lo, phi_hi]`` (last axis of ``w``)."""
-    a, b = w * phi_lo, w * phi_hi
-    lo = np.minimum(a, b).sum(axis=-1)
-    hi = np.maximum(a, b).sum(axis=-1)
+    lo, hi = box_sum(w, phi_lo, phi_hi)
     return np.maximum(np.abs(lo), np.abs(hi))
 
 
-def scale_abs_bound(c: FloatArray, contrib: FloatArray, s_lo: float, s_hi: float) -> FloatArray:
+@jit
+def scale_abs_bound(c, contrib, s_lo, s_hi):  # type: ignore[no-untyped-def]
     r""":math:`\max_{s_l \in [s_{lo}, s_{hi}]} |c - \sum_l s_l b_l|` with ``contrib`` = :math:`b` on the last axis (exact:
     the expression is affine in each :math:`s_l`)."""
-    lo = np.minimum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
-    hi = np.maximum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
+    n_l = contrib.shape[-1]
+    lo, hi = box_sum(contrib, np.full(n_l, s_lo), np.full(n_l, s_hi))
     return np.maximum(np.abs(c - lo), np.abs(c - hi))
 
 
@@ -120,43 +138,29 @@ class Preconditioned(NamedTuple):
     P_lo: FloatArray  # entrywise interval of P over the set
     P_hi: FloatArray
     K: FloatArray  # >= |P - I|
-    IK: FloatArray | None  # (I - K)^{-1}, None unless rho(K) < 1
+    IK: FloatArray  # (I - K)^{-1}; meaningful only if ``invertible``
     D_M: FloatArray  # |R M̂ - [P]|
     D_h: FloatArray  # |R ĥ - [R h_p]| + |R| e  (>= |β|)
     beta_lo: FloatArray  # interval of β = R(ĥ - h_p) + R τ_ext
     beta_hi: FloatArray
+    invertible: bool = True  # rho(K) < 1 (else Lemmas 3 and 5 give no bound: +inf)
 
     def error(self, m: FloatArray) -> FloatArray:
         r"""Lemma 3: :math:`|a^{(m)} - a^*| \le (I - K)^{-1}(D_M m + D_h)` for :math:`|a^*| \le m`."""
-        if self.IK is None:
-            return np.full_like(self.D_h, np.inf)
-        return self.IK @ (self.D_M @ m + self.D_h)
+        return pc_error(self, np.asarray(m, dtype=float))  # type: ignore[no-any-return]
 
     def magnitude(self, m: FloatArray) -> FloatArray:
         r"""Lemma 5 (i): :math:`|a^{(m)}| \le (I - K)^{-1}(|RM̂|m + D_h)` for :math:`|a^*| \le m`."""
-        if self.IK is None:
-            return np.full_like(self.D_h, np.inf)
-        return self.IK @ (np.abs(self.RMh) @ m + self.D_h)
+        return pc_magnitude(self, np.asarray(m, dtype=float))  # type: ignore[no-any-return]
 
     def command_limits(
         self, m: FloatArray, a_mag: FloatArray, lower: FloatArray, upper: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         r"""Lemma 5 (ii): commands :math:`a^*_j` in the returned interval give :math:`\ell_j \le a^{(m)}_j \le u_j`
-        (``lower``, ``upper``) for every plant, when :math:`|a^*| \le m` and :math:`|a^{(m)}| \le` ``a_mag``.
-
-        Row :math:`j` of :math:`Pa = RM̂a^* + \beta` is :math:`P_{jj}a_j = g_ja^*_j + n_j` with
-        :math:`g = \mathrm{diag}(RM̂)`, :math:`|n_j - \beta_j| \le o_j = \sum_{k\ne j}|RM̂|_{jk}m_k +
-        \max|[P]_{jk}|\,a_{mag,k}`; :math:`P_{jj} \in [p_{lo}, p_{hi}]` with :math:`p_{lo} > 0` keeps the sign, so
-        the upper limit is :math:`(u_j p - o_j - \beta_{hi,j})/g_j`, :math:`p = p_{lo}` if :math:`u_j \ge 0` else
-        :math:`p_{hi}`. Empty (``+inf``, ``-inf``) on a joint where :math:`p_{lo} \le 0` or :math:`g_j \le 0`."""
-        p_lo, p_hi, g, o = self._row(m, a_mag)
-        with np.errstate(invalid="ignore", over="ignore"):
-            u_t = np.where(upper >= 0, upper * p_lo, upper * p_hi)
-            l_t = np.where(lower <= 0, lower * p_lo, lower * p_hi)
-            hi = (u_t - o - self.beta_hi) / g
-            lo = (l_t + o - self.beta_lo) / g
-        ok = (p_lo > 0) & (g > 0) & np.isfinite(o)
-        return np.where(ok, lo, np.inf), np.where(ok, hi, -np.inf)
+        (``lower``, ``upper``) for every plant, when :math:`|a^*| \le m` and :math:`|a^{(m)}| \le` ``a_mag``
+        (:func:`pc_command_limits`)."""
+        args = (np.asarray(x, dtype=float) for x in (m, a_mag, lower, upper))
+        return pc_command_limits(self, *args)  # type: ignore[no-any-return]
 
     def braking_capacity(self, m: FloatArray, a_mag: FloatArray) -> FloatArray:
         r"""Lemma 5 (ii) read the other way: the largest :math:`D_j` such that :math:`a^*_j = -m_j` gives
@@ -170,12 +174,54 @@ class Preconditioned(NamedTuple):
         return np.where((p_lo > 0) & (g > 0) & np.isfinite(cap), cap, -np.inf)
 
     def _row(self, m: FloatArray, a_mag: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o`."""
-        g = np.diag(self.RMh)
-        P_off = np.maximum(np.abs(self.P_lo), np.abs(self.P_hi))
-        with np.errstate(invalid="ignore"):
-            o = P_off @ a_mag - np.diag(P_off) * a_mag + np.abs(self.RMh) @ m - np.abs(g) * m
-        return np.diag(self.P_lo), np.diag(self.P_hi), g, o
+        """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o` (:func:`pc_row`)."""
+        return pc_row(self, np.asarray(m, dtype=float), np.asarray(a_mag, dtype=float))  # type: ignore[no-any-return]
+
+
+@jit
+def pc_error(pc, m):  # type: ignore[no-untyped-def]
+    """:meth:`Preconditioned.error` (Lemma 3)."""
+    if not pc.invertible:
+        return np.full(m.shape[0], np.inf)
+    return pc.IK @ (pc.D_M @ m + pc.D_h)
+
+
+@jit
+def pc_magnitude(pc, m):  # type: ignore[no-untyped-def]
+    """:meth:`Preconditioned.magnitude` (Lemma 5 (i))."""
+    if not pc.invertible:
+        return np.full(m.shape[0], np.inf)
+    return pc.IK @ (np.abs(pc.RMh) @ m + pc.D_h)
+
+
+@jit
+def pc_row(pc, m, a_mag):  # type: ignore[no-untyped-def]
+    """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o`."""
+    g = np.diag(pc.RMh).copy()
+    P_off = np.maximum(np.abs(pc.P_lo), np.abs(pc.P_hi))
+    o = P_off @ a_mag - np.diag(P_off) * a_mag + np.abs(pc.RMh) @ m - np.abs(g) * m
+    return np.diag(pc.P_lo).copy(), np.diag(pc.P_hi).copy(), g, o
+
+
+@jit
+def pc_command_limits(pc, m, a_mag, lower, upper):  # type: ignore[no-untyped-def]
+    r"""Lemma 5 (ii) (:meth:`Preconditioned.command_limits`).
+
+    Row :math:`j` of :math:`Pa = RM̂a^* + \beta` is :math:`P_{jj}a_j = g_ja^*_j + n_j` with
+    :math:`g = \mathrm{diag}(RM̂)`, :math:`|n_j - \beta_j| \le o_j = \sum_{k\ne j}|RM̂|_{jk}m_k +
+    \max|[P]_{jk}|\,a_{mag,k}`; :math:`P_{jj} \in [p_{lo}, p_{hi}]` with :math:`p_{lo} > 0` keeps the sign, so
+    the upper limit is :math:`(u_j p - o_j - \beta_{hi,j})/g_j`, :math:`p = p_{lo}` if :math:`u_j \ge 0` else
+    :math:`p_{hi}`. Empty (``+inf``, ``-inf``) on a joint where :math:`p_{lo} \le 0` or :math:`g_j \le 0`."""
+    p_lo, p_hi, g, o = pc_row(pc, m, a_mag)
+    n = m.shape[0]
+    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    for j in range(n):
+        if p_lo[j] > 0 and g[j] > 0 and np.isfinite(o[j]):
+            u_t = upper[j] * (p_lo[j] if upper[j] >= 0 else p_hi[j])
+            l_t = lower[j] * (p_lo[j] if lower[j] <= 0 else p_hi[j])
+            hi[j] = (u_t - o[j] - pc.beta_hi[j]) / g[j]
+            lo[j] = (l_t + o[j] - pc.beta_lo[j]) / g[j]
+    return lo, hi
 
 
 class PayloadForce(NamedTuple):
@@ -205,25 +251,34 @@ class PayloadForce(NamedTuple):
     def error(self, m: FloatArray, a_star: FloatArray | None = None) -> FloatArray:
         r""":math:`\varepsilon^{(1)} + \varepsilon^{(2)}` of Lemma 6 for :math:`|a^*| \le m`, or for the one command
         ``a_star`` (then :math:`m = |a^*|` and :math:`u` is exact)."""
-        h = 0.5 * self.m_bar
-        if a_star is not None:
-            m = np.abs(a_star)
-            u = float(np.linalg.norm(self.J0 @ a_star + self.alpha_g))
-        else:
-            u = float(np.linalg.norm(self.u0 + self.absJ0 @ m))  # >= |u|, u = J_0 a* + α_0 − g
-        du = self.d * (float(np.linalg.norm(self.absJw @ m)) + self.spin)  # >= |Δu|
-        z = self.rho_h + self.W @ m + h * self.jw * self.d * u  # >= |r_s − (m̄/2) E^T u|
-        x = self.IR @ z  # >= |M_s^{-1} z|
-        Jx = float(np.linalg.norm(self.absJ0 @ x)) + self.d * float(
-            np.linalg.norm(self.absJw @ x)
-        )  # >= |J_c M_s^{-1}z|
-        e1 = np.minimum(acceleration_error(self.N, z, self.sigma, self.upper), x + self.nu * self.m_bar * Jx)
-        return e1 + self.nu * (h * u + self.m_bar * du)
+        if a_star is None:
+            return pf_error(self, np.asarray(m, dtype=float))  # type: ignore[no-any-return]
+        a = np.asarray(a_star, dtype=float)
+        return pf_bound(self, np.abs(a), float(np.linalg.norm(self.J0 @ a + self.alpha_g)))  # type: ignore[no-any-return]
+
+
+@jit
+def pf_error(pf, m):  # type: ignore[no-untyped-def]
+    """:meth:`PayloadForce.error` for the box :math:`|a^*| \\le m`: :math:`|u| \\le |α_0 − g| + |J_0|m`."""
+    return pf_bound(pf, m, np.linalg.norm(pf.u0 + pf.absJ0 @ m))
+
+
+@jit
+def pf_bound(pf, m, u):  # type: ignore[no-untyped-def]
+    """Lemma 6's bound for :math:`|a^*| \\le m` given a bound ``u`` on :math:`|u|`, u = J_0 a* + α_0 − g."""
+    h = 0.5 * pf.m_bar
+    du = pf.d * (np.linalg.norm(pf.absJw @ m) + pf.spin)  # >= |Δu|
+    z = pf.rho_h + pf.W @ m + h * pf.jw * pf.d * u  # >= |r_s − (m̄/2) E^T u|
+    x = pf.IR @ z  # >= |M_s^{-1} z|
+    Jx = np.linalg.norm(pf.absJ0 @ x) + pf.d * np.linalg.norm(pf.absJw @ x)  # >= |J_c M_s^{-1}z|
+    e1 = np.minimum(acceleration_error(pf.N, z, pf.sigma, pf.upper), x + pf.nu * pf.m_bar * Jx)
+    return e1 + pf.nu * (h * u + pf.m_bar * du)
 
 
 class ModelAtState(NamedTuple):
     r"""The bounds of §8.2 for one model at one measured state, as functions of the magnitude bound :math:`m`
-    on the command (:math:`|a^*| \le m`); built by :meth:`PlantSet.at`."""
+    on the command (:math:`|a^*| \le m`); built by :meth:`PlantSet.at`. The methods are the compiled functions
+    ``ms_*`` below (which the filter's search calls directly)."""
 
     M_hat: FloatArray
     h_hat: FloatArray
@@ -238,18 +293,11 @@ class ModelAtState(NamedTuple):
 
     def effort_scale(self, A: FloatArray) -> float:
         """Proposition 5: the largest :math:`c \\le 1` with :math:`|\\hat M|cA + |\\hat h| \\le \tau_{\\max}`."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c_i = np.where(
-                np.isfinite(self.effort), (self.effort - np.abs(self.h_hat)) / (np.abs(self.M_hat) @ A), np.inf
-            )
-        # 1 - 1e-12: c·A must pass fits_effort, which rounding at the tight row would otherwise miss by an ulp
-        c = float(np.min(c_i)) * (1.0 - 1e-12)
-        return float(np.clip(c, 0.0, 1.0)) if np.isfinite(c) else 1.0
+        return float(ms_effort_scale(self, np.asarray(A, dtype=float)))
 
     def fits_effort(self, m: FloatArray) -> bool:
         """Proposition 5 for the box :math:`m`: every :math:`|a^*| \\le m` gives :math:`|\tau| \\le \tau_{\\max}`."""
-        need = np.abs(self.M_hat) @ m + np.abs(self.h_hat)
-        return bool(np.all(~np.isfinite(self.effort) | (need <= self.effort)))
+        return bool(ms_fits_effort(self, np.asarray(m, dtype=float)))
 
     def rho(self, m: FloatArray) -> FloatArray:
         """Lemma 2's torque box :math:`\rho` for :math:`|a^*| \\le m`."""
@@ -257,8 +305,7 @@ class ModelAtState(NamedTuple):
 
     def error(self, m: FloatArray) -> FloatArray:
         """:math:`\varepsilon^m = \\min(\varepsilon^{cs}, \varepsilon^{pc})` (Lemmas 2 and 3) for :math:`|a^*| \\le m`."""
-        eps = np.minimum(acceleration_error(self.N, self.rho(m), self.sigma, self.upper), self.pc.error(m))
-        return eps if self.pf is None else np.minimum(eps, self.pf.error(m))
+        return ms_error(self, self.pf, np.asarray(m, dtype=float))  # type: ignore[no-any-return]
 
     def over_period(
         self,
@@ -273,14 +320,54 @@ class ModelAtState(NamedTuple):
         r"""For the box :math:`|a^*| \le m`: :math:`\varepsilon^m` (Lemmas 2–3), the bound on :math:`|a^{(m)}|` (Lemma 5
         (i)) and the drift :math:`\eta` over the period with its consistency (Lemma 4), as the filter and the
         design use them."""
-        eps = self.error(m)
-        a_mag = self.magnitude(m, eps)
-        eta, consistent = drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T)
-        return eps, a_mag, eta, consistent
+        args = (np.asarray(x, dtype=float) for x in (m, G_q, G_v, dq, eps_q, eps_v))
+        return ms_over_period(self, self.pf, *args, float(T))  # type: ignore[no-any-return]
 
     def magnitude(self, m: FloatArray, eps: FloatArray) -> FloatArray:
         """A bound on the plant's :math:`|a^{(m)}|`: the smaller of :math:`m + \varepsilon^m` and Lemma 5 (i)."""
         return np.minimum(m + eps, self.pc.magnitude(m))
+
+
+@jit
+def ms_effort_scale(ms, A):  # type: ignore[no-untyped-def]
+    """:meth:`ModelAtState.effort_scale` (Proposition 5)."""
+    need = np.abs(ms.M_hat) @ A
+    c = np.inf
+    for i in range(A.shape[0]):
+        if np.isfinite(ms.effort[i]):
+            c = min(c, (ms.effort[i] - abs(ms.h_hat[i])) / need[i])
+    if not np.isfinite(c):
+        return 1.0
+    # 1 - 1e-12: c·A must pass fits_effort, which rounding at the tight row would otherwise miss by an ulp
+    return min(max(c * (1.0 - 1e-12), 0.0), 1.0)
+
+
+@jit
+def ms_fits_effort(ms, m):  # type: ignore[no-untyped-def]
+    """:meth:`ModelAtState.fits_effort` (Proposition 5 for the box m)."""
+    need = np.abs(ms.M_hat) @ m + np.abs(ms.h_hat)
+    for i in range(m.shape[0]):
+        if np.isfinite(ms.effort[i]) and not need[i] <= ms.effort[i]:
+            return False
+    return True
+
+
+@jit
+def ms_error(ms, pf, m):  # type: ignore[no-untyped-def]
+    """:meth:`ModelAtState.error`: the least of Lemmas 2, 3 and (``pf``, for the centre model) 6."""
+    eps = np.minimum(acceleration_error(ms.N, ms.rho_h + ms.W @ m, ms.sigma, ms.upper), pc_error(ms.pc, m))
+    if pf is not None:
+        eps = np.minimum(eps, pf_error(pf, m))
+    return eps
+
+
+@jit
+def ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
+    """:meth:`ModelAtState.over_period`."""
+    eps = ms_error(ms, pf, m)
+    a_mag = np.minimum(m + eps, pc_magnitude(ms.pc, m))
+    eta, consistent = drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T)
+    return eps, a_mag, eta, consistent
 
 
 class PlantSet:
@@ -297,7 +384,8 @@ class PlantSet:
         self.theta_center = uncertainty.center_theta(robot)
         self.center_robot = robot.with_parameters(self.theta_center)
         lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
-        self._corners = [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
+        self._corners = np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
+        self._push = np.asarray(uncertainty.push, dtype=float)
         self._eye = np.eye(robot.nv)
         self._zero = np.zeros(robot.nv)
         self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload
@@ -311,11 +399,7 @@ class PlantSet:
         YM = np.empty((n, n, 10 * self.nb))
         for k in range(n):
             YM[k] = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, self._zero, self._eye[k])
-        tb = self.theta_blocks
-        h_link = np.einsum("ilp,lp->il", Y0.reshape(n, self.nb, 10), tb)
-        M_link = np.einsum("kilp,lp->ikl", YM.reshape(n, n, self.nb, 10), tb)
-        M = M_link.sum(axis=2) + np.diag(self.armature)
-        N = np.linalg.inv(0.5 * (M + M.T))
+        h_link, M_link, N = link_terms(Y0, YM, self.theta_blocks, self.armature)
         if self.uncertainty.payload_mass == 0:
             return StateTerms(Y0, YM, h_link, M_link, N, 0.0, None)
         pin.computeJointJacobians(r.model, r.data, qc)  # once, for both kappa and the payload's kinematics
@@ -330,10 +414,7 @@ class PlantSet:
         J = pin.getJointJacobian(r.model, r.data, jid, frame)
         acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
         w = pin.getVelocity(r.model, r.data, jid, frame).angular
-        rc = r.data.oMi[jid].rotation @ self._c0  # c0 in world-aligned axes, from the joint's origin
-        J0 = J[:3] - pin.skew(rc) @ J[3:]
-        alpha0 = acc.linear + np.cross(acc.angular, rc) + np.cross(w, np.cross(w, rc))
-        spin = float(np.linalg.norm(acc.angular) + w @ w)
+        J0, alpha0, spin = point_kinematics(J, r.data.oMi[jid].rotation, self._c0, acc.linear, acc.angular, w)
         return PayloadKinematics(J0, J[3:].copy(), alpha0, spin, r.model.gravity.linear.copy())
 
     def payload_force(self, terms: StateTerms) -> PayloadForce | None:
@@ -343,93 +424,60 @@ class PlantSet:
         if kin is None or u.payload_mass == 0:
             return None
         s_lo, s_hi = u.scale
-        s_c = 0.5 * (s_lo + s_hi)
-        arm = np.diag(self.armature)
-        M_sc = s_c * terms.M_link.sum(axis=2)
-        R = np.linalg.inv(M_sc + arm)
-        no_payload = (self.phi_lo, self.phi_hi)
-        P_lo, P_hi = _plant_interval(np.einsum("ji,ikl->jkl", R, terms.M_link), s_lo, s_hi, None, 0.0, no_payload)
-        K = np.maximum(np.abs(P_hi + R @ arm - self._eye), np.abs(P_lo + R @ arm - self._eye))
-        IK = _neumann_inverse(K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
-        if IK is None:
+        nu, IR, rho_h, W, ok = payload_force_terms(
+            terms.h_link, terms.M_link, self.armature, kin.J0, kin.Jw, float(s_lo), float(s_hi), self._push, self._delta
+        )
+        if not ok:
             return None
-        d = self._delta
-        nu = IK @ (np.linalg.norm(R @ kin.J0.T, axis=1) + d * np.linalg.norm(R @ kin.Jw.T, axis=1))
         return PayloadForce(
             N=terms.N,
-            sigma=u.sigma,
-            upper=max(s_hi, 1.0) + terms.kappa,
-            rho_h=scale_abs_bound(s_c * terms.h_link.sum(axis=1), terms.h_link, s_lo, s_hi) + u.push,
-            W=scale_abs_bound(M_sc, terms.M_link, s_lo, s_hi),
+            sigma=float(u.sigma),
+            upper=float(max(s_hi, 1.0) + terms.kappa),
+            rho_h=rho_h,
+            W=W,
             nu=nu,
-            IR=IK @ np.abs(R),
+            IR=IR,
             J0=kin.J0,
             alpha_g=kin.alpha0 - kin.gravity,
             absJ0=np.abs(kin.J0),
             u0=np.abs(kin.alpha0 - kin.gravity),
             absJw=np.abs(kin.Jw),
-            jw=np.linalg.norm(kin.Jw, axis=0),
-            spin=kin.spin,
-            d=d,
-            m_bar=u.payload_mass,
+            jw=np.sqrt((kin.Jw**2).sum(axis=0)),
+            spin=float(kin.spin),
+            d=self._delta,
+            m_bar=float(u.payload_mass),
         )
 
     def preconditioned(self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray) -> Preconditioned:
         r"""The pieces of Lemmas 3 and 5 (§8.2) at one state for the model :math:`(\hat M, \hat h)`: with
         :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the set (exact in the scales,
-        interval-bounded in the payload's centre) and what follows from them."""
+        interval-bounded in the payload's centre) and what follows from them (:func:`preconditioned_terms`)."""
         u = self.uncertainty
-        s_lo, s_hi = u.scale
-        M_c = np.einsum("kip,p->ik", terms.YM, self.theta_center) + np.diag(self.armature)
-        R = np.linalg.inv(0.5 * (M_c + M_c.T))
-        m_max, phi, L = u.payload_mass, (self.phi_lo, self.phi_hi), self.L
-        RM_l = np.einsum("ji,ikl->jkl", R, terms.M_link)
-        RW_M = np.einsum("ji,kip->jkp", R, terms.YM[:, :, 10 * L : 10 * L + 10])
-        P_lo, P_hi = _plant_interval(RM_l, s_lo, s_hi, RW_M, m_max, phi)
-        RD = R * self.armature  # R @ diag(armature)
-        P_lo, P_hi = P_lo + RD, P_hi + RD
-        eye = self._eye
-        K = np.maximum(np.abs(P_hi - eye), np.abs(P_lo - eye))
-        RMh = R @ M_hat
-        D_M = np.maximum(np.abs(RMh - P_lo), np.abs(RMh - P_hi))
-        h_lo, h_hi = _plant_interval(R @ terms.h_link, s_lo, s_hi, R @ terms.Y0[:, 10 * L : 10 * L + 10], m_max, phi)
-        Rhh = R @ h_hat
-        Re = np.abs(R) @ u.push
-        IK = _neumann_inverse(K)
         return Preconditioned(
-            RMh=RMh,
-            P_lo=P_lo,
-            P_hi=P_hi,
-            K=K,
-            IK=IK,
-            D_M=D_M,
-            D_h=np.maximum(np.abs(Rhh - h_lo), np.abs(Rhh - h_hi)) + Re,
-            beta_lo=Rhh - h_hi - Re,
-            beta_hi=Rhh - h_lo + Re,
-        )
+            *preconditioned_terms(
+                terms.YM, terms.Y0, terms.h_link, terms.M_link, self.theta_center, self.armature, M_hat, h_hat,
+                float(u.scale[0]), float(u.scale[1]), float(u.payload_mass), self.L, self.phi_lo, self.phi_hi,
+                self._push,
+            )
+        )  # fmt: skip
 
     def at(self, terms: StateTerms, theta_model: ArrayLike) -> ModelAtState:
         """The bounds of §8.2 for the model ``theta_model`` at the state of ``terms``, as functions of the
         command's magnitude bound :math:`m` (:class:`ModelAtState`)."""
         u = self.uncertainty
         M_hat, h_hat = self.model(terms, theta_model)
-        s_lo, s_hi = u.scale
-        rho_h = scale_abs_bound(h_hat, terms.h_link, s_lo, s_hi) + u.push
-        W = scale_abs_bound(M_hat - np.diag(self.armature), terms.M_link, s_lo, s_hi)  # (n_i, n_k)
-        if u.payload_mass > 0:
-            L = self.L
-            w_h = terms.Y0[:, 10 * L : 10 * L + 10]  # (n, 10)
-            w_M = terms.YM[:, :, 10 * L : 10 * L + 10]  # (k, i, 10)
-            rho_h = rho_h + u.payload_mass * interval_abs_bound(w_h, self.phi_lo, self.phi_hi)
-            W = W + u.payload_mass * interval_abs_bound(w_M, self.phi_lo, self.phi_hi).T
+        rho_h, W = torque_box(
+            terms.Y0, terms.YM, terms.h_link, terms.M_link, M_hat, h_hat, self.armature, float(u.scale[0]),
+            float(u.scale[1]), self._push, float(u.payload_mass), self.L, self.phi_lo, self.phi_hi,
+        )  # fmt: skip
         return ModelAtState(
             M_hat=M_hat,
             h_hat=h_hat,
             rho_h=rho_h,
             W=W,
             N=terms.N,
-            sigma=u.sigma,
-            upper=max(u.scale[1], 1.0) + terms.kappa,
+            sigma=float(u.sigma),
+            upper=float(max(u.scale[1], 1.0) + terms.kappa),
             effort=self.robot.effort_limit,
             pc=self.preconditioned(terms, M_hat, h_hat),
             # Lemma 6 takes the torque to be the set centre's; for any other model only Lemmas 2, 3 and 5 hold
@@ -444,18 +492,12 @@ class PlantSet:
         u, r = self.uncertainty, self.robot
         if u.payload_mass == 0:
             return 0.0
-        jid = self.L + 1
-        J = pin.getJointJacobian(r.model, r.data, jid, pin.LOCAL)
-        best = 0.0
-        for c in self._corners:
-            Jc = J[:3] - pin.skew(c) @ J[3:]
-            best = max(best, float(np.linalg.eigvalsh(Jc @ N @ Jc.T)[-1]))
-        return u.payload_mass * best
+        J = pin.getJointJacobian(r.model, r.data, self.L + 1, pin.LOCAL)
+        return float(u.payload_mass * max_corner_eigenvalue(J, N, self._corners))
 
     def model(self, terms: StateTerms, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         r""":math:`(\hat M(q_m), \hat h(x_m))` of the parameters ``theta`` from the shared regressor pieces."""
-        th = np.asarray(theta, dtype=float)
-        return np.einsum("kip,p->ik", terms.YM, th) + np.diag(self.armature), terms.Y0 @ th
+        return model_terms(terms.YM, terms.Y0, np.asarray(theta, dtype=float), self.armature)  # type: ignore[no-any-return]
 
     def model_error(self, terms: StateTerms, theta_model: ArrayLike, accel_limit: ArrayLike) -> ErrorBound:
         r"""Torque residual and acceleration error bounds for the model ``theta_model`` over the effort-feasible box
@@ -466,35 +508,203 @@ class PlantSet:
         return ErrorBound(ms.M_hat, ms.h_hat, a_box, scale, ms.rho(a_box), ms.error(a_box))
 
 
-def _neumann_inverse(K: FloatArray) -> FloatArray | None:
-    r""":math:`(I - K)^{-1} = \sum_i K^i \ge 0` for :math:`K \ge 0` with spectral radius below 1, else None (also
-    None when round-off leaves a negative entry)."""
-    if np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
-        return None
-    IK = np.asarray(np.linalg.inv(np.eye(K.shape[0]) - K), dtype=np.float64)
-    return None if (IK < -1e-12).any() else IK
+# ---------------------------------------------------------------------- compiled per-state math (numba)
+@jit
+def link_terms(Y0, YM, tb, armature):  # type: ignore[no-untyped-def]
+    """Body b's contributions ``h_link[i, b]`` to :math:`h_i` and ``M_link[i, k, b]`` to :math:`M_{ik}` (URDF
+    parameters ``tb``), and :math:`N = M^{-1}` (armature included)."""
+    n, nb = Y0.shape[0], tb.shape[0]
+    h_link, M_link = np.zeros((n, nb)), np.zeros((n, n, nb))
+    for i in range(n):
+        for b in range(nb):
+            h = 0.0
+            for p in range(10):
+                h += Y0[i, 10 * b + p] * tb[b, p]
+            h_link[i, b] = h
+            for k in range(n):
+                s = 0.0
+                for p in range(10):
+                    s += YM[k, i, 10 * b + p] * tb[b, p]
+                M_link[i, k, b] = s
+    M = M_link.sum(axis=2) + np.diag(armature)
+    return h_link, M_link, np.linalg.inv(0.5 * (M + M.T))
 
 
-def _plant_interval(
-    contrib: FloatArray,
-    s_lo: float,
-    s_hi: float,
-    pay_w: FloatArray | None,
-    m_max: float,
-    phi: tuple[FloatArray, FloatArray],
-) -> tuple[FloatArray, FloatArray]:
-    r"""Interval of :math:`\sum_l s_l b_l + m\,w\cdot\varphi(c)` over the set (``contrib`` = :math:`b` on the last axis)."""
-    lo = np.minimum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
-    hi = np.maximum(s_lo * contrib, s_hi * contrib).sum(axis=-1)
-    if pay_w is not None and m_max > 0:
-        a, b = pay_w * phi[0], pay_w * phi[1]
-        p_lo, p_hi = np.minimum(a, b).sum(axis=-1), np.maximum(a, b).sum(axis=-1)
+@jit
+def model_terms(YM, Y0, theta, armature):  # type: ignore[no-untyped-def]
+    r""":math:`\hat M_{ik} = Y_M[k, i]\cdot\theta + \mathrm{armature}_i\delta_{ik}` and :math:`\hat h = Y_0\theta`."""
+    n = Y0.shape[0]
+    M = np.diag(armature)
+    for k in range(n):
+        M[:, k] += YM[k] @ theta
+    return M, Y0 @ theta
+
+
+@jit
+def _cross(a, b):  # type: ignore[no-untyped-def]
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@jit
+def _point_jacobian(J, c):  # type: ignore[no-untyped-def]
+    """Translational Jacobian of the point ``c`` (joint-frame offset in J's axes): :math:`J_v - [c]_\\times J_\\omega`."""
+    Jc = J[:3].copy()
+    for k in range(J.shape[1]):
+        Jc[:, k] -= _cross(c, J[3:, k].copy())
+    return Jc
+
+
+@jit
+def point_kinematics(J, R, c0, acc_lin, acc_ang, w):  # type: ignore[no-untyped-def]
+    """Payload box centre c0 (body frame): its Jacobian, classical acceleration at zero joint acceleration, and
+    :math:`|\\dot\\omega| + |\\omega|^2` (world-aligned axes)."""
+    rc = R @ c0  # c0 in world-aligned axes, from the joint's origin
+    alpha0 = acc_lin + _cross(acc_ang, rc) + _cross(w, _cross(w, rc))
+    return _point_jacobian(J, rc), alpha0, np.linalg.norm(acc_ang) + w @ w
+
+
+@jit
+def max_corner_eigenvalue(J, N, corners):  # type: ignore[no-untyped-def]
+    r""":math:`\max_c \lambda_{\max}(J_c N J_c^T)` over the corners ``c`` of the payload's centre box (Lemma 1)."""
+    best = 0.0
+    for r in range(corners.shape[0]):
+        Jc = _point_jacobian(J, corners[r])
+        best = max(best, largest_eigenvalue_3(Jc @ N @ Jc.T))
+    return best
+
+
+@jit
+def largest_eigenvalue_3(S):  # type: ignore[no-untyped-def]
+    """Largest eigenvalue of a symmetric 3×3 matrix in closed form (the trigonometric solution of the
+    characteristic cubic; LAPACK's call costs ten times more at this size)."""
+    p1 = S[0, 1] ** 2 + S[0, 2] ** 2 + S[1, 2] ** 2
+    q = (S[0, 0] + S[1, 1] + S[2, 2]) / 3.0
+    p2 = (S[0, 0] - q) ** 2 + (S[1, 1] - q) ** 2 + (S[2, 2] - q) ** 2 + 2.0 * p1
+    if p2 == 0.0:  # a multiple of the identity
+        return q
+    p = np.sqrt(p2 / 6.0)
+    B = (S - q * np.eye(3)) / p
+    r = 0.5 * (
+        B[0, 0] * (B[1, 1] * B[2, 2] - B[1, 2] * B[2, 1])
+        - B[0, 1] * (B[1, 0] * B[2, 2] - B[1, 2] * B[2, 0])
+        + B[0, 2] * (B[1, 0] * B[2, 1] - B[1, 1] * B[2, 0])
+    )
+    r = min(max(r, -1.0), 1.0)
+    return q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
+
+
+@jit
+def torque_box(Y0, YM, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi):  # type: ignore[no-untyped-def]
+    r"""Lemma 2's torque residual box :math:`\rho = \rho_h + Wm` over the set for the model :math:`(\hat M, \hat h)`."""
+    rho_h = scale_abs_bound(h_hat, h_link, s_lo, s_hi) + push
+    W = scale_abs_bound(M_hat - np.diag(armature), M_link, s_lo, s_hi)  # (n_i, n_k)
+    if m_pay > 0:
+        rho_h = rho_h + m_pay * interval_abs_bound(Y0[:, 10 * L : 10 * L + 10], phi_lo, phi_hi)
+        W = W + m_pay * interval_abs_bound(YM[:, :, 10 * L : 10 * L + 10], phi_lo, phi_hi).T
+    return rho_h, W
+
+
+@jit
+def _rotate(R, contrib):  # type: ignore[no-untyped-def]
+    r""":math:`\sum_i R_{ji} b_{ik\ldots}`: ``R`` applied to the first axis of a (n, n, k) array."""
+    n_j, n_i, n_k, n_b = R.shape[0], R.shape[1], contrib.shape[1], contrib.shape[2]
+    out = np.zeros((n_j, n_k, n_b))
+    for j in range(n_j):
+        for i in range(n_i):
+            r = R[j, i]
+            for k in range(n_k):
+                for b in range(n_b):
+                    out[j, k, b] += r * contrib[i, k, b]
+    return out
+
+
+@jit
+def preconditioned_terms(
+    YM, Y0, h_link, M_link, theta_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+):  # type: ignore[no-untyped-def]
+    """The fields of :class:`Preconditioned` (see :meth:`PlantSet.preconditioned`)."""
+    M_c, _ = model_terms(YM, Y0, theta_c, armature)
+    R = np.linalg.inv(0.5 * (M_c + M_c.T))
+    n = R.shape[0]
+    YM_L = np.ascontiguousarray(YM[:, :, 10 * L : 10 * L + 10])  # (k, i, 10)
+    RW_M = np.zeros((n, n, 10))  # RW_M[j, k] = sum_i R[j, i] YM_L[k, i]
+    for k in range(n):
+        RW_M[:, k] = R @ YM_L[k]
+    P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, RW_M, m_pay, phi_lo, phi_hi)
+    RD = R * armature  # R @ diag(armature)
+    P_lo, P_hi = P_lo + RD, P_hi + RD
+    eye = np.eye(n)
+    K = np.maximum(np.abs(P_hi - eye), np.abs(P_lo - eye))
+    RMh = R @ M_hat
+    D_M = np.maximum(np.abs(RMh - P_lo), np.abs(RMh - P_hi))
+    Y0_L = np.ascontiguousarray(Y0[:, 10 * L : 10 * L + 10])
+    h_lo, h_hi = plant_interval(R @ h_link, s_lo, s_hi, R @ Y0_L, m_pay, phi_lo, phi_hi)
+    Rhh = R @ h_hat
+    Re = np.abs(R) @ push
+    IK, ok = neumann_inverse(K)
+    D_h = np.maximum(np.abs(Rhh - h_lo), np.abs(Rhh - h_hi)) + Re
+    return RMh, P_lo, P_hi, K, IK, D_M, D_h, Rhh - h_hi - Re, Rhh - h_lo + Re, ok
+
+
+@jit
+def payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d):  # type: ignore[no-untyped-def]
+    """``nu, IR, rho_h, W, ok`` of :class:`PayloadForce` (see :meth:`PlantSet.payload_force`)."""
+    s_c = 0.5 * (s_lo + s_hi)
+    n = h_link.shape[0]
+    M_sc = s_c * M_link.sum(axis=2)
+    R = np.linalg.inv(M_sc + np.diag(armature))
+    empty = np.zeros((n, n, 10))
+    P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, empty, 0.0, np.zeros(10), np.zeros(10))
+    RA = R * armature - np.eye(n)  # R @ diag(armature) - I
+    K = np.maximum(np.abs(P_hi + RA), np.abs(P_lo + RA))
+    IK, ok = neumann_inverse(K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
+    RJ0, RJw = R @ np.ascontiguousarray(J0.T), R @ np.ascontiguousarray(Jw.T)
+    row = np.sqrt((RJ0**2).sum(axis=1)) + d * np.sqrt((RJw**2).sum(axis=1))
+    rho_h = scale_abs_bound(s_c * h_link.sum(axis=1), h_link, s_lo, s_hi) + push
+    return IK @ row, IK @ np.abs(R), rho_h, scale_abs_bound(M_sc, M_link, s_lo, s_hi), ok
+
+
+@jit
+def neumann_inverse(K):  # type: ignore[no-untyped-def]
+    r""":math:`(I - K)^{-1} = \sum_i K^i \ge 0` for :math:`K \ge 0` with spectral radius below 1, and whether that
+    holds (False also when K is not finite or round-off leaves a negative entry).
+
+    :math:`\rho(K) < 1` is tested without eigenvalues: :math:`I - K` is a Z-matrix, and a Z-matrix is a
+    nonsingular M-matrix (here: :math:`\rho(K) < 1`) iff all its leading principal minors are positive
+    (Berman and Plemmons, *Nonnegative Matrices in the Mathematical Sciences*, Thm. 6.2.3), i.e. iff Gaussian
+    elimination without pivoting meets only positive pivots. Either norm bound below 1 settles it at once."""
+    n = K.shape[0]
+    if not np.isfinite(K).all():
+        return np.zeros((n, n)), False
+    A = np.eye(n) - K
+    if not min(K.sum(axis=1).max(), K.sum(axis=0).max()) < 1.0:
+        U = A.copy()
+        for k in range(n):
+            if not U[k, k] > 0.0:
+                return np.zeros((n, n)), False
+            for i in range(k + 1, n):
+                f = U[i, k] / U[k, k]
+                for c in range(k, n):
+                    U[i, c] -= f * U[k, c]
+    IK = np.ascontiguousarray(np.linalg.inv(A))
+    return IK, not (IK < -1e-12).any()
+
+
+@jit
+def plant_interval(contrib, s_lo, s_hi, pay_w, m_max, phi_lo, phi_hi):  # type: ignore[no-untyped-def]
+    r"""Interval of :math:`\sum_l s_l b_l + m\,w\cdot\varphi(c)` over the set (``contrib`` = :math:`b` on the last axis,
+    ``pay_w`` = :math:`w`, unused if ``m_max`` is 0)."""
+    n_l = contrib.shape[-1]
+    lo, hi = box_sum(contrib, np.full(n_l, s_lo), np.full(n_l, s_hi))
+    if m_max > 0:
+        p_lo, p_hi = box_sum(pay_w, phi_lo, phi_hi)
         lo = lo + np.minimum(0.0, m_max * p_lo)
         hi = hi + np.maximum(0.0, m_max * p_hi)
     return lo, hi
 
 
-def acceleration_error(N: FloatArray, rho: FloatArray, sigma: float, upper: float) -> FloatArray:
+@jit
+def acceleration_error(N, rho, sigma, upper):  # type: ignore[no-untyped-def]
     r""":math:`\varepsilon^m_j`, a bound on :math:`|(M_p^{-1}w)_j|` for every :math:`|w| \le \rho` and every
     :math:`\sigma M \preceq M_p \preceq \bar s M` (§8.2, Lemma 2), :math:`N = M^{-1}`: the smaller of
 
@@ -503,25 +713,16 @@ def acceleration_error(N: FloatArray, rho: FloatArray, sigma: float, upper: floa
       :math:`\gamma = (\sigma + \bar s)/2`, :math:`\delta = (\bar s - \sigma)/(\bar s + \sigma)` (expansion about
       :math:`\gamma M`).
     """
-    absN = np.abs(N)
-    cs = np.sqrt(np.diag(N) * (rho @ absN @ rho))
+    Nr = np.abs(N) @ rho
+    cs = np.sqrt(np.diag(N) * (rho @ Nr))
     gamma = 0.5 * (sigma + upper)
     delta = (upper - sigma) / (upper + sigma)
-    around = (absN @ rho + delta / (1.0 - delta) * cs) / gamma
+    around = (Nr + delta / (1.0 - delta) * cs) / gamma
     return np.minimum(cs / sigma, around)
 
 
-def drift_bound(
-    G_q: FloatArray,
-    G_v: FloatArray,
-    dq: FloatArray,
-    a_box: FloatArray,
-    eps_model: FloatArray,
-    eps_q: FloatArray,
-    eps_v: FloatArray,
-    T: float,
-    beta: float = 0.5,
-) -> tuple[FloatArray, NDArray[np.bool_]]:
+@jit
+def drift_bound(G_q, G_v, dq, a_box, eps_model, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
     r"""Drift :math:`\eta = G_q\Delta q + G_v\Delta v` of the acceleration within one period (§8.3, Assumption A2).
 
     The excursion radii are taken for :math:`|a_j| \le \bar a_j = (1 + \beta)(\bar A_j + \varepsilon^m_j)`:
@@ -537,24 +738,18 @@ def drift_bound(
     return eta, eta < beta * (a_box + eps_model)
 
 
-def drift(
-    G_q: FloatArray,
-    G_v: FloatArray,
-    dq: FloatArray,
-    a_mag: FloatArray,
-    eps_q: FloatArray,
-    eps_v: FloatArray,
-    T: float,
-    beta: float = 0.5,
-) -> tuple[FloatArray, NDArray[np.bool_]]:
+@jit
+def drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
     r""":func:`drift_bound` for a bound ``a_mag`` on :math:`|a^{(m)}|`. Any larger number bounds it too, so where
     Lemma 4's consistency :math:`\eta_j < \beta\,\bar a_j` fails the bound is raised to :math:`2\eta_j/\beta`
     and the drift recomputed (the drift grows only by :math:`(G_qT^2/2 + G_vT)` times the raise, tiny for a
     short period)."""
-    a = np.asarray(a_mag, dtype=float)
-    for _ in range(10):  # each raise can make another joint's drift inconsistent; a few rounds settle it
-        eta, ok = drift_bound(G_q, G_v, dq, a, np.zeros_like(a), eps_q, eps_v, T, beta)
+    a = a_mag.copy()
+    zero = np.zeros_like(a)
+    eta, ok = drift_bound(G_q, G_v, dq, a, zero, eps_q, eps_v, T, beta)
+    for _ in range(9):  # each raise can make another joint's drift inconsistent; a few rounds settle it
         if ok.all():
             break
         a = np.where(ok, a, np.maximum(a, 2.0 * eta / beta))
+        eta, ok = drift_bound(G_q, G_v, dq, a, zero, eps_q, eps_v, T, beta)
     return eta, ok

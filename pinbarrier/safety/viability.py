@@ -20,51 +20,67 @@ lower side is its mirror image :math:`(q, \dot q, a) \to (-q, -\dot q, -a)`.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..kernels import jit, vectorize
+
 FloatArray = NDArray[np.float64]
 
 
-def position_limit(d: ArrayLike, v: ArrayLike, T: float) -> FloatArray:
+@jit
+def _fmax(a: float, b: float) -> float:
+    """``np.maximum`` on two floats (a NaN propagates)."""
+    return a if (a >= b or a != a) else b
+
+
+@jit
+def _fmin(a: float, b: float) -> float:
+    """``np.minimum`` on two floats (a NaN propagates)."""
+    return a if (a <= b or a != a) else b
+
+
+@vectorize("float64(float64, float64, float64)")
+def position_limit(d: float, v: float, T: float) -> float:
     r"""Largest :math:`\bar a` with :math:`q + v t + \bar a t^2/2 \le q + d` for all :math:`t \in [0, T]`.
 
     :math:`2(d - vT)/T^2` (the end of the period) unless the maximum is inside the period
     (:math:`v > 0` and :math:`2d < vT`), where it is :math:`-v^2/(2d)`. ``-inf`` where :math:`d < 0`
-    or (:math:`d = 0`, :math:`v > 0`): no acceleration keeps the joint inside.
+    or (:math:`d = 0`, :math:`v > 0`): no acceleration keeps the joint inside. A ufunc: it broadcasts.
     """
-    d, v = np.broadcast_arrays(np.asarray(d, dtype=float), np.asarray(v, dtype=float))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        end = 2.0 * (d - v * T) / T**2
-        interior = (v > 0) & (2.0 * d < v * T)
-        out = np.where(interior, -(v**2) / (2.0 * d), end)
-    out = np.where(np.isinf(d) & (d > 0), np.inf, out)
-    return np.where((d < 0) | ((d == 0) & (v > 0)), -np.inf, out)
+    if d < 0 or (d == 0 and v > 0):
+        return -math.inf
+    if math.isinf(d):  # d = +inf here
+        return math.inf
+    if v > 0 and 2.0 * d < v * T:
+        return -(v * v) / (2.0 * d)
+    return 2.0 * (d - v * T) / (T * T)
 
 
-def velocity_limit(dv: ArrayLike, T: float) -> FloatArray:
+@vectorize("float64(float64, float64)")
+def velocity_limit(dv: float, T: float) -> float:
     r"""Largest :math:`\bar a` with :math:`v + \bar a t \le v + dv` on :math:`[0, T]` (``dv`` = :math:`\Delta_2 - v`)."""
-    dv = np.asarray(dv, dtype=float)
-    return np.where(dv < 0, -np.inf, dv / T)
+    return -math.inf if dv < 0 else dv / T
 
 
-def viability_limit(d: ArrayLike, v: ArrayLike, T: float, b: ArrayLike) -> FloatArray:
+@vectorize("float64(float64, float64, float64, float64)")
+def viability_limit(d: float, v: float, T: float, b: float) -> float:
     r"""Largest :math:`\bar a` for which the state after :math:`T` at constant :math:`\bar a` is viable
     toward the upper bound: with :math:`w = v + \bar a T`, either :math:`w \le 0` or
     :math:`w^2 \le 2b(d - T(v + w)/2)`, i.e. :math:`w \le w_{\max} = (-bT + \sqrt{b^2T^2 + 8bd - 4bTv})/2`.
 
     Any signal :math:`a(t) \le \bar a` then gives a viable state too (§8.4, Lemma 4).
     """
-    d, v, b = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (d, v, b)))
-    with np.errstate(invalid="ignore"):
-        disc = b**2 * T**2 + 8.0 * b * d - 4.0 * b * T * v
-        w_max = np.where(disc >= 0, 0.5 * (-b * T + np.sqrt(np.maximum(disc, 0.0))), 0.0)
-    w_lim = np.maximum(w_max, 0.0)
-    out = (w_lim - v) / T
-    out = np.where(np.isinf(d) & (d > 0), np.inf, out)
-    return np.where(d < 0, -np.inf, out)
+    if d < 0:
+        return -math.inf
+    if math.isinf(d):  # d = +inf here
+        return math.inf
+    disc = b * b * T * T + 8.0 * b * d - 4.0 * b * T * v
+    w_max = 0.5 * (-b * T + math.sqrt(disc)) if disc >= 0 else 0.0
+    return (_fmax(w_max, 0.0) - v) / T
 
 
 def envelope_max(q: ArrayLike, v: ArrayLike, a: ArrayLike, T: float) -> FloatArray:
@@ -134,26 +150,37 @@ def acceleration_box(
     ``viable_start``: the true start is known to be inside the bounds and viable for ``b`` with the velocity
     padded by ``end_margin_v`` (what the previous certified period guaranteed, Theorem 2's induction); then no
     limit needs more than braking at ``b`` (position and viability) or than holding the velocity (§8.5, Lemma 7)."""
-    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-    eps_q, eps_v, eps_a = (np.asarray(x, dtype=float) for x in (eps_q, eps_v, eps_a))
-    # The limits decrease in q and in dq (upper side), so the worst true start is the corner (q+, dq+).
-    qp, vp = q + eps_q, dq + eps_v
-    qm, vm = q - eps_q, dq - eps_v
-    e_v = np.asarray(end_margin_v, dtype=float)
-    with np.errstate(invalid="ignore"):
-        pu = position_limit(np.asarray(q_hi) - qp, vp, T)
+    args = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (q, dq, q_lo, q_hi, dq_lo, dq_hi, b, eps_a, eps_q, eps_v, a_max)),
+        np.asarray(end_margin_v, dtype=float),
+    )
+    shape = args[0].shape
+    rows = box_rows(*(np.ascontiguousarray(x).reshape(-1) for x in args[:6]), float(T),
+                    *(np.ascontiguousarray(x).reshape(-1) for x in args[6:]), bool(viable_start))  # fmt: skip
+    return AccelerationBox(*(r.reshape(shape) for r in rows))
+
+
+@jit
+def box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, T, b, eps_a, eps_q, eps_v, a_max, e_v, viable_start):  # type: ignore[no-untyped-def]
+    """:func:`acceleration_box` on (n,) float arrays: the rows ``lower, upper, pu, vu, bu, pl, vl, bl`` (the
+    filter calls it directly)."""
+    out = np.empty((8, q.shape[0]))
+    for j in range(q.shape[0]):
+        # The limits decrease in q and in dq (upper side), so the worst true start is the corner (q+, dq+).
+        qp, vp = q[j] + eps_q[j], dq[j] + eps_v[j]
+        qm, vm = q[j] - eps_q[j], dq[j] - eps_v[j]
+        pu = position_limit(q_hi[j] - qp, vp, T)
         # the end velocity kept e_v inside: (dq_hi - vp)/T - e_v/T (still -inf only if the start is outside); on the
         # viability curve the start is read as vp + e_v: then the end velocity plus e_v is viable (§8.5)
-        vu = velocity_limit(np.asarray(dq_hi) - vp, T) - e_v / T
-        bu = viability_limit(np.asarray(q_hi) - qp, vp + e_v, T, b)
-        pl = -position_limit(qm - np.asarray(q_lo), -vm, T)
-        vl = -velocity_limit(vm - np.asarray(dq_lo), T) + e_v / T
-        bl = -viability_limit(qm - np.asarray(q_lo), -vm + e_v, T, b)
-    if viable_start:  # Lemma 7: over the viable set the corner's demand is at most b (or 0 for the velocity)
-        b_arr = np.asarray(b, dtype=float)
-        pu, bu, vu = np.maximum(pu, -b_arr), np.maximum(bu, -b_arr), np.maximum(vu, 0.0)
-        pl, bl, vl = np.minimum(pl, b_arr), np.minimum(bl, b_arr), np.minimum(vl, 0.0)
-    a_max = np.asarray(a_max, dtype=float)
-    upper = np.minimum(np.minimum(np.minimum(pu, vu), bu) - eps_a, a_max)
-    lower = np.maximum(np.maximum(np.maximum(pl, vl), bl) + eps_a, -a_max)
-    return AccelerationBox(lower, upper, pu, vu, bu, pl, vl, bl)
+        vu = velocity_limit(dq_hi[j] - vp, T) - e_v[j] / T
+        bu = viability_limit(q_hi[j] - qp, vp + e_v[j], T, b[j])
+        pl = -position_limit(qm - q_lo[j], -vm, T)
+        vl = -velocity_limit(vm - dq_lo[j], T) + e_v[j] / T
+        bl = -viability_limit(qm - q_lo[j], -vm + e_v[j], T, b[j])
+        if viable_start:  # Lemma 7: over the viable set the corner's demand is at most b (or 0 for the velocity)
+            pu, bu, vu = _fmax(pu, -b[j]), _fmax(bu, -b[j]), _fmax(vu, 0.0)
+            pl, bl, vl = _fmin(pl, b[j]), _fmin(bl, b[j]), _fmin(vl, 0.0)
+        out[0, j] = _fmax(_fmax(_fmax(pl, vl), bl) + eps_a[j], -a_max[j])
+        out[1, j] = _fmin(_fmin(_fmin(pu, vu), bu) - eps_a[j], a_max[j])
+        out[2, j], out[3, j], out[4, j], out[5, j], out[6, j], out[7, j] = pu, vu, bu, pl, vl, bl
+    return out
