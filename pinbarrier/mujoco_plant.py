@@ -84,8 +84,7 @@ class MujocoPlant:
         jid = [names.index(n) for n in robot.joint_names]
         self._qadr = np.array([model.jnt_qposadr[j] for j in jid])
         self._vadr = np.array([model.jnt_dofadr[j] for j in jid])
-        if robot.continuous.any():
-            raise ConfigError("MujocoPlant supports revolute and prismatic joints (no continuous joints)")
+        # a continuous joint is a hinge without limits in MuJoCo: one angle in qpos, as the robot's q (not cos, sin)
         # the same rigid-body model: no limits, damping, armature, friction loss, contacts or constraints
         model.jnt_limited[:] = 0
         model.dof_damping[:] = 0.0

@@ -11,7 +11,7 @@ from pinbarrier import seed
 from pinbarrier.mujoco_plant import MujocoPlant, urdf_for_mujoco
 from pinbarrier.simulation import RigidBodyPlant
 
-ROBOTS = ("two_link", "ur5", "panda")
+ROBOTS = ("two_link", "ur5", "panda", "kinova")
 
 
 def _true(robot: pb.Robot, rng: np.random.Generator) -> pb.Robot:

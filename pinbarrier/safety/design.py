@@ -15,6 +15,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..errors import BoundsError
+from ..kernels import jit
+from .plant_set import ms_effort_scale as ms_effort_scale_k
+from .plant_set import ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -109,34 +112,35 @@ def choose_design(
     M0 = robot.mass_matrix(robot.neutral())
     a_ref = np.where(np.isfinite(robot.effort_limit), robot.effort_limit / np.diag(M0), _UNLIMITED_ACCEL)
     q_s, v_s = design_states(bounds, samples, seed)
-    terms = [plant_set.terms(q, v) for q, v in zip(q_s, v_s, strict=True)]
     theta_c = plant_set.theta_center
+    # the bounds at each design state do not depend on the box: built once
+    models = [plant_set.at(plant_set.terms(q, v), theta_c) for q, v in zip(q_s, v_s, strict=True)]
     # G from any torque within the effort limits first, then alternately the box for G and G for the box's torques;
     # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs)
     G_q, G_v = drift_constants(plant_set, bounds)
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
     A = a_ref
     for rounds in (0, 1, 2):
-        A, _ = _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
+        A, _ = _best_box(plant_set, models, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
         G_q, G_v = drift_constants(plant_set, bounds, A)
     margins = np.array(
         [
             _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
-            for t, v in zip(terms, v_s, strict=True)
+            for t, v in zip(models, v_s, strict=True)
         ]
     )
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
 
 
-def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
+def _best_box(plant_set, models, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
     """A common scale on a grid, then per-joint scales by coordinate search, maximising the smallest margin."""
 
     def evaluate(A):  # type: ignore[no-untyped-def]
         margins = np.array(
             [
                 _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
-                for t, v in zip(terms, v_s, strict=True)
+                for t, v in zip(models, v_s, strict=True)
             ]
         )
         return float(np.min(margins.min(axis=0) / a_ref)), margins
@@ -154,52 +158,71 @@ def _best_box(plant_set, terms, theta_c, a_ref, G_q, G_v, v_s, control_period, r
     return A, margins
 
 
-def _margin(plant_set: PlantSet, terms, theta, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
-    r"""Braking room at one design state: with every joint commanded at once within the same box :math:`m`, the
-    deceleration each joint is guaranteed (Lemma 3 additive, or Lemma 5's row bound, whichever is larger) less the
-    drift :math:`\eta`; the best of the boxes :math:`m = cA, cA/2, cA/4` (the filter searches such boxes). No more
-    than the velocity window left by the error either: (Δ2 − δ2 − 4 ε_v)/(4T) − ε (a period's worth of error must
-    fit in a quarter of the velocity range, or the interval is empty mid-range)."""
+def _margin(plant_set: PlantSet, ms, theta, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
+    r"""Braking room at one design state (``ms``, :meth:`PlantSet.at` with the set's centre ``theta``): with every
+    joint commanded at once within the same box :math:`m`, the deceleration each joint is guaranteed (Lemma 3
+    additive, or Lemma 5's row bound, whichever is larger) less the drift :math:`\eta`; the best of the boxes
+    :math:`m = cA, cA/2, cA/4` (the filter searches such boxes) and of this state's own least braking box and wider
+    ones (:func:`least_braking_box`; the filter's search finds it too, §8.5). No more than the velocity window left
+    by the error either: (Δ2 − δ2 − 4 ε_v)/(4T) − ε (a period's worth of error must fit in a quarter of the
+    velocity range, or the interval is empty mid-range)."""
     u = plant_set.uncertainty
-    ms = plant_set.at(terms, theta)
-    m_full = ms.effort_scale(A) * A
-    a_ref = np.where(m_full > 0, A, 1.0)
-    best, best_score = None, -np.inf
-    boxes = [f * m_full for f in (1.0, 0.5, 0.25)]
-    least = least_braking_box(ms, G_q, G_v, dq, u.q_error, u.dq_error, T)
-    if least is not None:  # the filter's search finds this state's own least box too (§8.5): try it and wider ones
-        boxes += [f * least for f in (1.0, 1.5, 2.0, 3.0) if ms.fits_effort(f * least)]
-    for m in boxes:
-        eps, a_mag, eta, ok = ms.over_period(m, G_q, G_v, dq, u.q_error, u.dq_error, T)
-        cap = np.maximum(m - eps, ms.pc.braking_capacity(m, a_mag))
-        err = m - cap  # what the bound takes off a full command
-        room = np.minimum(cap - eta, (window - 4.0 * u.dq_error) / (4.0 * T) - err - eta)
-        room = np.where(ok, room, -np.inf)
-        score = float(np.min(room / a_ref))
-        if best is None or score > best_score:
-            best, best_score = room, score
-    assert best is not None
-    return best
+    f = np.float64
+    args = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), dq.shape)) for x in (u.q_error, u.dq_error))
+    window = np.ascontiguousarray(np.broadcast_to(np.asarray(window, dtype=f), dq.shape))
+    return margin_room(ms, ms.pf, np.asarray(A, dtype=f), G_q, G_v, np.asarray(dq, dtype=f), *args, float(T), window)  # type: ignore[no-any-return]
 
 
 def least_braking_box(ms, G_q, G_v, dq, eps_q, eps_v, T, iterations: int = 60):  # type: ignore[no-untyped-def]
     r"""The least box :math:`m` in which every joint can be guaranteed to brake both ways by more than the drift
     (additive bound or Lemma 5's row bound), by the monotone iteration :math:`m \leftarrow` need(:math:`m`) from 0;
-    None if it leaves the effort box or does not settle."""
+    None if it leaves the effort box or does not settle (:func:`least_braking_box_k`)."""
+    f = np.float64
+    a = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), np.shape(dq))) for x in (dq, eps_q, eps_v))
+    m, found = least_braking_box_k(ms, ms.pf, np.asarray(G_q, f), np.asarray(G_v, f), *a, float(T), int(iterations))
+    return m if found else None
+
+
+@jit
+def least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, iterations):  # type: ignore[no-untyped-def]
+    """:func:`least_braking_box` as ``(m, found)``."""
     m = np.zeros_like(dq)
+    pc = ms.pc
     for _ in range(iterations):
-        eps, a_mag, eta, ok = ms.over_period(m, G_q, G_v, dq, eps_q, eps_v, T)
+        eps, a_mag, eta, ok = ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T)
         if not ok.all():
-            return None
-        p_lo, p_hi, g, o = ms.pc._row(m, a_mag)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            row = np.maximum(o + ms.pc.beta_hi, o - ms.pc.beta_lo) + eta * p_hi
-            row = np.where((p_lo > 0) & (g > 0), row / g, np.inf)
-        need = np.minimum(eps + eta, row)
-        new = np.maximum(m, need * (1.0 + 1e-6))
-        if not (np.isfinite(new).all() and ms.fits_effort(new)):
-            return None
-        if np.allclose(new, m, rtol=1e-6, atol=1e-12):
-            return new
+            return m, False
+        p_lo, p_hi, g, o = pc_row(pc, m, a_mag)
+        row = np.maximum(o + pc.beta_hi, o - pc.beta_lo) + eta * p_hi
+        row = np.where((p_lo > 0) & (g > 0), row / g, np.inf)
+        new = np.maximum(m, np.minimum(eps + eta, row) * (1.0 + 1e-6))
+        if not (np.isfinite(new).all() and ms_fits_effort(ms, new)):
+            return m, False
+        if (np.abs(new - m) <= 1e-12 + 1e-6 * np.abs(m)).all():  # np.allclose(new, m, rtol=1e-6, atol=1e-12)
+            return new, True
         m = new
-    return None
+    return m, False
+
+
+@jit
+def margin_room(ms, pf, A, G_q, G_v, dq, eps_q, eps_v, T, window):  # type: ignore[no-untyped-def]
+    """:func:`_margin`'s room, compiled."""
+    m_full = ms_effort_scale_k(ms, A) * A
+    a_ref = np.where(m_full > 0, A, 1.0)
+    boxes = [m_full, 0.5 * m_full, 0.25 * m_full]
+    least, found = least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, 60)
+    if found:
+        for f in (1.0, 1.5, 2.0, 3.0):
+            if ms_fits_effort(ms, f * least):
+                boxes.append(f * least)
+    best, best_score = np.full_like(dq, -np.inf), -np.inf
+    for i, m in enumerate(boxes):
+        eps, a_mag, eta, ok = ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T)
+        cap = np.maximum(m - eps, pc_braking_capacity(ms.pc, m, a_mag))
+        err = m - cap  # what the bound takes off a full command
+        room = np.minimum(cap - eta, (window - 4.0 * eps_v) / (4.0 * T) - err - eta)
+        room = np.where(ok, room, -np.inf)
+        score = np.min(room / a_ref)
+        if i == 0 or score > best_score:
+            best, best_score = room, score
+    return best

@@ -117,7 +117,6 @@ class SafetyFilter:
             np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
             for x in (self.b, 0.0, uncertainty.q_error, uncertainty.dq_error, np.inf, 2.0 * uncertainty.dq_error)
         )
-        self._theta_urdf = robot.theta  # a property that builds the vector
         self._eff_tol = robot.effort_limit * (1 + 1e-12)
         self._design_args = tuple(
             np.asarray(x, dtype=f) for x in (self.design.accel_limit, self.design.G_q, self.design.G_v)
@@ -174,12 +173,15 @@ class SafetyFilter:
             tau_n = np.asarray(tau_nominal, dtype=float)
             if terms is None or tau_n.shape != (n,):
                 raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
-            M_e, h_e = self.plant_set.model(terms, self._theta_urdf if theta_hat is None else theta_hat)
-            try:
-                a_star = np.linalg.solve(M_e, tau_n - h_e)
-            except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
-                M_u, h_u = self.plant_set.model(terms, self._theta_urdf)
-                a_star = np.linalg.solve(M_u, tau_n - h_u)
+            a_star = None
+            if theta_hat is not None:
+                M_e, h_e = self.plant_set.model(terms, theta_hat)
+                try:
+                    a_star = np.linalg.solve(M_e, tau_n - h_e)
+                except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
+                    pass
+            if a_star is None:  # the URDF model, whose inverse mass matrix the terms hold
+                a_star = terms.N @ (tau_n - terms.h_link.sum(axis=1))
         a_nom = np.asarray(a_star, dtype=float)
         for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
             if x.shape != (n,):

@@ -166,12 +166,7 @@ class Preconditioned(NamedTuple):
         r"""Lemma 5 (ii) read the other way: the largest :math:`D_j` such that :math:`a^*_j = -m_j` gives
         :math:`a^{(m)}_j \le -D_j` and :math:`a^*_j = m_j` gives :math:`a^{(m)}_j \ge D_j`, for every plant
         (negative: not even 0 can be guaranteed). ``-inf`` where the row bound does not apply."""
-        p_lo, p_hi, g, o = self._row(m, a_mag)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            up = g * m - o - self.beta_hi  # a* = -m: P_jj a_j <= -up
-            dn = g * m - o + self.beta_lo  # a* = +m: P_jj a_j >= dn
-            cap = np.minimum(np.where(up >= 0, up / p_hi, up / p_lo), np.where(dn >= 0, dn / p_hi, dn / p_lo))
-        return np.where((p_lo > 0) & (g > 0) & np.isfinite(cap), cap, -np.inf)
+        return pc_braking_capacity(self, np.asarray(m, dtype=float), np.asarray(a_mag, dtype=float))  # type: ignore[no-any-return]
 
     def _row(self, m: FloatArray, a_mag: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o` (:func:`pc_row`)."""
@@ -201,6 +196,16 @@ def pc_row(pc, m, a_mag):  # type: ignore[no-untyped-def]
     P_off = np.maximum(np.abs(pc.P_lo), np.abs(pc.P_hi))
     o = P_off @ a_mag - np.diag(P_off) * a_mag + np.abs(pc.RMh) @ m - np.abs(g) * m
     return np.diag(pc.P_lo).copy(), np.diag(pc.P_hi).copy(), g, o
+
+
+@jit
+def pc_braking_capacity(pc, m, a_mag):  # type: ignore[no-untyped-def]
+    """:meth:`Preconditioned.braking_capacity` (Lemma 5 (ii) read the other way)."""
+    p_lo, p_hi, g, o = pc_row(pc, m, a_mag)
+    up = g * m - o - pc.beta_hi  # a* = -m: P_jj a_j <= -up
+    dn = g * m - o + pc.beta_lo  # a* = +m: P_jj a_j >= dn
+    cap = np.minimum(np.where(up >= 0, up / p_hi, up / p_lo), np.where(dn >= 0, dn / p_hi, dn / p_lo))
+    return np.where((p_lo > 0) & (g > 0) & np.isfinite(cap), cap, -np.inf)
 
 
 @jit
@@ -547,10 +552,13 @@ def _cross(a, b):  # type: ignore[no-untyped-def]
 
 @jit
 def _point_jacobian(J, c):  # type: ignore[no-untyped-def]
-    """Translational Jacobian of the point ``c`` (joint-frame offset in J's axes): :math:`J_v - [c]_\\times J_\\omega`."""
-    Jc = J[:3].copy()
+    """Translational Jacobian of the point ``c`` (joint-frame offset in J's axes): :math:`J_v - [c]_\times J_\\omega`."""
+    Jc = np.empty((3, J.shape[1]))
     for k in range(J.shape[1]):
-        Jc[:, k] -= _cross(c, J[3:, k].copy())
+        wx, wy, wz = J[3, k], J[4, k], J[5, k]
+        Jc[0, k] = J[0, k] - (c[1] * wz - c[2] * wy)
+        Jc[1, k] = J[1, k] - (c[2] * wx - c[0] * wz)
+        Jc[2, k] = J[2, k] - (c[0] * wy - c[1] * wx)
     return Jc
 
 
@@ -567,9 +575,22 @@ def point_kinematics(J, R, c0, acc_lin, acc_ang, w):  # type: ignore[no-untyped-
 def max_corner_eigenvalue(J, N, corners):  # type: ignore[no-untyped-def]
     r""":math:`\max_c \lambda_{\max}(J_c N J_c^T)` over the corners ``c`` of the payload's centre box (Lemma 1)."""
     best = 0.0
+    n = N.shape[0]
+    S = np.empty((3, 3))
     for r in range(corners.shape[0]):
         Jc = _point_jacobian(J, corners[r])
-        best = max(best, largest_eigenvalue_3(Jc @ N @ Jc.T))
+        JN = np.zeros((3, n))
+        for a in range(3):
+            for i in range(n):
+                for k in range(n):
+                    JN[a, k] += Jc[a, i] * N[i, k]
+        for a in range(3):
+            for b in range(3):
+                x = 0.0
+                for k in range(n):
+                    x += JN[a, k] * Jc[b, k]
+                S[a, b] = x
+        best = max(best, largest_eigenvalue_3(0.5 * (S + S.T)))
     return best
 
 
