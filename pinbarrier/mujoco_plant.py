@@ -55,7 +55,9 @@ def urdf_for_mujoco(robot: Robot) -> str:
                     )
             joint.set("type", "fixed")
     mj = ET.SubElement(root, "mujoco")
-    ET.SubElement(mj, "compiler", {"discardvisual": "true", "fusestatic": "true", "balanceinertia": "false"})
+    # balanceinertia only lets MuJoCo's compiler accept a URDF whose principal moments break A + B >= C by rounding
+    # (pybullet's xArm6): MujocoPlant then overwrites every body's inertia with the robot's own (Pinocchio's) values
+    ET.SubElement(mj, "compiler", {"discardvisual": "true", "fusestatic": "true", "balanceinertia": "true"})
     text = ET.tostring(root, encoding="unicode")
     for d in robot.package_dirs:
         text = re.sub(r"package://", str(Path(d)) + "/", text)

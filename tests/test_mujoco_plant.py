@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import load_robot
@@ -85,3 +87,25 @@ def test_robot_without_urdf_is_refused() -> None:
     bare = pb.Robot(robot.model.copy(), name="bare")
     with pytest.raises(pb.URDFError, match="URDF"):
         MujocoPlant(bare)
+
+
+PYBULLET_DATA = Path(__file__).resolve().parents[1] / ".cache" / "pybullet_data"
+
+
+@pytest.mark.parametrize("rel", ["xarm/xarm6_robot.urdf", "kuka_iiwa/model.urdf", "franka_panda/panda.urdf"])
+def test_urdfs_nobody_here_wrote_match_pinocchio(rel: str) -> None:
+    """pybullet's URDFs, xArm6's inertias breaking the triangle inequality by rounding included: MuJoCo's compiler
+    takes them (balanceinertia), and the plant's dynamics are the robot's own."""
+    path = PYBULLET_DATA / rel
+    if not path.exists():
+        pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py`")
+    robot = pb.Robot.from_urdf(path)
+    plant = MujocoPlant(robot)
+    rng = np.random.default_rng(3)
+    lo, up = robot.lower, robot.upper
+    for _ in range(5):
+        q = lo + (up - lo) * rng.random(robot.nv)
+        dq = rng.normal(size=robot.nv)
+        M, b = robot.mass_matrix(q), robot.inverse_dynamics(q, dq, np.zeros(robot.nv))
+        np.testing.assert_allclose(plant.mass_matrix(q), M, rtol=0, atol=1e-12 * np.abs(M).max())
+        np.testing.assert_allclose(plant.bias(q, dq), b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
