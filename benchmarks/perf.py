@@ -220,15 +220,23 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     facts["floor"] = T / per_period
     walls: dict[str, float] = {}
     messages: dict[str, str] = {}
-    for law in ("slotine_li", "barrier"):  # warm-up: imports, numba's kernel cache, first allocations
-        pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, plant=plant)
+    # the certified law: its declared set (certified_set), on a plant inside it (the set's payload, centre box)
+    u = certified_set(r)
+    kwargs: dict[str, dict[str, Any]] = {
+        "slotine_li": {"plant": plant},
+        "barrier": {"plant": plant},
+        # this fast motion is not certifiable for the set (the run says so); the layer works every sample alike
+        "certified": {"plant": r.with_payload(u.payload_mass), "uncertainty": u, "allow_uncertified": True},
+    }
+    for law, kw in kwargs.items():  # warm-up: imports, numba's kernel cache, first allocations
+        pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, **kw)
     for _ in range(repeats):  # interleaved: a burst of load hits every candidate alike
-        for law in ("slotine_li", "barrier"):
+        for law, kw in kwargs.items():
             t0 = time.perf_counter()
-            res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, plant=plant)
+            res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, **kw)
             walls[law] = min(walls.get(law, np.inf), time.perf_counter() - t0)
             messages[law] = res.message
-    for law in ("slotine_li", "barrier"):
+    for law in kwargs:
         speed = duration / walls[law]
         facts[law] = speed
         rows.append([law, f"**{speed:.1f}×**", f"{facts['floor']:.0f}×", messages[law][:40]])
@@ -397,7 +405,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- Panda certified step ≤ 6 regressor calls (issue 10): "
         f"{goal(panda['certified'] / panda['floor'], 6.0, True)}",
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
-        f"slotine_li {goal(sim['slotine_li'], 20.0, False)}",
+        f"slotine_li {goal(sim['slotine_li'], 20.0, False)}; certified (issue 10) {goal(sim['certified'], 20.0, False)}",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
         f"processes {goal(scale['processes'], 1.8, False)}",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
@@ -421,8 +429,10 @@ a payload of 1 % of the moving mass). Random states inside 80 % of the bounds.
 {step_md}
 
 **Simulation speed**: simulated seconds per wall second, `pb.track` of the Panda (1 kg payload on
-the plant), 10 s at 1 kHz, 2 RK4 substeps, one core, everything included; best of {sim_repeats}
-interleaved runs. "Pinocchio floor": the
+the plant; for the certified law its declared set's payload, 1 % of the moving mass, since the certificate
+refuses a plant outside the set; the motion is too fast to be certified for that set, so the run is made with
+`allow_uncertified=True`: the layer does the same work at every sample), 10 s at 1 kHz, 2 RK4 substeps, one
+core, everything included (the certificate too); best of {sim_repeats} interleaved runs. "Pinocchio floor": the
 same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.
 
 {sim_md}
