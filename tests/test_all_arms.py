@@ -189,3 +189,56 @@ def test_pybullet_panda_crossing_is_the_infeasible_trajectory() -> None:
     bounds = finite_bounds(robot)
     s = pb.track(robot, pb.SumOfSines.within(bounds, fraction=0.5), duration=1.0, bounds=bounds).summary()
     assert s["inside"] and s["saturated_fraction"] == 0.0 and max(s["peak_torque_ratio"]) < 1.0, s
+
+
+# ---------------------------------------------------------------- the certified layer on every arm (issue 10)
+def certified_layer_runs(robot: pb.Robot, seed: int = 0) -> None:
+    """The compiled safety layer on one arm: design, 20 filter steps at random states inside the bounds (chained
+    and not), and a certificate of a slow motion. Every torque finite and within the effort limits; certified or
+    not, nothing raises."""
+    from pinbarrier.safety import SafetyFilter, Uncertainty, certify, moving_mass
+
+    b = finite_bounds(robot)
+    bounds = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    u = Uncertainty.for_robot(robot, scale=(0.98, 1.02), payload_mass=0.01 * moving_mass(robot))
+    f = SafetyFilter(robot, bounds, u, 1e-3)
+    rng = np.random.default_rng(seed)
+    mid, half = 0.5 * (bounds.q_lower + bounds.q_upper), 0.5 * (bounds.q_upper - bounds.q_lower)
+    eff = robot.effort_limit
+    for i in range(20):
+        q = mid + 0.8 * half * rng.uniform(-1, 1, robot.nv)
+        dq = 0.8 * bounds.dq_upper * rng.uniform(-1, 1, robot.nv)
+        step = f.step(q, dq, a_star=rng.normal(0.0, 5.0, robot.nv), successor=bool(i % 2))
+        assert np.isfinite(step.tau).all() and (np.abs(step.tau) <= eff * (1 + 1e-9)).all(), (robot.name, step)
+        assert np.isfinite(step.a_cmd).all() and isinstance(step.certified, bool)
+    desired = pb.SumOfSines.within(bounds, 0.3, 0.2)
+    q0, dq0, _ = desired(0.0)
+    cert = certify(robot, bounds, u, desired, q0, dq0, 1e-3, duration=0.5, design=f.design, remedies=False)
+    assert isinstance(cert.ok, bool) and (cert.ok or cert.findings), robot.name
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        *(pytest.param(n, id=n) for n in EXAMPLE_ROBOT_DATA_ARMS),
+        *(pytest.param(f"pybullet:{n}", id=f"pybullet_{n}") for n in PYBULLET_ARMS),
+    ],
+)
+def test_certified_layer_runs_on_every_arm(name: str) -> None:
+    if name.startswith("pybullet:"):
+        rel, locked = PYBULLET_ARMS[name.split(":", 1)[1]]
+        path = PYBULLET_DATA / rel
+        if not path.is_file():
+            pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py` (downloads the pybullet wheel)")
+    else:
+        rel, locked = EXAMPLE_ROBOT_DATA_ARMS[name]
+        path = pb.example_robot_data_dir() / rel
+    certified_layer_runs(load_quietly(path, locked))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_certified_layer_runs_on_generated_arms(tmp_path: Path, seed: int) -> None:
+    rng = np.random.default_rng(2000 + seed)
+    path = tmp_path / f"random_{seed}.urdf"
+    path.write_text(random_arm_urdf(rng, 1 + seed))  # 1 to 6 joints
+    certified_layer_runs(pb.Robot.load(path), seed)

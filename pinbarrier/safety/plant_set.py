@@ -400,7 +400,8 @@ class PlantSet:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
         r, n = self.robot, self.robot.nv
         qc = r.configuration(np.asarray(q, dtype=float))
-        Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, np.asarray(dq, dtype=float), self._zero).copy()
+        Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, np.asarray(dq, dtype=float), self._zero)
+        Y0 = np.array(Y0, dtype=float).reshape(n, 10 * self.nb)  # (1, 10) comes back 1-D on a one-joint arm
         YM = np.empty((n, n, 10 * self.nb))
         for k in range(n):
             YM[k] = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, self._zero, self._eye[k])
@@ -416,7 +417,7 @@ class PlantSet:
         ``computeJointJacobians`` at ``qc`` (:meth:`terms` does it)."""
         r, jid, frame = self.robot, self.L + 1, pin.LOCAL_WORLD_ALIGNED
         pin.forwardKinematics(r.model, r.data, qc, dq, self._zero)
-        J = pin.getJointJacobian(r.model, r.data, jid, frame)
+        J = self._jacobian(jid, frame)
         acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
         w = pin.getVelocity(r.model, r.data, jid, frame).angular
         J0, alpha0, spin = point_kinematics(J, r.data.oMi[jid].rotation, self._c0, acc.linear, acc.angular, w)
@@ -497,8 +498,13 @@ class PlantSet:
         u, r = self.uncertainty, self.robot
         if u.payload_mass == 0:
             return 0.0
-        J = pin.getJointJacobian(r.model, r.data, self.L + 1, pin.LOCAL)
+        J = self._jacobian(self.L + 1, pin.LOCAL)
         return float(u.payload_mass * max_corner_eigenvalue(J, N, self._corners))
+
+    def _jacobian(self, jid: int, frame: pin.ReferenceFrame) -> FloatArray:
+        """Joint ``jid``'s (6, n) Jacobian after ``computeJointJacobians`` (a (6, 1) one comes back 1-D)."""
+        r = self.robot
+        return np.array(pin.getJointJacobian(r.model, r.data, jid, frame), dtype=float).reshape(6, r.nv)
 
     def model(self, terms: StateTerms, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         r""":math:`(\hat M(q_m), \hat h(x_m))` of the parameters ``theta`` from the shared regressor pieces."""
