@@ -495,7 +495,7 @@ class PlantSet:
         :math:`m_{\max}\max_c \lambda_{\max}(J_c N J_c^T)`, :math:`J_c` the point's translational Jacobian; the
         maximum over the centre box is at a corner (the map is convex in :math:`c`). After ``computeJointJacobians``
         at the state's configuration (:meth:`terms` does it)."""
-        u, r = self.uncertainty, self.robot
+        u = self.uncertainty
         if u.payload_mass == 0:
             return 0.0
         J = self._jacobian(self.L + 1, pin.LOCAL)
