@@ -252,7 +252,7 @@ def campaign(
     mujoco: int = 0,
     first: int = 0,
 ) -> None:
-    rows = [json.loads(x) for x in cache.read_text().splitlines()] if cache.is_file() else []
+    rows = read_rows(cache)
     sets_path = cache.with_suffix(".sets.json")
     sets = json.loads(sets_path.read_text()) if sets_path.is_file() else {}
     for name in arms:
@@ -260,7 +260,7 @@ def campaign(
             sets[name] = choose_set(name)
             sets_path.write_text(json.dumps(sets, indent=1))
             print(json.dumps(sets[name]), flush=True)
-    done = {_key(r) for r in rows}
+    done = {_key(r) for r in rows if "mujoco_error" not in r}  # a MuJoCo plant that failed to build is retried
     jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "pinocchio")
             for i in range(first, trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
     jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "mujoco")
@@ -278,8 +278,14 @@ def campaign(
                 out.flush()
 
 
+def read_rows(cache: Path) -> list[dict[str, Any]]:
+    """The cache's rows, the last one of each trial (a retried trial appends a row)."""
+    rows = [json.loads(x) for x in cache.read_text().splitlines()] if cache.is_file() else []
+    return list({_key(r): r for r in rows}.values())
+
+
 def table(cache: Path, arms: list[str] | None = None) -> str:
-    rows = [json.loads(x) for x in cache.read_text().splitlines()]
+    rows = read_rows(cache)
     sets = json.loads(cache.with_suffix(".sets.json").read_text())
     names = [a for a in (arms or ARM_NAMES) if any(r["arm"] == a for r in rows)]
     out = [
