@@ -86,28 +86,36 @@ def run_barrier(robot: pb.Robot, duration: float, known_crossing: str | None = N
     return result
 
 
-def load_quietly(path: Path, locked: tuple[str, ...]) -> pb.Robot:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pb.PinbarrierWarning)  # limits read as "none" are checked below
-        return pb.Robot.load(path, locked)
-
-
-@pytest.mark.parametrize(
+SHIPPED_ARMS = pytest.mark.parametrize(
     "name",
     [
         *(pytest.param(n, id=n) for n in EXAMPLE_ROBOT_DATA_ARMS),
         *(pytest.param(f"pybullet:{n}", id=f"pybullet_{n}") for n in PYBULLET_ARMS),
     ],
 )
-def test_arm_loads_by_path_and_tracks_one_second(name: str) -> None:
+
+
+def shipped_arm(name: str) -> tuple[Path, tuple[str, ...]]:
+    """The URDF path and the joints to lock of an example-robot-data or ``pybullet:`` arm (skip if absent)."""
     if name.startswith("pybullet:"):
         rel, locked = PYBULLET_ARMS[name.split(":", 1)[1]]
         path = PYBULLET_DATA / rel
         if not path.is_file():
             pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py` (downloads the pybullet wheel)")
-    else:
-        rel, locked = EXAMPLE_ROBOT_DATA_ARMS[name]
-        path = pb.example_robot_data_dir() / rel
+        return path, locked
+    rel, locked = EXAMPLE_ROBOT_DATA_ARMS[name]
+    return pb.example_robot_data_dir() / rel, locked
+
+
+def load_quietly(path: Path, locked: tuple[str, ...]) -> pb.Robot:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pb.PinbarrierWarning)  # limits read as "none" are checked below
+        return pb.Robot.load(path, locked)
+
+
+@SHIPPED_ARMS
+def test_arm_loads_by_path_and_tracks_one_second(name: str) -> None:
+    path, locked = shipped_arm(name)
     robot = load_quietly(path, locked)
     assert robot.nv >= 2 and robot.locked_joints == locked
     assert not set(locked) & set(robot.joint_names)
@@ -217,23 +225,9 @@ def certified_layer_runs(robot: pb.Robot, seed: int = 0) -> None:
     assert isinstance(cert.ok, bool) and (cert.ok or cert.findings), robot.name
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        *(pytest.param(n, id=n) for n in EXAMPLE_ROBOT_DATA_ARMS),
-        *(pytest.param(f"pybullet:{n}", id=f"pybullet_{n}") for n in PYBULLET_ARMS),
-    ],
-)
+@SHIPPED_ARMS
 def test_certified_layer_runs_on_every_arm(name: str) -> None:
-    if name.startswith("pybullet:"):
-        rel, locked = PYBULLET_ARMS[name.split(":", 1)[1]]
-        path = PYBULLET_DATA / rel
-        if not path.is_file():
-            pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py` (downloads the pybullet wheel)")
-    else:
-        rel, locked = EXAMPLE_ROBOT_DATA_ARMS[name]
-        path = pb.example_robot_data_dir() / rel
-    certified_layer_runs(load_quietly(path, locked))
+    certified_layer_runs(load_quietly(*shipped_arm(name)))
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -22,11 +22,8 @@ def _true(robot: pb.Robot, rng: np.random.Generator) -> pb.Robot:
     return robot.with_parameters(robot.theta * scale).with_payload(2.0, (0.03, -0.02, 0.05))
 
 
-@pytest.mark.parametrize("name", ROBOTS)
-def test_mass_matrix_and_bias_match_pinocchio(name: str) -> None:
-    rng = np.random.default_rng(1)
-    robot = _true(load_robot(name), rng)
-    plant = MujocoPlant(robot)
+def assert_same_dynamics(plant: MujocoPlant, robot: pb.Robot, rng: np.random.Generator) -> None:
+    """MuJoCo's M(q) and bias equal Pinocchio's to 1e-12 at 5 random states (±π where a joint has no range)."""
     lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
     up = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
     for _ in range(5):
@@ -35,6 +32,13 @@ def test_mass_matrix_and_bias_match_pinocchio(name: str) -> None:
         M, b = robot.mass_matrix(q), robot.inverse_dynamics(q, dq, np.zeros(robot.nv))
         np.testing.assert_allclose(plant.mass_matrix(q), M, rtol=0, atol=1e-12 * np.abs(M).max())
         np.testing.assert_allclose(plant.bias(q, dq), b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_mass_matrix_and_bias_match_pinocchio(name: str) -> None:
+    rng = np.random.default_rng(1)
+    robot = _true(load_robot(name), rng)
+    assert_same_dynamics(MujocoPlant(robot), robot, rng)
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -100,12 +104,4 @@ def test_urdfs_nobody_here_wrote_match_pinocchio(rel: str) -> None:
     if not path.exists():
         pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py`")
     robot = pb.Robot.from_urdf(path)
-    plant = MujocoPlant(robot)
-    rng = np.random.default_rng(3)
-    lo, up = robot.lower, robot.upper
-    for _ in range(5):
-        q = lo + (up - lo) * rng.random(robot.nv)
-        dq = rng.normal(size=robot.nv)
-        M, b = robot.mass_matrix(q), robot.inverse_dynamics(q, dq, np.zeros(robot.nv))
-        np.testing.assert_allclose(plant.mass_matrix(q), M, rtol=0, atol=1e-12 * np.abs(M).max())
-        np.testing.assert_allclose(plant.bias(q, dq), b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+    assert_same_dynamics(MujocoPlant(robot), robot, np.random.default_rng(3))
