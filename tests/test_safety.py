@@ -767,3 +767,33 @@ def test_largest_eigenvalue_3_matches_lapack(seed: int, log_scale: float) -> Non
     for S in (A @ A.T, np.diag(np.abs(np.diag(A))), np.eye(3) * abs(A[0, 0]) + 1e-9 * A @ A.T):
         lam = float(np.linalg.eigvalsh(S)[-1])
         assert abs(largest_eigenvalue_3(S) - lam) <= 1e-12 * abs(lam) + 1e-300
+
+
+def test_certificate_format_groups_repeated_findings() -> None:
+    """A failed braking check fails the later checks on many joints: the text shows two findings of each check in
+    full and names the joints of the rest; ``findings`` keeps every one."""
+    from pinbarrier.safety import Certificate, Finding
+
+    fs = tuple(Finding("start", f"j{k}", 0.0, 1.0, 0.5, f"message {k}", "remedy") for k in range(5))
+    fs += (Finding("braking", "j0", None, -1.0, 0.0, "no braking left", "see the notes"),)
+    cert = Certificate(False, fs, ("a payload of at most 1 kg would pass",), np.zeros(5), None, None, 0.1)
+    text = cert.format()
+    assert "message 0" in text and "message 1" in text and "message 2" not in text
+    assert "[start] and 3 more like these, on 'j2', 'j3', 'j4'" in text
+    assert "no braking left" in text and "note: a payload of at most 1 kg would pass" in text
+    assert len(cert.findings) == 6 and "message 4" in cert.format(per_check=10)
+
+
+def test_certified_example_runs(tmp_path: Path) -> None:
+    """examples/certified.py: a refused set (with the payload that would pass), then a certified run inside."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, str(root / "examples" / "certified.py"), "--duration", "1", "--no-plots", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, check=True,
+    ).stdout  # fmt: skip
+    assert "NOT CERTIFIED" in out and "would pass the braking check" in out
+    assert "certified: True; uncertified samples: 0" in out and "inside: True" in out
+    assert (tmp_path / "certified.npz").is_file()

@@ -67,10 +67,20 @@ class Certificate(NamedTuple):
     safety_filter: SafetyFilter | None
     elapsed: float  # s
 
-    def format(self) -> str:
+    def format(self, per_check: int = 2) -> str:
+        """The verdict, then per check (in the order found) its first ``per_check`` findings in full and the
+        joints of the rest (a failed braking check makes every later check fail on many joints; ``findings``
+        keeps them all), then the notes (remedies included)."""
         head = "CERTIFIED" if self.ok else "NOT CERTIFIED"
         lines = [f"{head} ({self.elapsed:.2f} s)"]
-        lines += [f"  {f}" for f in self.findings]
+        groups: dict[str, list[Finding]] = {}
+        for f in self.findings:
+            groups.setdefault(f.check, []).append(f)
+        for check, fs in groups.items():
+            lines += [f"  {f}" for f in fs[:per_check]]
+            if len(fs) > per_check:
+                rest = ", ".join(dict.fromkeys(repr(f.joint) for f in fs[per_check:]))
+                lines.append(f"  [{check}] and {len(fs) - per_check} more like these, on {rest} (all in .findings)")
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
