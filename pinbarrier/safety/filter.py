@@ -15,6 +15,10 @@ If no candidate has a non-empty interval, the state is *not certified*: the filt
 torque (per joint the nominal command clipped into its interval where that is not empty, else the middle of
 the empty interval, within the effort box), and records ``certified = False``; Theorem 1 says nothing about
 that sample.
+
+The interval of a box (:func:`certified_interval`) and the box search (:func:`search_box`) are compiled
+(numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`; :class:`SafetyFilter` gathers
+Pinocchio's terms in Python and calls them.
 """
 
 from __future__ import annotations

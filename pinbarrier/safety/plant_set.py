@@ -7,12 +7,18 @@ the set would have at :math:`x_m` under :math:`\tau + \tau_{ext}` is
 
 .. math:: a^{(m)} = a^* + M_p(q_m)^{-1}\big(\underbrace{Y(x_m, a^*)(\hat\theta - \theta_p)}_{r} + \tau_{ext}\big).
 
-:func:`residual_bound` bounds :math:`|r_i| + e_i \le \rho_i` over every :math:`s_l`, payload mass and
+:func:`torque_box` bounds :math:`|r_i| + e_i \le \rho_i` over every :math:`s_l`, payload mass and
 centre of the set and every :math:`|a^*_k| \le \bar A_k` (exact per link, interval arithmetic for the
-payload's centre); :func:`model_error` turns it into
+payload's centre); :func:`acceleration_error` (Lemma 2) turns it into
 :math:`|a^{(m)}_j - a^*_j| \le \varepsilon^m_j = \sigma^{-1}\sqrt{N_{jj}\,\rho^T|N|\rho}` with
 :math:`N = M(q_m)^{-1}` of the URDF model, using :math:`M_p \succeq \sigma M` (each body's
 contribution :math:`J_l^T I_l J_l` is PSD and is scaled by :math:`s_l \ge \sigma`; the payload's is PSD).
+Lemma 3 and 5 are :func:`preconditioned_terms` and the ``pc_*`` functions, Lemma 6 :func:`payload_force_terms`
+and ``pf_*``.
+
+Every bound is one numba-compiled function over float arrays (:func:`pinbarrier.kernels.jit`): the
+NamedTuple methods below call it, and so do the filter's search (:mod:`.filter`) and the design
+(:mod:`.design`), so each is written once. Pinocchio's calls (:meth:`PlantSet.terms`) stay in Python.
 """
 
 from __future__ import annotations
