@@ -12,8 +12,9 @@ recursive algorithms and its RK4 integrator. It is the *same rigid-body model*:
   Pinocchio robot's inertias (so a true plant with parameter errors and a payload,
   :meth:`Robot.with_parameters` / :meth:`Robot.with_payload`, is reproduced exactly): a body frame
   of MuJoCo's URDF import is the child link frame, which is Pinocchio's joint frame;
-* MuJoCo's joint limits, damping, armature, friction loss, contacts and all constraints are
-  disabled; torques enter as generalised forces (``qfrc_applied``).
+* MuJoCo's joint limits, damping, friction loss, contacts and all constraints are disabled; each
+  joint's armature is the robot's (``model.armature``, 0 unless set: Pinocchio's mass matrix includes
+  it); torques enter as generalised forces (``qfrc_applied``).
 
 Then :math:`M(q)` (``mj_fullM``) and the bias :math:`C(q,\dot q)\dot q + g(q)` (``qfrc_bias``) agree
 with Pinocchio's to about 1e-14 relative (``tests/test_mujoco_plant.py`` checks this).
@@ -87,10 +88,12 @@ class MujocoPlant:
         self._qadr = np.array([model.jnt_qposadr[j] for j in jid])
         self._vadr = np.array([model.jnt_dofadr[j] for j in jid])
         # a continuous joint is a hinge without limits in MuJoCo: one angle in qpos, as the robot's q (not cos, sin)
-        # the same rigid-body model: no limits, damping, armature, friction loss, contacts or constraints
+        # the same rigid-body model: no limits, damping, friction loss, contacts or constraints; the robot's own
+        # armature (rotor inertia), which Pinocchio's crba, aba and rnea include
         model.jnt_limited[:] = 0
         model.dof_damping[:] = 0.0
         model.dof_armature[:] = 0.0
+        model.dof_armature[self._vadr] = np.asarray(robot.model.armature, dtype=float)
         model.dof_frictionloss[:] = 0.0
         model.opt.disableflags |= int(
             mujoco.mjtDisableBit.mjDSBL_CONTACT

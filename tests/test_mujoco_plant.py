@@ -105,3 +105,16 @@ def test_urdfs_nobody_here_wrote_match_pinocchio(rel: str) -> None:
         pytest.skip(f"{path} absent: run `python tests/fetch_pybullet_data.py`")
     robot = pb.Robot.from_urdf(path)
     assert_same_dynamics(MujocoPlant(robot), robot, np.random.default_rng(3))
+
+
+def test_armature_is_the_robots_own() -> None:
+    """Rotor inertia set on the robot (``model.armature``; Pinocchio's crba, aba and rnea include it) is MuJoCo's
+    armature too, so both plants still have the same dynamics."""
+    robot = load_robot("ur5").copy()
+    robot.model.armature[:] = np.linspace(0.01, 0.06, robot.nv)
+    rng = np.random.default_rng(4)
+    assert_same_dynamics(MujocoPlant(robot), robot, rng)
+    q = robot.neutral()
+    np.testing.assert_allclose(
+        np.diag(robot.mass_matrix(q)) - np.diag(load_robot("ur5").mass_matrix(q)), robot.model.armature, atol=1e-12
+    )
