@@ -279,6 +279,28 @@ class Robot:
         theta[10 * (j - 1) : 10 * j] += extra.toDynamicParameters()
         return self.with_parameters(theta)
 
+    def with_armature(self, armature: ArrayLike) -> Robot:
+        """A copy whose joints have the rotor inertia ``armature`` (kg m², or kg for a prismatic joint; one number
+        for every joint, or one per joint). URDF has no field for it; Pinocchio's mass matrix, forward and inverse
+        dynamics, the simulated plants and the safety layer include it (the regressor, and so the nominal laws'
+        parameter model, do not). A larger reflected inertia makes a payload's share of a light wrist smaller,
+        which is what limits the certified payload (docs/theory.md §8.7)."""
+        scalar = np.ndim(armature) == 0
+        values = check_vector(
+            np.full(self.nv, check_number(armature, "armature")) if scalar else armature, self.nv, "armature",
+            self.joint_names,
+        )  # fmt: skip
+        bad = np.flatnonzero(values < 0)
+        if bad.size:
+            j = int(bad[0])
+            raise ConfigError(
+                f"armature of joint {self.joint_names[j]!r} is {values[j]} (rotor inertia); it must be >= 0 (kg m^2)"
+            )
+        out = self.copy()
+        out.model.armature[:] = values
+        out._model_nog.armature[:] = values
+        return out
+
     def _joint_id(self, name: str) -> int:
         if name not in self.joint_names:
             raise JointError(f"unknown joint {name!r}; joints are {list(self.joint_names)}")

@@ -110,8 +110,7 @@ def test_urdfs_nobody_here_wrote_match_pinocchio(rel: str) -> None:
 def test_armature_is_the_robots_own() -> None:
     """Rotor inertia set on the robot (``model.armature``; Pinocchio's crba, aba and rnea include it) is MuJoCo's
     armature too, so both plants still have the same dynamics."""
-    robot = load_robot("ur5").copy()
-    robot.model.armature[:] = np.linspace(0.01, 0.06, robot.nv)
+    robot = load_robot("ur5").with_armature(np.linspace(0.01, 0.06, 6))
     rng = np.random.default_rng(4)
     assert_same_dynamics(MujocoPlant(robot), robot, rng)
     q = robot.neutral()

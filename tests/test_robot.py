@@ -267,3 +267,23 @@ def test_frame_placement(two_link: pb.Robot) -> None:
     assert p0.shape == (3,) and not np.allclose(p0, p1)
     with pytest.raises(pb.JointError, match="nope"):
         two_link.frame_placement(np.zeros(2), frame="nope")
+
+
+def test_with_armature_adds_rotor_inertia_and_refuses_bad_values() -> None:
+    """``with_armature``: one number or one per joint, on the mass matrix's diagonal (the original untouched);
+    a negative, non-finite or misshaped value is a PinbarrierError naming the joint."""
+    r = pb.Robot.from_example("ur5")
+    q = r.neutral()
+    a = r.with_armature([0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+    np.testing.assert_allclose(np.diag(a.mass_matrix(q) - r.mass_matrix(q)), [0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+    assert (r.model.armature == 0).all() and (r.with_armature(0.5).model.armature == 0.5).all()
+    tau = a.inverse_dynamics(q, np.zeros(6), np.ones(6))
+    np.testing.assert_allclose(a.mass_matrix(q) @ np.ones(6) + a.inverse_dynamics(q, np.zeros(6), np.zeros(6)), tau)
+    with pytest.raises(pb.PinbarrierError, match=r"'elbow_joint' is -0\.1"):
+        r.with_armature([0, 0, -0.1, 0, 0, 0])
+    with pytest.raises(pb.PinbarrierError, match="'wrist_1_joint'"):
+        r.with_armature([0, 0, 0, np.nan, 0, 0])
+    with pytest.raises(pb.PinbarrierError, match="shape"):
+        r.with_armature([0.1] * 5)
+    with pytest.raises(pb.PinbarrierError):
+        r.with_armature("heavy")
