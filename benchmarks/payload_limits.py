@@ -30,8 +30,7 @@ from pinbarrier.safety.plant_set import acceleration_error
 def setup(name: str, armature: float, frac: float) -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pb.PinbarrierWarning)
-        r = pb.Robot.from_example(name)
-    r.model.armature[:] = armature
+        r = pb.Robot.from_example(name).with_armature(armature)
     b = pb.JointBounds.from_robot(r, margin=0.05)
     bounds = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
     u = Uncertainty.for_robot(
