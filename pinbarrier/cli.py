@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, bounds_for, load_config, run
+from .config import Config, bounds_for, load_config, robot_for, run
 from .controllers import CONTROLLERS
 from .errors import ConfigError, NotCertifiedError, PinbarrierError
 from .results import TrackingResult
@@ -115,7 +115,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
     cfg = load_config(args.config, {k: getattr(args, k) for k in ("controller", "trajectory", "duration")})
-    robot = Robot.load(args.urdf, [*cfg.lock, *(args.lock or [])])
+    robot = robot_for(args.urdf, cfg, args.lock)
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
     result = run(robot, cfg, progress)
     progress(1.0)
@@ -156,7 +156,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def cmd_limits(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    robot = Robot.load(args.urdf, [*cfg.lock, *(args.lock or [])])
+    robot = robot_for(args.urdf, cfg, args.lock)
     b = bounds_for(robot, cfg)
     print(f"{robot.name}: {robot.nv} actuated joints (locked: {list(robot.locked_joints) or 'none'})")
     print(

@@ -11,6 +11,7 @@ Configuration file (TOML), every key optional::
     fraction = 0.8                # sine amplitude, fraction of each joint's half-range
     theta0_scale = 1.0            # the controller starts from theta0_scale * nominal parameters
     payload = 0.0                 # kg added to the last link of the true plant
+    armature = 0.0                # rotor inertia (kg m²) of every joint, or one per joint; URDF has no field for it
     lock = ["panda_finger_joint1"]
 
     [gains]                       # numbers, or one number per joint (kd, lam) / parameter (gamma)
@@ -31,7 +32,7 @@ Configuration file (TOML), every key optional::
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,7 @@ _TOP = {
     "theta0_scale": float,
     "payload": float,
     "lock": list,
+    "armature": "numbers",
     "gains": dict,
     "joints": dict,
     "allow_wider_bounds": bool,
@@ -78,6 +80,8 @@ class Config:
     theta0_scale: float = 1.0
     payload: float = 0.0
     lock: list[str] = field(default_factory=list)
+    armature: float | list[float] | None = None
+    """Rotor inertia of the joints (:meth:`pinbarrier.Robot.with_armature`), applied by :func:`robot_for`."""
     gains: dict[str, Any] = field(default_factory=dict)
     joints: dict[str, dict[str, float]] = field(default_factory=dict)
     allow_wider_bounds: bool = False
@@ -113,6 +117,11 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             if not isinstance(value, str):
                 raise ConfigError(f"{where}: {key} must be a string, got {type(value).__name__} {value!r}")
             setattr(cfg, key, value)
+        elif kind == "numbers":
+            if isinstance(value, list):
+                cfg.armature = [_number(v, f"{key}[{i}]", where) for i, v in enumerate(value)]
+            else:
+                cfg.armature = _number(value, key, where)
         elif kind is list:
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 raise ConfigError(f"{where}: {key} must be a list of joint names, got {value!r}")
@@ -181,6 +190,13 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
     return parse_config({**data, **extra}, str(path))
+
+
+def robot_for(urdf: str | Path, cfg: Config, lock: Sequence[str] | None = ()) -> Robot:
+    """The robot a configuration describes: ``urdf`` (a path or a short arm name) with the configuration's locked
+    joints, then ``lock``, and its ``armature`` if given (a PinbarrierError naming the joint for a bad value)."""
+    robot = Robot.load(urdf, [*cfg.lock, *(lock or ())])
+    return robot if cfg.armature is None else robot.with_armature(cfg.armature)
 
 
 def bounds_for(robot: Robot, cfg: Config) -> JointBounds:

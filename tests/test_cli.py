@@ -103,6 +103,8 @@ def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot
         ({"lock": "panda_finger_joint1"}, "lock"),
         ({"margin": 1.5}, "margin"),
         ({"gains": 3}, "gains"),
+        ({"armature": "heavy"}, "armature"),
+        ({"armature": [0.1, "x"]}, "armature[1]"),
     ],
 )
 def test_bad_config_entries_raise_config_errors_naming_the_key(data: dict, named: str):
@@ -153,3 +155,17 @@ def test_progress_prints_quarters_when_not_a_terminal():
     for f in np.linspace(0.01, 1.0, 100):
         p(float(f))
     assert buf.getvalue().splitlines() == ["run: 25 %", "run: 50 %", "run: 75 %", "run: 100 %"]
+
+
+def test_config_armature_reaches_the_robot_and_a_bad_one_names_the_joint(tmp_path: Path):
+    """``armature`` (one number, or one per joint) is the robot's rotor inertia in every command; a negative one is
+    an input error naming the joint, before anything runs."""
+    q = np.zeros(2)
+    r = runconfig.robot_for("two_link", runconfig.parse_config({"armature": [0.01, 0.02]}))
+    base = pb.Robot.load("two_link")
+    np.testing.assert_allclose(np.diag(r.mass_matrix(q) - base.mass_matrix(q)), [0.01, 0.02])
+    assert (runconfig.robot_for("two_link", runconfig.parse_config({"armature": 0.5})).model.armature == 0.5).all()
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("armature = [0.0, -0.1]\n")
+    out = run("track", "two_link", "--config", str(cfg), "--duration", "0.1", "--quiet")
+    assert out.returncode == cli.EXIT_INPUT and "'joint2'" in out.stderr and "-0.1" in out.stderr

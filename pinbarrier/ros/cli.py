@@ -21,12 +21,12 @@ def _check_ros() -> None:
 
 
 def cmd_ros(args: argparse.Namespace) -> int:
-    from ..config import bounds_for, load_config
+    from ..config import bounds_for, load_config, robot_for
     from .node import run_node
 
     cfg = load_config(args.config, {"controller": args.controller})
 
-    robot = Robot.load(args.urdf, [*cfg.lock, *(args.lock or [])])
+    robot = robot_for(args.urdf, cfg, args.lock)
     _check_ros()
     for name, value in (("--control-period", args.control_period), ("--watchdog", args.watchdog)):
         if not value > 0:

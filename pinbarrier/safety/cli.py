@@ -59,15 +59,14 @@ def _read_toml(path: Path | None) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from ..config import bounds_for, parse_config
-    from ..robot import Robot
+    from ..config import bounds_for, parse_config, robot_for
     from ..trajectories import SumOfSines
     from .certificate import certify
     from .uncertainty import Uncertainty
 
     data, unc = _read_toml(args.config)
     cfg = parse_config(data, str(args.config) if args.config else "command line")
-    robot = Robot.load(args.urdf, tuple(args.lock or ()) + tuple(cfg.lock))
+    robot = robot_for(args.urdf, cfg, args.lock)
     bounds = bounds_for(robot, cfg)
     if args.velocity_scale != 1.0:
         if not 0 < args.velocity_scale:
