@@ -16,8 +16,7 @@ from numpy.typing import NDArray
 
 from ..errors import BoundsError
 from ..kernels import jit
-from .plant_set import ms_effort_scale as ms_effort_scale_k
-from .plant_set import ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
+from .plant_set import ms_effort_scale, ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -121,27 +120,21 @@ def choose_design(
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
     A = a_ref
     for rounds in (0, 1, 2):
-        A, _ = _best_box(plant_set, models, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
+        A, _ = _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
         G_q, G_v = drift_constants(plant_set, bounds, A)
     margins = np.array(
-        [
-            _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
-            for t, v in zip(models, v_s, strict=True)
-        ]
+        [_margin(plant_set, t, A, G_q, G_v, v, control_period, window) for t, v in zip(models, v_s, strict=True)]
     )
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
 
 
-def _best_box(plant_set, models, theta_c, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
+def _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
     """A common scale on a grid, then per-joint scales by coordinate search, maximising the smallest margin."""
 
     def evaluate(A):  # type: ignore[no-untyped-def]
         margins = np.array(
-            [
-                _margin(plant_set, t, theta_c, A, G_q, G_v, v, control_period, window)
-                for t, v in zip(models, v_s, strict=True)
-            ]
+            [_margin(plant_set, t, A, G_q, G_v, v, control_period, window) for t, v in zip(models, v_s, strict=True)]
         )
         return float(np.min(margins.min(axis=0) / a_ref)), margins
 
@@ -158,8 +151,8 @@ def _best_box(plant_set, models, theta_c, a_ref, G_q, G_v, v_s, control_period, 
     return A, margins
 
 
-def _margin(plant_set: PlantSet, ms, theta, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
-    r"""Braking room at one design state (``ms``, :meth:`PlantSet.at` with the set's centre ``theta``): with every
+def _margin(plant_set: PlantSet, ms, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
+    r"""Braking room at one design state (``ms``, :meth:`PlantSet.at` with the set's centre): with every
     joint commanded at once within the same box :math:`m`, the deceleration each joint is guaranteed (Lemma 3
     additive, or Lemma 5's row bound, whichever is larger) less the drift :math:`\eta`; the best of the boxes
     :math:`m = cA, cA/2, cA/4` (the filter searches such boxes) and of this state's own least braking box and wider
@@ -207,7 +200,7 @@ def least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, iterations):  # t
 @jit
 def margin_room(ms, pf, A, G_q, G_v, dq, eps_q, eps_v, T, window):  # type: ignore[no-untyped-def]
     """:func:`_margin`'s room, compiled."""
-    m_full = ms_effort_scale_k(ms, A) * A
+    m_full = ms_effort_scale(ms, A) * A
     a_ref = np.where(m_full > 0, A, 1.0)
     boxes = [m_full, 0.5 * m_full, 0.25 * m_full]
     least, found = least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, 60)

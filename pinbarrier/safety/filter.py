@@ -135,12 +135,6 @@ class SafetyFilter:
         q, dq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq))
         return AccelerationBox(*box_rows(q, dq, *self._box_args, self.T, *self._box_err, bool(viable_start)))
 
-    def interval(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, m: FloatArray) -> Interval:
-        r"""Commands certified for the magnitude bound :math:`|a^*| \le m` (§8.5, :func:`certified_interval`)."""
-        u, d = self.uncertainty, self.design
-        args = (np.asarray(x, dtype=np.float64) for x in (dq, m, d.G_q, d.G_v, u.q_error, u.dq_error))
-        return Interval(*certified_interval(ms, ms.pf, limits, *args, self.T))
-
     def search(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray) -> Interval:
         r"""The magnitude bound :math:`m` of the sample and its interval (§8.5, :func:`search_box`)."""
         u = self.uncertainty

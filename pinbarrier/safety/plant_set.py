@@ -336,7 +336,7 @@ class ModelAtState(NamedTuple):
 
     def magnitude(self, m: FloatArray, eps: FloatArray) -> FloatArray:
         """A bound on the plant's :math:`|a^{(m)}|`: the smaller of :math:`m + \varepsilon^m` and Lemma 5 (i)."""
-        return np.minimum(m + eps, self.pc.magnitude(m))
+        return ms_magnitude(self, np.asarray(m, dtype=float), np.asarray(eps, dtype=float))  # type: ignore[no-any-return]
 
 
 @jit
@@ -373,10 +373,16 @@ def ms_error(ms, pf, m):  # type: ignore[no-untyped-def]
 
 
 @jit
+def ms_magnitude(ms, m, eps):  # type: ignore[no-untyped-def]
+    """:meth:`ModelAtState.magnitude`: the smaller of :math:`m + \varepsilon^m` and Lemma 5 (i)."""
+    return np.minimum(m + eps, pc_magnitude(ms.pc, m))
+
+
+@jit
 def ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.over_period`."""
     eps = ms_error(ms, pf, m)
-    a_mag = np.minimum(m + eps, pc_magnitude(ms.pc, m))
+    a_mag = ms_magnitude(ms, m, eps)
     eta, consistent = drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T)
     return eps, a_mag, eta, consistent
 
@@ -566,7 +572,8 @@ def _cross(a, b):  # type: ignore[no-untyped-def]
 def _point_jacobian(J, c):  # type: ignore[no-untyped-def]
     """Translational Jacobian of the point ``c`` (joint-frame offset in J's axes): :math:`J_v - [c]_\times J_\\omega`."""
     Jc = np.empty((3, J.shape[1]))
-    for k in range(J.shape[1]):
+    for k in range(J.shape[1]):  # c × ω written out: _cross allocates a vector per column (Lemma 1's kappa, 8 corners
+        # per step, costs 3 times more through it)
         wx, wy, wz = J[3, k], J[4, k], J[5, k]
         Jc[0, k] = J[0, k] - (c[1] * wz - c[2] * wy)
         Jc[1, k] = J[1, k] - (c[2] * wx - c[0] * wz)
