@@ -78,11 +78,12 @@ def put(out, j, v, dq_r, ddq_r, fb, w):  # type: ignore[no-untyped-def]
 
 
 @jit
-def torque(Y, theta, fb, out):  # type: ignore[no-untyped-def]
-    """``out = Y theta + fb``; True if every entry is finite (a non-finite input reaches it)."""
+def torque(Y, theta, fb, D, ddq_r, out):  # type: ignore[no-untyped-def]
+    """``out = Y theta + D ddq_r + fb`` (``D`` the armature, which has no column in ``Y``: it is known, not
+    estimated); True if every entry is finite (a non-finite input reaches it)."""
     finite = True
     for i in range(Y.shape[0]):
-        acc = 0.0
+        acc = D[i] * ddq_r[i]
         for j in range(Y.shape[1]):
             acc += Y[i, j] * theta[j]
         out[i] = acc + fb[i]

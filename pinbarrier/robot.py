@@ -384,7 +384,8 @@ class Robot:
         return pin.aba(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(tau, float))
 
     def regressor(self, q: ArrayLike, dq: ArrayLike, dq_r: ArrayLike, ddq_r: ArrayLike) -> FloatArray:
-        """Slotine–Li regressor: ``Y @ theta == M(q) ddq_r + C(q, dq) dq_r + g(q)`` (exact)."""
+        """Slotine–Li regressor: ``Y @ theta + armature * ddq_r == M(q) ddq_r + C(q, dq) dq_r + g(q)`` (exact;
+        the armature, rotor inertia, is known and has no parameter column)."""
         n = self.nv
         qc = self.configuration(_as_vector(q, n, "q"))
         dq, dq_r, ddq_r = _as_vector(dq, n, "dq"), _as_vector(dq_r, n, "dq_r"), _as_vector(ddq_r, n, "ddq_r")

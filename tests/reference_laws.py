@@ -172,7 +172,7 @@ class ReferenceStep:
             s = dq - dq_r
             Y = robot.regressor(q, dq, dq_r, ddq_r)
             M = robot.mass_matrix(q)
-            hold = Y @ theta + self.d_hat - M @ ddq_r
+            hold = Y @ theta + robot.model.armature * ddq_r + self.d_hat - M @ ddq_r
             accel = M @ (ddq_r - k * s)
             self.scale = torque_scale(hold, accel, c.effort, c.min_scale)
             tau = hold + self.scale * accel
@@ -182,7 +182,7 @@ class ReferenceStep:
             return tau, Y, s, c.adapt and self.scale >= 1.0
         dq_r, ddq_r, fb, w = REFERENCES[c.name](c, q, dq, q_d, dq_d, ddq_d)
         Y = robot.regressor(q, dq, dq_r, ddq_r)
-        tau = Y @ theta + fb
+        tau = Y @ theta + robot.model.armature * ddq_r + fb  # the armature: known, no column in Y
         if c.name == "cbf_qp":
             tau = c.filter(q, dq, tau)
         if c.name == "del_prete":

@@ -100,6 +100,27 @@ def test_same_torque_and_estimate_over_many_steps(law: str, name: str) -> None:
 
 
 @pytest.mark.parametrize("law", LAWS)
+def test_every_law_includes_the_armature(law: str) -> None:
+    """Rotor inertia has no column in the regressor (theory §3): every law adds :math:`D\\ddot q_r`, so with the
+    true parameters and no tracking error Slotine–Li's torque is Pinocchio's inverse dynamics, armature included;
+    and every law still equals its restatement on an arm with armature."""
+    robot = load_robot("ur5").with_armature(np.linspace(0.02, 0.12, 6))
+    ctrl, ref = _pair(law, robot, gamma=5.0)
+    if law == "certified":
+        ctrl.chain_samples = False  # type: ignore[attr-defined]
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        x = _near_state(ctrl.bounds, rng)
+        assert _close(ref.step(*x, 1e-3), ctrl.step(*x, 1e-3)) < _rtol(law)
+    if law == "slotine_li":
+        q, dq, _, _, ddq = _near_state(ctrl.bounds, rng)
+        ctrl.theta_hat = robot.theta
+        tau = ctrl.step(q, dq, q, dq, ddq, 1e-3)
+        np.testing.assert_allclose(tau, robot.inverse_dynamics(q, dq, ddq), rtol=1e-10, atol=1e-10)
+        assert np.abs(robot.model.armature * ddq).max() > 1e-3  # the term the test is about is not negligible
+
+
+@pytest.mark.parametrize("law", LAWS)
 def test_compute_is_the_continuous_form(law: str, panda: pb.Robot) -> None:
     ctrl, ref = _pair(law, panda, gamma=3.0)
     rng = np.random.default_rng(17)

@@ -372,7 +372,7 @@ class BarrierLaw(Controller):
         # commanded acceleration M̂(q̈_r - k s); only the latter is scaled into the effort limits,
         # so every joint keeps its share of the braking (per-joint clipping of a coupled command
         # would let one joint's braking accelerate another through M's off-diagonal terms).
-        kernels.torque(Y, theta, self.d_hat, self._tau_ff)  # Y θ̂ + d̂
+        kernels.torque(Y, theta, self.d_hat, self._armature, self._rows[DDQ_R], self._tau_ff)  # Y θ̂ + D q̈_r + d̂
         tau = np.empty(self.robot.nv)
         out = self._rows
         k = min(self._k_cap, aux)

@@ -52,7 +52,7 @@ class LawTerms(NamedTuple):
     Y: FloatArray
     """Regressor (nv, n_theta)."""
     feedback: FloatArray
-    """:math:`\\tau_{fb} = \\tau - Y\\hat\\theta` (nv,)."""
+    """:math:`\\tau_{fb} = \\tau - Y\\hat\\theta - D\\ddot q_r` (nv,), :math:`D` the armature."""
     adapt_signal: FloatArray
     """:math:`w` in :math:`\\dot{\\hat\\theta} = -\\Gamma Y^T w` (nv,)."""
 
@@ -190,6 +190,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         self.adapt = adapt
         self._out = np.zeros((6, n))  # rows V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R of the terms kernel
         self._rows = tuple(self._out)  # the same rows as views, made once (a view costs a call per sample)
+        self._armature = np.array(robot.model.armature, dtype=float)  # D: known rotor inertia, not in Y (§3)
         self._same_q = robot.nq == robot.nv  # else the configuration needs (cos, sin) per continuous joint
         self._dt = math.nan
         self._dt_gamma = np.empty(p)
@@ -217,10 +218,11 @@ class Controller(metaclass=_CompiledAtConstruction):
         """The law's per-joint constants, the table ``P`` its :attr:`terms` kernel reads (built once)."""
 
     def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
-        """Torque from the regressor and the terms, :math:`Y\\hat\\theta + \\tau_{fb}` (a new array), and
+        """Torque from the regressor and the terms, :math:`Y\\hat\\theta + D\\ddot q_r + \\tau_{fb}` (a new array;
+        :math:`D` the armature), and
         whether it is finite."""
         tau = np.empty(self.robot.nv)
-        return tau, kernels.torque(Y, theta, self._rows[FB], tau)
+        return tau, kernels.torque(Y, theta, self._rows[FB], self._armature, self._rows[DDQ_R], tau)
 
     def _learns(self) -> bool:
         """Whether the estimate moves at this sample (after :meth:`_command`)."""
@@ -262,7 +264,7 @@ class Controller(metaclass=_CompiledAtConstruction):
     def law(self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike) -> LawTerms:
         """Regressor, feedback and adaptation signal at one instant (copies; the estimate is not moved)."""
         Y, tau = self._torque(self._inputs(q, dq, q_d, dq_d, ddq_d), self._theta)
-        return LawTerms(Y, tau - Y @ self._theta, self._out[W].copy())
+        return LawTerms(Y, tau - Y @ self._theta - self._armature * self._out[DDQ_R], self._out[W].copy())
 
     def reference(
         self, q: ArrayLike, dq: ArrayLike, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike
