@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 import pinbarrier as pb
 from pinbarrier.errors import NotCertifiedError, PinbarrierError, UncertaintyError
 from pinbarrier.safety import PlantSet, SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
+from pinbarrier.safety.filter import delay_offsets
 from pinbarrier.safety.loop import run_loop
 from pinbarrier.safety.plant_set import drift_bound, payload_monomials
 from pinbarrier.safety.viability import (
@@ -67,6 +69,25 @@ def test_uncertainty_validates_and_reads_toml_dict() -> None:
         Uncertainty.for_robot(r, payload=1.0)
     with pytest.raises(PinbarrierError, match="along y"):
         Uncertainty.for_robot(r, com_lower=(0, 1, 0), com_upper=(0, 0, 0))
+    timed = Uncertainty.from_dict(r, {"late": 5e-4, "delay": 2e-4})
+    assert timed.horizon(1e-3) == pytest.approx(1.7e-3) and timed.variable_timing
+    assert timed.as_dict()["late"] == 5e-4 and not Uncertainty.for_robot(r).variable_timing
+    for key, bad in (("late", -1e-3), ("delay", float("nan"))):
+        with pytest.raises(UncertaintyError, match=key):
+            Uncertainty.for_robot(r, **{key: bad})
+
+
+def test_check_cli_takes_the_timing(capsys: pytest.CaptureFixture[str]) -> None:
+    """``pinbarrier check --late --delay``: the declared timing reaches the certificate; a bad one is an input
+    error (exit 2) that names it."""
+    from pinbarrier.cli import main
+
+    args = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
+    assert main([*args, "--late", "5e-4", "--delay", "2e-4"]) == 0
+    out = capsys.readouterr().out
+    assert "'late': 0.0005" in out and "'delay': 0.0002" in out and "CERTIFIED" in out
+    assert main([*args, "--late", "1e-3", "--delay", "-1"]) == 2
+    assert "delay" in capsys.readouterr().err
 
 
 @given(seeds)
@@ -797,3 +818,115 @@ def test_certified_example_runs(tmp_path: Path) -> None:
     assert "NOT CERTIFIED" in out and "would pass the braking check" in out
     assert "certified: True; uncertified samples: 0" in out and "inside: True" in out
     assert (tmp_path / "certified.npz").is_file()
+
+
+# ---------------------------------------------------------------------------------------------- late samples, delays
+@settings(max_examples=300, deadline=None)
+@given(seed=seeds)
+def test_lemma4c_every_instant_of_the_horizon_is_padded_viable(seed: int) -> None:
+    """Lemma 4c: from a true start that is inside and viable with its velocity padded by e, any acceleration signal
+    below the limits read at the (worse) corner with the padded velocity keeps the padded state viable and inside at
+    *every* instant of [0, H], not only at its end: a sample that comes early or late finds it so."""
+    rng = np.random.default_rng(seed)
+    b = 10 ** rng.uniform(-1, 2)
+    e = rng.choice([0.0, 10 ** rng.uniform(-4, -2)])
+    d = 10 ** rng.uniform(-5, 0)
+    w_max = np.sqrt(2 * b * d)  # padded velocity at most this toward the bound (viable)
+    v0 = rng.uniform(-2 * w_max, w_max) - e
+    H = 10 ** rng.uniform(-3.3, -2)
+    dq_hi = max(v0 + e, 0.0) + 10 ** rng.uniform(-3, 0)
+    # the corner the filter reads is further out and faster than the true start
+    dd, dv = rng.uniform(0, 0.5) * d * rng.random(), rng.uniform(0, 1e-2) * rng.random()
+    box = acceleration_box(-dd, v0 + dv, -10.0, d - dd, -10.0, dq_hi, H, b, 0.0, end_margin_v=e, every_instant=True)
+    a_bar = float(box.upper)
+    if not np.isfinite(a_bar):
+        return
+    # piecewise-constant signal below a_bar, exact extremum inside every piece
+    cuts = np.sort(rng.uniform(0, H, 6))
+    edges = np.concatenate([[0.0], cuts, [H]])
+    q, v = 0.0, v0
+    for t0, t1 in itertools.pairwise(edges):
+        a = a_bar - rng.exponential(1.0) * rng.choice([0.0, 1.0, 10.0])
+        for t in np.linspace(0.0, t1 - t0, 25):
+            qt, vt = q + v * t + 0.5 * a * t * t, v + a * t
+            assert qt <= d + 1e-12 * (1 + d)
+            assert vt <= dq_hi - e + 1e-9
+            w = vt + e
+            assert w <= 0 or w * w <= 2 * b * (d - qt) * (1 + 1e-9) + 1e-15, (qt, vt, a, a_bar)
+        if a < 0 < v < -a * (t1 - t0):  # interior extremum of the position
+            assert q + v * v / (-2 * a) <= d + 1e-12 * (1 + d)
+        q, v = q + v * (t1 - t0) + 0.5 * a * (t1 - t0) ** 2, v + a * (t1 - t0)
+
+
+def test_delay_offsets_bound_the_motion_under_the_previous_torque() -> None:
+    """:func:`delay_offsets`: any acceleration signal in [a_lo, a_hi] over any delay up to the bound moves the state
+    no further than the offsets (exact extremum of each constant piece)."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = 3
+        dq, ev = rng.uniform(-1, 1, n), rng.uniform(0, 1e-2, n)
+        a_lo = -rng.uniform(0, 50, n)
+        a_hi = a_lo + rng.uniform(0, 100, n)
+        dmax = 10 ** rng.uniform(-4, -2.5)
+        off = delay_offsets(dq, ev, a_lo, a_hi, dmax)
+        v_true = dq + ev * rng.uniform(-1, 1, n)
+        q, v = np.zeros(n), v_true.copy()
+        t_end = dmax * rng.random()
+        h = t_end / 39
+        for _ in range(39):
+            a = rng.uniform(a_lo, a_hi)
+            q, v = q + v * h + 0.5 * a * h * h, v + a * h
+            assert (q <= off[0] + 1e-12).all() and (-q <= off[1] + 1e-12).all()
+            assert (v <= dq + ev + off[2] + 1e-12).all() and (v >= dq - ev - off[3] - 1e-12).all()
+
+
+TIMING = {"two_link": (0.5 * T, 0.4 * T), "panda": (0.3 * T, 0.2 * T)}
+"""(late, delay): on the Panda at these velocity bounds the design has no braking margin left from H ≈ 1.9 ms on
+(Lemma 4's drift then grows as fast as the acceleration it bounds), so its horizon here is 1.5 ms."""
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_certified_loop_with_late_samples_and_delayed_torques(name: str) -> None:
+    """Theorem 3: samples up to ``late`` after one period (and early ones), each torque reaching the motors up to
+    ``delay`` after its sample with the previous torque acting meanwhile. A reckless command at full effort
+    toward the bounds, on the heaviest and the lightest plant, with pushes: the layer that assumes an exact period
+    lets the arm cross (the scenario is a real test); declared, every substep stays inside and every sample is
+    certified."""
+    r = robot(name)
+    bounds, u0 = _case(r, name)
+    late, delay = TIMING[name]
+    kept = {"scale": tuple(u0.scale), "com_lower": tuple(u0.com_lower), "com_upper": tuple(u0.com_upper)}
+    u = Uncertainty.for_robot(r, **{**u0.as_dict(), **kept, "late": late, "delay": delay})
+    des = pb.SumOfSines.within(bounds, 0.5, 0.3)
+    q0, dq0 = des.center.copy(), np.zeros(r.nv)
+    heavy = r.with_parameters(u.plant_theta(r, np.full(r.n_parameters // 10, u.scale[1]), u.payload_mass, u.com_upper))
+    light = r.with_parameters(u.plant_theta(r, np.full(r.n_parameters // 10, u.scale[0])))
+    ext = lambda t: u.push * np.sign(np.sin(25 * t + np.arange(r.nv)))  # noqa: E731
+    exact, declared = (certify(r, bounds, x, des, q0, dq0, T, duration=0.2) for x in (u0, u))
+    assert exact.ok and declared.ok, declared.format()
+    assert declared.safety_filter.H == pytest.approx(T + late + delay)
+    for plant in (heavy, light):
+        runs = []
+        for cert in (exact, declared):
+            rng = np.random.default_rng(5)
+            timing = lambda k, g=rng: (T * g.uniform(0.5, 1.0) if g.random() < 0.3 else T + late * g.random(),  # noqa: E731
+                                       delay * g.random())  # fmt: skip
+            runs.append(
+                run_loop(
+                    _Reckless(r),
+                    cert.safety_filter,
+                    lambda t, p=plant: p,
+                    bounds,
+                    des,
+                    q0,
+                    dq0,
+                    0.6,
+                    T,
+                    push=ext,
+                    timing=timing,
+                )
+            )
+        assert runs[0].crossings > 0, "an exact-period layer must cross here, else the test shows nothing"
+        assert runs[1].finite and runs[1].uncertified == 0, runs[1]
+        assert runs[1].crossings == 0, runs[1].worst_margin
+        assert np.ptp(np.diff(runs[1].t)) > 0.5 * T  # the sample times did vary

@@ -31,6 +31,10 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--push", type=float, metavar="NM", help="bound on the external joint torque, every joint")
     p.add_argument("--q-error", type=float, metavar="RAD", help="bound on the position sensor error")
     p.add_argument("--dq-error", type=float, metavar="RAD_S", help="bound on the velocity sensor error")
+    p.add_argument("--late", type=float, metavar="S", help="how much later than one period a sample may come (s)")
+    p.add_argument(
+        "--delay", type=float, metavar="S", help="longest time from a sample to its torque at the motors (s)"
+    )
     p.add_argument("--velocity-scale", type=float, default=1.0, help="multiply the velocity bounds (e.g. 0.5)")
     p.add_argument("--period", type=float, default=None, metavar="S", help="control period (default 0.001)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="run to certify (default 5)")
@@ -85,6 +89,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         ("push", args.push),
         ("q_error", args.q_error),
         ("dq_error", args.dq_error),
+        ("late", args.late),
+        ("delay", args.delay),
     ):
         if value is not None:
             if key in ("payload_mass", "payload_fraction"):

@@ -69,6 +69,7 @@ class Interval(NamedTuple):
     eps: FloatArray  # ε^m(m), Lemmas 2–3
     eta: FloatArray  # drift, Lemma 4
     ok: bool
+    a_mag: FloatArray  # >= |a^(m)| for every command of the box (Lemma 5 (i)); the true |a(t)| <= a_mag + eta
 
 
 class SafetyFilter:
@@ -103,8 +104,11 @@ class SafetyFilter:
             raise ShapeError(f"bounds ({bounds.nv}) and uncertainty ({uncertainty.nv}) must be for {robot.nv} joints")
         self.robot, self.bounds, self.uncertainty = robot, bounds, uncertainty
         self.T = float(control_period)
+        # H: the longest time one torque acts after its sample (late samples, delayed torques; §8.5, Theorem 3)
+        self.H = uncertainty.horizon(self.T)
+        self.delay = uncertainty.delay
         self.plant_set = PlantSet(robot, uncertainty)
-        self.design = design if design is not None else choose_design(self.plant_set, bounds, self.T, brake)
+        self.design = design if design is not None else choose_design(self.plant_set, bounds, self.H, brake)
         self.b = np.maximum(self.design.brake, 1e-9)
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)
@@ -117,32 +121,54 @@ class SafetyFilter:
             np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
             for x in (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)
         )
+        pad = 2.0 * uncertainty.dq_error  # the next sample's worst sensor corner must be inside again (§8.5)
         self._box_err = tuple(
             np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
-            for x in (self.b, 0.0, uncertainty.q_error, uncertainty.dq_error, np.inf, 2.0 * uncertainty.dq_error)
-        )
+            for x in (self.b, 0.0, uncertainty.q_error, uncertainty.dq_error, np.inf, pad,
+                      pad if uncertainty.variable_timing else 0.0)  # the next sample may come at any instant
+        )  # fmt: skip
+        self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
         self._eff_tol = robot.effort_limit * (1 + 1e-12)
         self._design_args = tuple(
             np.asarray(x, dtype=f) for x in (self.design.accel_limit, self.design.G_q, self.design.G_v)
         )
 
     # ------------------------------------------------------------------ pieces
-    def true_limits(self, q: FloatArray, dq: FloatArray, viable_start: bool = False) -> AccelerationBox:
-        """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off);
-        ``viable_start``: the true state is known inside and viable (the previous period was certified, Lemma 7).
-        The end velocity is kept 2 ε_v inside, so that the next sample's worst sensor corner is inside again
-        (§8.5)."""
+    def true_limits(
+        self, q: FloatArray, dq: FloatArray, viable_start: bool = False, offsets: FloatArray | None = None
+    ) -> AccelerationBox:
+        """Theorem 1's limits on the true acceleration at the worst start of the sensor box (no error taken off), over
+        the horizon :math:`H`; ``viable_start``: the true state is known inside and viable (the previous period was
+        certified, Lemma 7). The end velocity is kept 2 ε_v inside, so that the next sample's worst sensor corner is
+        inside again (§8.5). ``offsets``: rows ``(q_up, q_dn, v_up, v_dn)`` that the previous torque may still move
+        the state by before this one acts (:func:`delay_offsets`)."""
         q, dq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq))
-        return AccelerationBox(*box_rows(q, dq, *self._box_args, self.T, *self._box_err, bool(viable_start)))
+        b, e_a, eq, ev, a_max, e_v, e_p = self._box_err
+        if offsets is None:
+            err = (eq, eq, ev, ev)
+        else:
+            err = (eq + offsets[0], eq + offsets[1], ev + offsets[2], ev + offsets[3])
+        return AccelerationBox(
+            *box_rows(q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v, e_p, bool(viable_start))
+        )
 
-    def search(self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray) -> Interval:
-        r"""The magnitude bound :math:`m` of the sample and its interval (§8.5, :func:`search_box`)."""
+    def search(
+        self,
+        ms: ModelAtState,
+        dq: FloatArray,
+        limits: AccelerationBox,
+        a_nom: FloatArray,
+        offsets: FloatArray | None = None,
+    ) -> Interval:
+        r"""The magnitude bound :math:`m` of the sample and its interval (§8.5, :func:`search_box`); Lemma 4's box
+        starts from the sensor box widened by ``offsets`` (as :meth:`true_limits`) and lasts :math:`H`."""
         u = self.uncertainty
         A, G_q, G_v = self._design_args
         dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
-        return Interval(
-            *search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, u.q_error, u.dq_error, self.T, self.max_iterations)
-        )
+        eq, ev = u.q_error, u.dq_error
+        if offsets is not None:
+            eq, ev = eq + np.maximum(offsets[0], offsets[1]), ev + np.maximum(offsets[2], offsets[3])
+        return Interval(*search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, eq, ev, self.H, self.max_iterations))
 
     # ------------------------------------------------------------------ the filter
     def step(
@@ -156,8 +182,10 @@ class SafetyFilter:
         successor: bool = False,
     ) -> FilterStep:
         r"""Filter the nominal command at the measured state; see the module docstring. ``successor``: the caller
-        states that this sample follows a *certified* one by exactly one period on the same arm (a loop); then the
-        true state is inside and viable (Theorem 2's induction) and Lemma 7 relaxes the limits.
+        states that this sample follows a *certified* one on the same arm (a loop), at most ``late`` s later than one
+        period (the declared timing); then the true state is inside and viable (Theorem 2's induction, Theorem 3
+        with late samples and delays), Lemma 7 relaxes the limits, and with a ``delay`` the previous torque's
+        acceleration range widens the start (:func:`delay_offsets`).
 
         The nominal command is ``a_star``, or the torque ``tau_nominal`` of the nominal law, converted to
         :math:`a^* = \hat M^{-1}(\tau - \hat h)` in the estimate ``theta_hat`` (the URDF model if None).
@@ -194,11 +222,14 @@ class SafetyFilter:
             if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
             cands.insert(0, ("estimate", th))
-        limits = self.true_limits(q, dq, viable_start=bool(successor))
+        offsets = None
+        if successor and self.delay > 0 and self._prev_accel is not None:  # the last torque acts until this one does
+            offsets = delay_offsets(dq, self.uncertainty.dq_error, *self._prev_accel, self.delay)
+        limits = self.true_limits(q, dq, viable_start=bool(successor), offsets=offsets)
         results = []
         for name, th in cands:
             ms = self.plant_set.at(terms, th)
-            iv = self.search(ms, dq, limits, a_nom)
+            iv = self.search(ms, dq, limits, a_nom, offsets)
             score = 0.0
             if len(cands) > 1:  # the score only ranks candidates
                 with np.errstate(divide="ignore", invalid="ignore"):
@@ -229,6 +260,13 @@ class SafetyFilter:
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified, bool((a_cmd != a_nom).any())
         )
         self.last = step
+        if certified:  # the true acceleration while this torque acts (Theorem 1's hypothesis): for the next delay
+            reach = iv.a_mag + iv.eta
+            U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper)
+            L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower)
+            self._prev_accel = (np.maximum(L, -reach), np.minimum(U, reach))
+        else:
+            self._prev_accel = None
         return step
 
     def filter(
@@ -265,7 +303,34 @@ def certified_interval(ms, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, T):  # type: 
         and (lower <= upper).all()
         and ms_fits_effort(ms, m)
     )
-    return lower, upper, lo, hi, m, eps, eta, ok
+    return lower, upper, lo, hi, m, eps, eta, ok, a_mag
+
+
+@jit
+def _reach(v, a, d):  # type: ignore[no-untyped-def]
+    """:math:`\\max_{t \\in [0, d]} vt + at^2/2` (the interior maximum where :math:`a < 0 < v < -ad`)."""
+    end = v * d + 0.5 * a * d * d
+    best = max(0.0, end)
+    if a < 0 < v < -a * d:
+        best = max(best, -v * v / (2.0 * a))
+    return best
+
+
+@jit
+def delay_offsets(dq, eps_v, a_lo, a_hi, delay):  # type: ignore[no-untyped-def]
+    r"""How far the state may move, beyond the sensor box, before the new torque acts: over :math:`[0, d]`,
+    :math:`d \le` ``delay``, the previous torque keeps the true acceleration in :math:`[a_{lo}, a_{hi}]` (its
+    Theorem 1 hypothesis), so the start of the new torque lies within
+    :math:`q_{up} = \max_t (\dot q_m + arepsilon_v)t + a_{hi}t^2/2` above and
+    :math:`v_{up} = \max(0, a_{hi}d)` faster (mirror below). Rows ``(q_up, q_dn, v_up, v_dn)``."""
+    n = dq.shape[0]
+    out = np.empty((4, n))
+    for j in range(n):
+        out[0, j] = _reach(dq[j] + eps_v[j], a_hi[j], delay)
+        out[1, j] = _reach(-(dq[j] - eps_v[j]), -a_lo[j], delay)
+        out[2, j] = max(0.0, a_hi[j] * delay)
+        out[3, j] = max(0.0, -a_lo[j] * delay)
+    return out
 
 
 @jit

@@ -59,31 +59,48 @@ def run_loop(
     noise: tuple[FloatArray, FloatArray] | None = None,
     rng: np.random.Generator | None = None,
     integrate: Callable[[Any, FloatArray, FloatArray, FloatArray, float], tuple[FloatArray, FloatArray]] = rk4_hold,
+    timing: Callable[[int], tuple[float, float]] | None = None,
 ) -> LoopResult:
     """Run ``duration`` s; ``plant_at(t)`` gives the true plant (pick-up/drop), ``push(t)`` the external torque
     (held per substep), ``noise = (eps_q, eps_v)`` uniform sensor errors; ``integrate(plant, q, dq, tau, h)``
     advances the plant by one substep (default RK4 on Pinocchio's forward dynamics; e.g.
-    ``lambda p, q, dq, tau, h: p.step(q, dq, tau, h)`` for a :class:`~pinbarrier.mujoco_plant.MujocoPlant`)."""
+    ``lambda p, q, dq, tau, h: p.step(q, dq, tau, h)`` for a :class:`~pinbarrier.mujoco_plant.MujocoPlant`).
+    ``timing(k)`` = (time to the next sample, delay of sample ``k``'s torque): the previous torque acts for the
+    delay (at most the time to the next sample), then the new one; default ``(T, 0)``. The first torque acts from
+    the first sample (the arm is released then). The law is stepped with the time since the previous sample."""
     rng = rng or np.random.default_rng(0)
     q, dq = np.array(q0, dtype=float), np.array(dq0, dtype=float)
-    steps = int(round(duration / T))
     n = q.shape[0]
+    if timing is None:
+        steps = int(round(duration / T))
+        plan = [(T, 0.0)] * steps
+    else:
+        plan, elapsed = [], 0.0
+        while elapsed < duration - 1e-12:
+            h_k, d_k = timing(len(plan))
+            plan.append((float(h_k), min(float(d_k), float(h_k))))
+            elapsed += float(h_k)
+        steps = len(plan)
     Q, V, QD = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
     Q[0], V[0] = q, dq
     crossings = uncertified = clipped = 0
-    prev_certified = False  # Lemma 7 only after a certified sample one period earlier
+    prev_certified = False  # Lemma 7 only after a certified sample (within the declared timing)
     worst = np.inf
     finite = True
     h = T / substeps
+    t, times = 0.0, np.zeros(steps + 1)
+    tau_prev: FloatArray | None = None
     for k in range(steps):
-        t = k * T
+        period, delay = plan[k]
+        if timing is None:
+            t = k * T  # as before: no accumulated round-off in the sample times
         q_d, dq_d, ddq_d = desired(t)
         QD[k] = q_d
         qm, vm = q.copy(), dq.copy()
         if noise is not None:
             qm += noise[0] * rng.uniform(-1, 1, n)
             vm += noise[1] * rng.uniform(-1, 1, n)
-        tau_nom = law.step(qm, vm, q_d, dq_d, ddq_d, T)
+        tau_nom = law.step(qm, vm, q_d, dq_d, ddq_d, plan[k - 1][0] if k else T)
         if safety is not None:
             st = safety.step(qm, vm, None, law.theta_hat, tau_nominal=tau_nom, successor=prev_certified)
             prev_certified = st.certified
@@ -92,23 +109,33 @@ def run_loop(
             clipped += st.clipped
         else:
             tau = tau_nom
-        for i in range(substeps):
-            ti = t + i * h
-            plant = plant_at(ti)
-            ext = push(ti) if push is not None else 0.0
-            q, dq = integrate(plant, q, dq, tau + ext, h)
-            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
-                finite = False
+        pieces = [(tau_prev if tau_prev is not None else tau, delay), (tau, period - delay)]
+        tau_prev = tau
+        start = t
+        for held, span in pieces:
+            count = int(np.ceil(span / h - 1e-9)) if span > 0 else 0
+            for i in range(count):
+                ti = start + i * (span / count)
+                plant = plant_at(ti)
+                ext = push(ti) if push is not None else 0.0
+                q, dq = integrate(plant, q, dq, held + ext, span / count)
+                if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+                    finite = False
+                    break
+                m = min(np.min(x) for x in bounds.margins(q, dq))
+                worst = min(worst, float(m))
+                crossings += int(m < 0)
+            if not finite:
                 break
-            m = min(np.min(x) for x in bounds.margins(q, dq))
-            worst = min(worst, float(m))
-            crossings += int(m < 0)
+            start += span
         if not finite:
             break
+        t += period
+        times[k + 1] = t
         Q[k + 1], V[k + 1] = q, dq
-    QD[-1] = desired(steps * T)[0]
+    QD[-1] = desired(t if timing is not None else steps * T)[0]
     return LoopResult(
-        np.arange(steps + 1, dtype=np.float64) * np.float64(T),
+        times if timing is not None else np.arange(steps + 1, dtype=np.float64) * np.float64(T),
         Q,
         V,
         QD,

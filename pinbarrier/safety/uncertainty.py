@@ -11,6 +11,11 @@ The plant set :math:`\mathcal P` is every arm with parameters
 :math:`|q_{meas} - q| \le \varepsilon_q`, :math:`|\dot q_{meas} - \dot q| \le \varepsilon_v`.
 The scales, the payload mass and its centre may change at any instant (pick-up, drop) when
 ``pickup`` is true; without it :math:`m` is constant over a run.
+
+The loop's timing: a sample may come up to ``late`` seconds after one period, and the torque computed from a
+sample reaches the motors up to ``delay`` seconds after it (the previous torque acts meanwhile), so that one
+torque acts at most :math:`H = T + \text{late} + \text{delay}` after the sample it came from (§8.5, Theorem 3).
+Default 0 and 0: every torque held exactly one period from its sample.
 """
 
 from __future__ import annotations
@@ -55,7 +60,8 @@ class Uncertainty:
     Defaults: every body's 10 parameters scaled by one unknown factor in ``scale = (0.8, 1.2)``; no
     payload (``payload_mass = 0``); when a payload mass is given, its centre lies in a cube of
     half-width 0.05 m about the origin of the last joint's frame (``payload_joint = None``); no
-    pick-up/drop; no external torque (``push = 0``); exact sensors (``q_error = dq_error = 0``).
+    pick-up/drop; no external torque (``push = 0``); exact sensors (``q_error = dq_error = 0``); a loop that holds
+    every torque exactly one period from its sample (``late = delay = 0``, seconds).
     ``push``, ``q_error``, ``dq_error`` are a number or one per joint (N·m or N, rad, rad/s).
     Build it with :meth:`for_robot` so that per-joint entries are checked against the arm.
     """
@@ -71,6 +77,8 @@ class Uncertainty:
     push: FloatArray = field(default_factory=lambda: np.zeros(0))
     q_error: FloatArray = field(default_factory=lambda: np.zeros(0))
     dq_error: FloatArray = field(default_factory=lambda: np.zeros(0))
+    late: float = 0.0
+    delay: float = 0.0
 
     def __post_init__(self) -> None:
         n, names = self.nv, self.joint_names
@@ -101,6 +109,12 @@ class Uncertainty:
         object.__setattr__(self, "com_lower", tuple(lo.tolist()))
         object.__setattr__(self, "com_upper", tuple(hi.tolist()))
         object.__setattr__(self, "pickup", bool(self.pickup))
+        for name, what in (("late", "how much later than one period a sample may come"),
+                           ("delay", "the longest time from a sample to its torque reaching the motors")):  # fmt: skip
+            x = float(getattr(self, name))
+            if not (np.isfinite(x) and x >= 0):
+                raise UncertaintyError(f"{name} is {x} s ({what}); it must be finite and >= 0 (0: none)")
+            object.__setattr__(self, name, x)
         for name in ("push", "q_error", "dq_error"):
             value = getattr(self, name)
             value = 0.0 if np.asarray(value).size == 0 else value
@@ -123,7 +137,7 @@ class Uncertainty:
     def from_dict(cls, robot: Robot, data: Mapping[str, Any]) -> Uncertainty:
         """From a TOML table ``[uncertainty]``: ``scale = [0.8, 1.2]``, ``payload_mass = 0.5``,
         ``payload_joint = "..."``, ``com_lower = [..]``, ``com_upper = [..]``, ``pickup = true``,
-        ``push = 2.0`` or a list, ``q_error``, ``dq_error``; or ``payload_fraction`` (of the moving mass)
+        ``push = 2.0`` or a list, ``q_error``, ``dq_error``, ``late``, ``delay`` (s); or ``payload_fraction`` (of the moving mass)
         instead of ``payload_mass``."""
         data = dict(data)
         if "payload_fraction" in data:
@@ -149,6 +163,8 @@ class Uncertainty:
             "push": self.push.tolist(),
             "q_error": self.q_error.tolist(),
             "dq_error": self.dq_error.tolist(),
+            "late": self.late,
+            "delay": self.delay,
         }
 
     # ------------------------------------------------------------------ derived
@@ -156,6 +172,15 @@ class Uncertainty:
     def payload_body(self) -> int:
         """0-based body index of the payload's link (Pinocchio joint id − 1)."""
         return self.joint_names.index(self.payload_joint)
+
+    def horizon(self, control_period: float) -> float:
+        """:math:`H = T + \\text{late} + \\text{delay}`: the longest time one torque acts after its sample (s)."""
+        return float(control_period) + self.late + self.delay
+
+    @property
+    def variable_timing(self) -> bool:
+        """Whether a torque may act other than exactly one period from its sample (``late`` or ``delay`` > 0)."""
+        return self.late > 0 or self.delay > 0
 
     @property
     def sigma(self) -> float:

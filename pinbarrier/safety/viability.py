@@ -141,6 +141,7 @@ def acceleration_box(
     a_max: ArrayLike = np.inf,
     end_margin_v: ArrayLike = 0.0,
     viable_start: bool = False,
+    every_instant: bool = False,
 ) -> AccelerationBox:
     r"""Commands :math:`a^* \in [\ell, u]` (§8.4, Theorem 1): measured state ``(q, dq)``, true state within
     ``(eps_q, eps_v)`` of it, true acceleration within ``eps_a`` of :math:`a^*` over the period, and
@@ -149,32 +150,38 @@ def acceleration_box(
     :math:`2\varepsilon_v`, so that the next sample's worst sensor corner is inside again, §8.5).
     ``viable_start``: the true start is known to be inside the bounds and viable for ``b`` with the velocity
     padded by ``end_margin_v`` (what the previous certified period guaranteed, Theorem 2's induction); then no
-    limit needs more than braking at ``b`` (position and viability) or than holding the velocity (§8.5, Lemma 7)."""
+    limit needs more than braking at ``b`` (position and viability) or than holding the velocity (§8.5, Lemma 7).
+    ``every_instant``: the padded conditions hold at every instant of :math:`[0, T]`, not only at its end (the
+    position limit is then read at the padded velocity too; Lemma 4c, for a sample that may come at any time)."""
     args = np.broadcast_arrays(
-        *(np.asarray(x, dtype=float) for x in (q, dq, q_lo, q_hi, dq_lo, dq_hi, b, eps_a, eps_q, eps_v, a_max)),
-        np.asarray(end_margin_v, dtype=float),
-    )
+        *(np.asarray(x, dtype=float) for x in (q, dq, q_lo, q_hi, dq_lo, dq_hi, b, eps_a, eps_q, eps_q, eps_v, eps_v)),
+        np.asarray(a_max, dtype=float), np.asarray(end_margin_v, dtype=float),
+    )  # fmt: skip
+    pad = args[-1] if every_instant else np.zeros_like(args[-1])
     shape = args[0].shape
-    rows = box_rows(*(np.ascontiguousarray(x).reshape(-1) for x in args[:6]), float(T),
-                    *(np.ascontiguousarray(x).reshape(-1) for x in args[6:]), bool(viable_start))  # fmt: skip
+    flat = [np.ascontiguousarray(x).reshape(-1) for x in (*args, pad)]
+    rows = box_rows(*flat[:6], float(T), *flat[6:], bool(viable_start))
     return AccelerationBox(*(r.reshape(shape) for r in rows))
 
 
 @jit
-def box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, T, b, eps_a, eps_q, eps_v, a_max, e_v, viable_start):  # type: ignore[no-untyped-def]
+def box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, T, b, eps_a, eps_q_up, eps_q_dn, eps_v_up, eps_v_dn, a_max, e_v, e_p,  # type: ignore[no-untyped-def]
+             viable_start):  # fmt: skip
     """:func:`acceleration_box` on (n,) float arrays: the rows ``lower, upper, pu, vu, bu, pl, vl, bl`` (the
-    filter calls it directly)."""
+    filter calls it directly). The true start lies in :math:`[q - \\varepsilon_{q,dn}, q + \\varepsilon_{q,up}]`
+    and likewise for the velocity (one-sided offsets: a delayed torque's start, §8.5); ``e_p`` pads the velocity
+    the position limit is read at (Lemma 4c), ``e_v`` the end velocity and the viability curve."""
     out = np.empty((8, q.shape[0]))
     for j in range(q.shape[0]):
         # The limits decrease in q and in dq (upper side), so the worst true start is the corner (q+, dq+).
-        qp, vp = q[j] + eps_q[j], dq[j] + eps_v[j]
-        qm, vm = q[j] - eps_q[j], dq[j] - eps_v[j]
-        pu = position_limit(q_hi[j] - qp, vp, T)
+        qp, vp = q[j] + eps_q_up[j], dq[j] + eps_v_up[j]
+        qm, vm = q[j] - eps_q_dn[j], dq[j] - eps_v_dn[j]
+        pu = position_limit(q_hi[j] - qp, vp + e_p[j], T)
         # the end velocity kept e_v inside: (dq_hi - vp)/T - e_v/T (still -inf only if the start is outside); on the
         # viability curve the start is read as vp + e_v: then the end velocity plus e_v is viable (§8.5)
         vu = velocity_limit(dq_hi[j] - vp, T) - e_v[j] / T
         bu = viability_limit(q_hi[j] - qp, vp + e_v[j], T, b[j])
-        pl = -position_limit(qm - q_lo[j], -vm, T)
+        pl = -position_limit(qm - q_lo[j], -vm + e_p[j], T)
         vl = -velocity_limit(vm - dq_lo[j], T) + e_v[j] / T
         bl = -viability_limit(qm - q_lo[j], -vm + e_v[j], T, b[j])
         if viable_start:  # Lemma 7: over the viable set the corner's demand is at most b (or 0 for the velocity)
