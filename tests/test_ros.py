@@ -114,6 +114,47 @@ def test_trajectories_refused_or_followed(core: ControlCore) -> None:
     assert core.mode == "hold" and np.allclose(core.q_hold, [-0.15, -1.45])
 
 
+def test_certified_core_keeps_the_bounds_under_jitter_and_delay_and_says_when_a_chain_breaks() -> None:
+    """The node's decisions with ``controller = "certified"`` and a declared timing, on a plant of the declared set
+    (no ROS): states stamped from 0.5 T to T + late apart, each command reaching the plant up to ``delay`` after
+    its state (the previous command acting meanwhile), a trajectory to 0.1 rad from joint1's bound and back. Every
+    substep stays inside, every sample is certified and chained, and the status says ``certified``; then one late
+    state breaks the chain, and the status says so."""
+    from pinbarrier.safety import Uncertainty
+    from pinbarrier.safety.loop import rk4_hold
+
+    robot = pb.Robot.from_example("two_link")
+    b = pb.JointBounds.from_robot(robot, margin=0.05)
+    bounds = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    T, late, delay = 2e-3, 1e-3, 5e-4
+    u = Uncertainty.for_robot(robot, scale=(0.9, 1.1), push=0.002 * robot.effort_limit, late=late, delay=delay)
+    core = ControlCore(robot, bounds, controller="certified", gains={"uncertainty": u}, control_period=T)
+    assert core.ctrl.safety.H == pytest.approx(T + late + delay)
+    plant = robot.with_parameters(u.plant_theta(robot, np.full(2, 1.1)))
+    rng = np.random.default_rng(2)
+    q, dq = np.array([0.0, -1.0]), np.zeros(2)
+    t, tau_prev, crossings = 0.0, None, 0
+    goal = np.array([bounds.q_upper[0] - 0.1, 0.5])  # joint1 0.1 rad from its bound, joint2 1.5 rad on
+    for k in range(1600):
+        if k == 5:
+            assert core.on_trajectory(t, list(robot.joint_names), np.array([1.5, 3.0]), np.vstack([goal, q])) == ""
+        tau = core.on_state(t, q.copy(), dq.copy(), stamp=t)
+        h = T * rng.uniform(0.5, 1.0) if rng.random() < 0.3 else T + late * rng.random()
+        d = min(delay * rng.random(), h)
+        for held, span in ((tau if tau_prev is None else tau_prev, d), (tau, h - d)):
+            for _ in range(4):
+                push = u.push * np.sign(rng.uniform(-1, 1, 2))
+                q, dq = rk4_hold(plant, q, dq, held + push, span / 4)
+                crossings += min(float(np.min(m)) for m in bounds.margins(q, dq)) < 0
+        tau_prev, t = tau, t + h
+    status = core.status(t)
+    assert crossings == 0 and core.counts["good"] == 1600
+    assert status["layer"]["uncertified_samples"] == 0 and status["layer"]["chain_breaks"] == 0
+    assert status["certified"] and core.worst[0] < 0.15  # the arm came close to joint1's bound
+    core.on_state(t + T + late + 1e-4, q.copy(), dq.copy(), stamp=t + T + late + 1e-4)  # one state too late
+    assert core.counts["chain_breaks"] == 1 and not core.status(t)["certified"]
+
+
 def test_core_import_does_not_need_rclpy() -> None:
     code = "import sys, pinbarrier, pinbarrier.cli; pinbarrier.cli.build_parser(); print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -167,6 +208,26 @@ def test_closed_loop_with_unknown_payload(tmp_path, arm: str, domain: int) -> No
     assert s["tracking_samples"] > 0.5 * 500 * s["trajectory_s"]  # commands while following, at ~the rate
     assert "crosses the upper bound" in s["refusals"][0] and s["mode_after_refusal"] == "hold"
     assert s["final_status"]["certified"] is False and s["final_status"]["counts"]["bad"] == 0
+
+
+@pytest.mark.slow
+def test_closed_loop_certified_law_over_dds(tmp_path) -> None:
+    """The certified law in the node, over DDS at 500 Hz, on a plant inside its declared set (2-link arm, 2 % payload
+    unknown to the node): the declared timing is the plant's one period of transport delay and one period of
+    lateness (H = 3 T). The bounds hold at every plant substep; while the plant answered every state in time
+    (the declared delay held) every sample was certified and chained, and the status says ``certified``."""
+    s = _loop(tmp_path, "two_link", 44, rate=500, payload_fraction=0.02, half=True, certified=True)
+    st, layer = s["final_status"], s["final_status"]["layer"]
+    assert layer is not None and layer["horizon_s"] == pytest.approx(3 * 2e-3) and layer["delay_s"] == 2e-3
+    assert s["crossings"] == 0 and s["worst_margin"] > 0
+    assert s["tracking_samples"] > 0.5 * 500 * s["trajectory_s"] and st["counts"]["bad"] == 0
+    assert layer["uncertified_samples"] == 0
+    # the status claims the guarantee only for an unbroken chain
+    assert st["certified"] == (layer["chain_breaks"] == 0 and st["counts"]["watchdog"] == 0), st
+    if s["late_ticks"] == 0 and s["plant_overruns"] == 0:  # the declared timing held: nothing broke the chain
+        assert layer["chain_breaks"] == 0 and st["certified"], st
+    else:  # the machine was busy (seen: 5 answers later than one period, 1 plant overrun, 1 chain break)
+        print(f"declared timing not held: {s['late_ticks']} late ticks, {s['plant_overruns']} overruns; {layer}")
 
 
 @pytest.mark.slow

@@ -930,3 +930,17 @@ def test_certified_loop_with_late_samples_and_delayed_torques(name: str) -> None
         assert runs[1].finite and runs[1].uncertified == 0, runs[1]
         assert runs[1].crossings == 0, runs[1].worst_margin
         assert np.ptp(np.diff(runs[1].t)) > 0.5 * T  # the sample times did vary
+
+
+def test_a_timing_the_arm_cannot_brake_over_is_refused_with_the_timing_that_passes() -> None:
+    """Panda at the test's bounds: a horizon of 1.9 ms (late 0.5 ms, delay 0.4 ms at 1 kHz) leaves a braking margin of
+    about 1e-5 rad/s² (Lemma 4's drift grows as fast as the acceleration), so no start can be certified; the
+    certificate refuses and names the fraction of that timing with which it passes."""
+    r = robot("panda")
+    bounds, u0 = _case(r, "panda")
+    kept = {"scale": tuple(u0.scale), "com_lower": tuple(u0.com_lower), "com_upper": tuple(u0.com_upper)}
+    u = Uncertainty.for_robot(r, **{**u0.as_dict(), **kept, "late": 5e-4, "delay": 4e-4})
+    des = pb.SumOfSines.within(bounds, 0.5, 0.3)
+    cert = certify(r, bounds, u, des, des.center.copy(), np.zeros(r.nv), T, duration=0.1)
+    assert not cert.ok and {f.check for f in cert.findings} <= {"braking", "start", "path"}
+    assert any("samples at most" in n and "would pass this certificate" in n for n in cert.notes), cert.notes

@@ -27,6 +27,17 @@ def cmd_ros(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, {"controller": args.controller})
 
     robot = robot_for(args.urdf, cfg, args.lock)
+    gains = dict(cfg.gains)
+    if cfg.controller == "certified":  # the declared set, timing included, before anything starts
+        from ..safety.uncertainty import Uncertainty
+
+        unc = dict(cfg.uncertainty or {})
+        for key, value in (("late", args.late), ("delay", args.delay)):
+            if value is not None:
+                unc[key] = value
+        gains["uncertainty"] = Uncertainty.from_dict(robot, unc)
+    elif args.late is not None or args.delay is not None:
+        raise ConfigError("--late and --delay declare the certified law's timing: use them with --controller certified")
     _check_ros()
     for name, value in (("--control-period", args.control_period), ("--watchdog", args.watchdog)):
         if not value > 0:
@@ -35,7 +46,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
         robot,
         bounds_for(robot, cfg),
         controller=cfg.controller,
-        gains=dict(cfg.gains) or None,
+        gains=gains or None,
         control_period=args.control_period,
         watchdog=args.watchdog,
         hold_time=args.hold_time,
@@ -80,7 +91,9 @@ def add_commands(sub: argparse._SubParsersAction, add_robot: Callable[[argparse.
     """Add ``ros`` and ``ros-sim`` to the ``pinbarrier`` parser."""
     p = sub.add_parser("ros", help="run the controller as the ROS 2 node `pinbarrier` (needs pinbarrier[ros])")
     add_robot(p)
-    p.add_argument("--controller", choices=("barrier", "paper", "slotine_li"))
+    p.add_argument("--controller", choices=("barrier", "certified", "paper", "slotine_li"))
+    p.add_argument("--late", type=float, metavar="S", help="certified: a state may come S s later than one period")
+    p.add_argument("--delay", type=float, metavar="S", help="certified: a torque reaches the motors within S s")
     p.add_argument("--control-period", type=float, default=2e-3, metavar="S", help="expected period (gains)")
     p.add_argument("--watchdog", type=float, default=0.05, metavar="S", help="no good state for S s: hold")
     p.add_argument("--hold-time", type=float, default=0.5, metavar="S", help="gravity hold, then zero effort")

@@ -123,6 +123,21 @@ def analyse(out: Path, bounds: Any) -> dict[str, Any]:
     }
 
 
+def certified_config(robot: Robot, payload_fraction: float) -> tuple[Any, str]:
+    """The bounds and the node's TOML for a certified run: 5 % inside the URDF range, half its velocity limits, a
+    declared set that contains the plant (links ±5 %, the payload up to ``payload_fraction`` of the moving mass in a
+    ±2 cm box at the last joint, where the plant carries it)."""
+    from ..bounds import JointBounds
+
+    b = JointBounds.from_robot(robot, margin=0.05)
+    bounds = JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    lines = ["margin = 0.05", "", "[uncertainty]", f"payload_fraction = {payload_fraction!r}", "scale = [0.95, 1.05]",
+             "com_lower = [-0.02, -0.02, -0.02]", "com_upper = [0.02, 0.02, 0.02]"]  # fmt: skip
+    for name, v in zip(robot.joint_names, bounds.dq_upper, strict=True):
+        lines += ["", f"[joints.{name}]", f"velocity = {float(v)!r}"]
+    return bounds, "\n".join(lines) + "\n"
+
+
 def _python(module: str, *args: str) -> list[str]:
     return [sys.executable, "-c", f"import sys; from pinbarrier.cli import main; sys.exit(main({[module, *args]!r}))"]
 
@@ -143,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hold", type=float, default=0.0, help="seconds to hold before sending the trajectory")
     p.add_argument("--affinity", action="store_true", help="the node on CPU 0, the plant on CPU 1 (if there are two)")
     p.add_argument("--cpu-latency-qos", action="store_true", help="both nodes hold a 0 us CPU latency request")
+    p.add_argument("--certified", action="store_true", help="the node runs the certified law (certified_config)")
+    p.add_argument("--late", type=float, default=None, help="certified: declared lateness of a state (s)")
     args = p.parse_args(argv)
     assert_isolated()  # before any DDS participant exists
     import rclpy
@@ -162,6 +179,13 @@ def main(argv: list[str] | None = None) -> int:
     sim_args = ["ros-sim", args.arm, "--payload", f"{kg}", "--rate", rate, "--record", str(out / "sim.npz")]
     node_args = ["ros", args.arm, "--control-period", f"{1 / args.rate}", "--record", str(out / "node.npz")]
     node_args += ["--velocity-fraction", f"{args.velocity_fraction}"]
+    if args.certified:
+        bounds, text = certified_config(robot, args.payload_fraction)
+        (out / "node.toml").write_text(text)
+        late = 1 / args.rate if args.late is None else args.late
+        # the plant applies the answer to state k from tick k + 1 on: one period of delay (sim_node's docstring)
+        node_args += ["--config", str(out / "node.toml"), "--controller", "certified"]
+        node_args += ["--late", f"{late}", "--delay", f"{1 / args.rate}"]
     if args.shuffle:
         sim_args.append("--shuffle")
     cpus = sorted(os.sched_getaffinity(0))

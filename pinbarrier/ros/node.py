@@ -57,6 +57,17 @@ does not read), the garbage collector is frozen after start-up and collected, wi
 after a command went out (:mod:`.realtime`); ``--cpu`` and ``--cpu-latency-qos`` are opt-in process
 settings. What that buys is measured in docs/benchmarks.md (ROS 2 closed loop).
 
+With ``controller = "certified"`` (the barrier law behind the certified safety layer, its declared
+:class:`~pinbarrier.safety.Uncertainty` from the ``[uncertainty]`` table, ``late`` and ``delay`` included) each
+sample's torque is the layer's. Theorem 3 of docs/theory.md §8.5 then keeps every joint inside its bounds at
+every instant, as long as every sample is certified and chained. Chained means: each joint state stamped at
+most one period plus ``late`` after the previous one, and every command in between the law's own on a good
+state. A bad sample, a recovery or a watchdog command breaks the chain, and a late stamp is counted in
+``chain_breaks``. The status's ``certified`` says whether that has held for every command so far. It also
+assumes two things the node cannot measure: that each torque reached the motors within ``delay`` of its state's
+sampling time (transports and compute: docs/benchmarks.md, ROS 2 closed loop, measures them), and that the
+arm was released with the first command. ``layer`` gives the counts.
+
 Guaranteed (by construction, tested in ``tests/test_ros.py``): one command per received joint state; no
 non-finite command ever published; every published command clipped at the URDF effort limits; a
 trajectory is followed only if it passed the bounds check; the watchdog sequence above. *Not*
@@ -126,12 +137,18 @@ class ControlCore:
         velocity_fraction: float = 0.5,
     ) -> None:
         options = dict(gains or {})
-        if controller == "barrier":
+        if controller in ("barrier", "certified"):
             options.setdefault("control_period", control_period)
         self.robot, self.bounds = robot, bounds
         self.ctrl = make_controller(controller, robot, bounds, **options)
         self.law = self.ctrl
         self.T = float(control_period)
+        # the certified law (Theorem 3 of docs/theory.md §8.5): its samples chain only while the stamps keep the
+        # declared timing and every command in between was the law's own on a good state
+        self.certified_law = controller == "certified"
+        self._chain = False
+        law: Any = self.ctrl
+        self._on_time = self.T + (law.safety.uncertainty.late if self.certified_law else 0.0)
         self.watchdog, self.hold_time = float(watchdog), float(hold_time)
         self.max_dt = 5.0 * self.T if max_dt is None else float(max_dt)
         self.velocity_fraction = velocity_fraction
@@ -165,6 +182,7 @@ class ControlCore:
             "refused": 0,
             "accepted": 0,
             "recover": 0,
+            "chain_breaks": 0,
         }
         self.last_bad = ""
         self.last_refusal = ""
@@ -202,7 +220,8 @@ class ControlCore:
             if reason:
                 return self._bad(reason, t)
             return self._recover(q, dq, t)
-        q_prev, q = self.q_prev, q.copy()
+        # copies: the state may be a read-only view of the message's bytes, a new array type to the compiled laws
+        q_prev, q, dq = self.q_prev, q.copy(), dq.copy()
         self.q_prev = q
         if q_prev is not None and (np.abs(q - q_prev) > self._jump_rate * max(dt, self.T) + 1e-3).any():
             return self._bad(self._unusable(q, dq, dt, q_prev), t)
@@ -211,10 +230,15 @@ class ControlCore:
             self.q_hold, self.traj, self.tripped_at, self.recovering = q, None, None, False
         q_d, dq_d, ddq_d = self.reference(t)
         self.command_mode, self.last_q_d = self.mode, q_d
+        if self.certified_law:
+            on_time = 0.0 < dt <= self._on_time * (1 + 1e-9)
+            counts["chain_breaks"] += self._chain and not on_time
+            self.ctrl.chain_samples = self._chain and on_time  # type: ignore[attr-defined]
         try:
             tau = self.law.step(q, dq, q_d, dq_d, ddq_d, min(dt, self.max_dt) if dt > 0 else self.T)
         except NonFiniteError as exc:
             return self._bad(f"law output not finite: {exc}", t)
+        self._chain = True
         self.q_good, self.dq_good, self.t_good = q, dq.copy(), t
         counts["good"] += 1
         if worst < self.worst[0]:
@@ -236,12 +260,19 @@ class ControlCore:
                 return f"joint {self.robot.joint_names[j]!r} jumped {step[j]:.4g} (more than {allowed[j]:.4g})"
         return ""
 
+    def _break_chain(self) -> None:
+        """A command that is not the certified law's own on a good state: the next sample starts a new chain."""
+        self._chain = False
+        if self.certified_law:
+            self.ctrl.chain_samples = False  # type: ignore[attr-defined]
+
     def bounds_hold(self, q: FloatArray, dq: FloatArray) -> bool:
         b = self.bounds
         return bool(((q > b.q_lower) & (q < b.q_upper) & (dq > b.dq_lower) & (dq < b.dq_upper)).all())
 
     def _bad(self, reason: str, t: float) -> FloatArray:
         self.counts["bad"] += 1
+        self._break_chain()
         self.last_bad, self.command_mode = reason, "bad"
         if self.q_good is not None:
             self.last_q_d = self.q_good
@@ -258,6 +289,7 @@ class ControlCore:
         :math:`V = \tfrac12\dot q^T M\dot q` has :math:`\dot V = \dot q^T(\tau - g) = -\dot q^T K_d\dot q`
         (:math:`\dot M - 2C` skew). Otherwise it is a heuristic. The estimate is not updated."""
         self.counts["recover"] += 1
+        self._break_chain()
         self.command_mode, self.recovering = "recover", True
         b = self.bounds
         pad = np.where(np.isfinite(b.q_upper - b.q_lower), 0.01 * (b.q_upper - b.q_lower), 0.0)
@@ -297,6 +329,7 @@ class ControlCore:
         since = t - self.t_good
         if since < self.watchdog:
             return None
+        self._break_chain()
         if self.tripped_at is None:
             self.tripped_at = t
             self.counts["watchdog"] += 1
@@ -416,6 +449,31 @@ class ControlCore:
             kind = ("position lower", "position upper", "velocity lower", "velocity upper")[int(k[0])]
             self.worst = (float(m[k]), self.robot.joint_names[int(k[1])], kind)
 
+    def covered(self) -> bool:
+        """Whether Theorem 3 (docs/theory.md §8.5) covers every command so far: the certified law, every sample
+        certified and chained (stamps within one period plus the declared ``late``), no bad sample, recovery or
+        watchdog command. It also assumes what the node cannot measure: each torque reached the motors within the
+        declared ``delay`` of its state's sampling time, and the first one acted from the first sample."""
+        if not self.certified_law:
+            return False
+        c = self.counts
+        quiet = c["bad"] == 0 and c["recover"] == 0 and c["watchdog"] == 0 and c["chain_breaks"] == 0
+        return bool(quiet and c["good"] > 0 and self.ctrl.uncertified_samples == 0)  # type: ignore[attr-defined]
+
+    def _layer(self) -> dict[str, Any] | None:
+        if not self.certified_law:
+            return None
+        ctrl: Any = self.ctrl
+        u = ctrl.safety.uncertainty
+        return {
+            "uncertified_samples": int(ctrl.uncertified_samples),
+            "filtered_samples": int(ctrl.filtered_samples),
+            "chain_breaks": self.counts["chain_breaks"],
+            "late_s": u.late,
+            "delay_s": u.delay,
+            "horizon_s": ctrl.safety.H,
+        }
+
     def status(self, t: float) -> dict[str, Any]:
         per = np.array(self.periods) if self.periods else np.array([np.nan])
         traj = None
@@ -423,7 +481,8 @@ class ControlCore:
             traj = {"kind": self.traj.kind, "t": t - self.traj_t0, "duration": self.traj.duration}
         return {
             "mode": self.mode,
-            "certified": False,  # no certificate is computed for a ROS run (yet): never claimed
+            "certified": self.covered(),
+            "layer": self._layer(),
             "worst_margin": self.worst[0] if np.isfinite(self.worst[0]) else None,
             "worst_joint": self.worst[1],
             "worst_kind": self.worst[2],

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -251,6 +252,18 @@ def certify(
     ok = not findings
     if not ok and remedies and any(f.check == "braking" for f in findings):
         notes.extend(_remedies(robot, bounds, u, control_period))
+    if not ok and remedies and u.variable_timing and all(f.check in ("braking", "start", "path") for f in findings):
+        # the declared timing may be what leaves too little braking (a longer horizon, a larger drift): the largest
+        # fraction of it with which this whole certificate passes
+        for f in (0.5, 0.25, 0.0):
+            uu = replace(u, late=f * u.late, delay=f * u.delay)
+            again = certify(robot, bounds, uu, desired, q0, dq0, control_period, duration=duration,
+                            check_every=check_every, allow_wider_bounds=allow_wider_bounds,
+                            effort_margin=effort_margin, remedies=False)  # fmt: skip
+            if again.ok:
+                notes.append(f"a loop with samples at most {uu.late:.3g} s late and torques delayed at most "
+                             f"{uu.delay:.3g} s would pass this certificate")  # fmt: skip
+                break
     return Certificate(ok, tuple(findings), tuple(notes), gbar, d, sf, time.perf_counter() - t_start)
 
 
@@ -279,13 +292,11 @@ def require_certificate(
 
 def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> list[str]:
     """Largest changes of one knob at a time that give positive braking margins (design only)."""
-    from dataclasses import replace
-
     from .design import choose_design
     from .plant_set import PlantSet
 
     def passes(b: JointBounds, uu: Uncertainty) -> bool:
-        return bool((choose_design(PlantSet(robot, uu), b, T).margin > 0).all())
+        return bool((choose_design(PlantSet(robot, uu), b, uu.horizon(T)).margin > 0).all())  # as SafetyFilter
 
     out = []
     for f in (0.7, 0.5, 0.35, 0.25):

@@ -128,10 +128,19 @@ class SafetyFilter:
                       pad if uncertainty.variable_timing else 0.0)  # the next sample may come at any instant
         )  # fmt: skip
         self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
+        # writable copies (the declared arrays are read-only): every compiled call sees one array type, so that no
+        # new specialisation is compiled inside a control loop (seen: 6.4 s for one sample of the ROS node)
+        self._eq, self._ev = np.array(uncertainty.q_error, dtype=f), np.array(uncertainty.dq_error, dtype=f)
         self._eff_tol = robot.effort_limit * (1 + 1e-12)
         self._design_args = tuple(
             np.asarray(x, dtype=f) for x in (self.design.accel_limit, self.design.G_q, self.design.G_v)
         )
+        if self.delay > 0:  # the chained path with a delay, compiled now rather than at its first use in a loop
+            lo, hi = np.asarray(bounds.q_lower, dtype=f), np.asarray(bounds.q_upper, dtype=f)
+            centre = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.0)
+            self._prev_accel = (np.zeros(n), np.zeros(n))
+            self.step(centre, np.zeros(n), np.zeros(n), successor=True)
+            self._prev_accel, self.last = None, None
 
     # ------------------------------------------------------------------ pieces
     def true_limits(
@@ -162,10 +171,9 @@ class SafetyFilter:
     ) -> Interval:
         r"""The magnitude bound :math:`m` of the sample and its interval (§8.5, :func:`search_box`); Lemma 4's box
         starts from the sensor box widened by ``offsets`` (as :meth:`true_limits`) and lasts :math:`H`."""
-        u = self.uncertainty
         A, G_q, G_v = self._design_args
         dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
-        eq, ev = u.q_error, u.dq_error
+        eq, ev = self._eq, self._ev
         if offsets is not None:
             eq, ev = eq + np.maximum(offsets[0], offsets[1]), ev + np.maximum(offsets[2], offsets[3])
         return Interval(*search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, eq, ev, self.H, self.max_iterations))
@@ -191,7 +199,9 @@ class SafetyFilter:
         :math:`a^* = \hat M^{-1}(\tau - \hat h)` in the estimate ``theta_hat`` (the URDF model if None).
         """
         n = self.robot.nv
-        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        # writable float64 copies: a read-only view (a ROS message's buffer) would be a new type to every compiled
+        # function, compiled anew in the control loop (seen: 11 s for one sample in the ROS node)
+        q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
         terms = self.plant_set.terms(q, dq) if q.shape == (n,) and dq.shape == (n,) else None
         if (a_star is None) == (tau_nominal is None):
             raise ConfigError("give the nominal command as a_star or as tau_nominal (one of them)")
@@ -224,7 +234,7 @@ class SafetyFilter:
             cands.insert(0, ("estimate", th))
         offsets = None
         if successor and self.delay > 0 and self._prev_accel is not None:  # the last torque acts until this one does
-            offsets = delay_offsets(dq, self.uncertainty.dq_error, *self._prev_accel, self.delay)
+            offsets = delay_offsets(dq, self._ev, *self._prev_accel, self.delay)
         limits = self.true_limits(q, dq, viable_start=bool(successor), offsets=offsets)
         results = []
         for name, th in cands:
