@@ -944,3 +944,24 @@ def test_a_timing_the_arm_cannot_brake_over_is_refused_with_the_timing_that_pass
     cert = certify(r, bounds, u, des, des.center.copy(), np.zeros(r.nv), T, duration=0.1)
     assert not cert.ok and {f.check for f in cert.findings} <= {"braking", "start", "path"}
     assert any("samples at most" in n and "would pass this certificate" in n for n in cert.notes), cert.notes
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=seeds)
+def test_holding_bound_holds_across_prismatic_joints(seed: int) -> None:
+    """Proposition 6 on generated arms with prismatic joints mid-chain: a prismatic joint moves everything after it
+    by up to its travel, which is part of every lever arm across it (without it the bound was exceeded, by up to
+    1.23x on 6 of 7600 states of 4-joint arms)."""
+    import tempfile
+
+    from pinbarrier.campaign.arms import random_arm_urdf
+
+    rng = np.random.default_rng(seed)
+    with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+        f.write(random_arm_urdf(rng, 4, kinds=("revolute", "prismatic")))
+    r = pb.Robot.from_urdf(f.name)
+    u = Uncertainty.for_robot(r, payload_mass=0.1 * moving_mass(r))
+    bound = holding_bound(r, u)
+    for _ in range(50):
+        p = r.with_parameters(u.sample_plant(r, rng, corner=True))
+        assert (np.abs(p.gravity(rng.uniform(r.lower, r.upper))) <= bound + 1e-9).all()

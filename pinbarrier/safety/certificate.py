@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -94,6 +94,12 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
     R = np.zeros((n, n))
     R_pay = np.zeros(n)
     offsets = [float(np.linalg.norm(model.jointPlacements[k].translation)) for k in range(model.njoints)]
+    # a prismatic joint moves everything after it by up to its travel: part of every distance across it (inf if
+    # the joint has no finite range)
+    travel = [0.0] + [
+        max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if _prismatic(model, k) else 0.0
+        for k in range(1, model.njoints)
+    ]
     corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
     for body in range(1, model.njoints):
         # walk from the body up to the root, accumulating the offsets
@@ -102,14 +108,18 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
         chain = []
         while k > 0:
             chain.append((k, dist))
-            dist += offsets[k]
+            dist += offsets[k] + travel[k]
             k = model.parents[k]
         for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
-            prismatic = "P" in model.joints[i].shortname().replace("JointModel", "")[:1]
+            prismatic = _prismatic(model, i)
             R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
             if body - 1 == uncertainty.payload_body:
                 R_pay[i - 1] = 1.0 if prismatic else d + corner
     return R, R_pay
+
+
+def _prismatic(model: Any, k: int) -> bool:
+    return model.joints[k].shortname().replace("JointModel", "").startswith("P")
 
 
 def _corners(u: Uncertainty) -> list[FloatArray]:
