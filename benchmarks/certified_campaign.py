@@ -16,13 +16,19 @@ Rows go to ``--cache`` (JSON lines, one per trial) as they finish, so an interru
 ``--table`` prints the table from the cache. Trials are drawn from ``(seed, arm, index)``, so the table does not
 depend on how the work is split.
 
+``--timed N`` adds N trials per arm of the certified law with a declared timing (``late = delay = T/2``, Theorem 3
+of docs/theory.md §8.5) in a loop whose samples come 0.5 T to 1.5 T apart and whose torques reach the plant up to
+T/2 after their sample (the previous torque acting meanwhile); ``--table`` then prints their table too.
+
     nice -n 10 python benchmarks/certified_campaign.py --trials 100 --workers 2
+    python benchmarks/certified_campaign.py --trials 0 --timed 60 --workers 2
     python benchmarks/certified_campaign.py --table
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import multiprocessing as mp
@@ -54,6 +60,7 @@ SCALES = (0.1, 0.05, 0.02)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
 PUSHES = (PUSH, 0.0)
 PROBES, PROBE_SEED = 10, 1  # the set search's probe trials (another seed than the campaign's 0)
+TIMED = (0.5 * T, 0.5 * T)  # "timed" trials: declared late and delay (Theorem 3), and the loop's jitter within them
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
@@ -158,10 +165,12 @@ def holding_payload(name: str, w: float, effort_fraction: float = 0.9) -> float:
 
 
 @functools.cache
-def _arm(name: str, w: float, frac: float, push: float) -> tuple[pb.Robot, pb.JointBounds, Uncertainty, Any]:
+def _arm(
+    name: str, w: float, frac: float, push: float, late: float = 0.0, delay: float = 0.0
+) -> tuple[pb.Robot, pb.JointBounds, Uncertainty, Any]:
     r = load(name)
     bounds = campaign_bounds(r)
-    u = declared(r, w, frac, push)
+    u = dataclasses.replace(declared(r, w, frac, push), late=late, delay=delay)
     return r, bounds, u, SafetyFilter(r, bounds, u, T).design
 
 
@@ -183,7 +192,7 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     ``plant = "mujoco"`` the same trial's certified run on MuJoCo plants of the same parameters, nothing else."""
     name, w, frac, push, index, seed, duration = job[:7]
     plant_kind = job[7] if len(job) > 7 else "pinocchio"
-    r, bounds, u, design = _arm(name, w, frac, push)
+    r, bounds, u, design = _arm(name, w, frac, push, *(TIMED if plant_kind == "timed" else (0.0, 0.0)))
     des, q0, dq0, rng = draw_trial(name, bounds, index, seed)
     corner = rng.random() < 0.5
     p1 = r.with_parameters(u.sample_plant(r, rng, corner=corner))
@@ -222,6 +231,16 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
         row["certified"] = dict(crossed=res.crossings > 0, finite=bool(res.finite), uncertified=int(res.uncertified),
                                 worst_margin=float(res.worst_margin))  # fmt: skip
         return row
+    if plant_kind == "timed":  # samples from 0.5 T to T + late apart, torques delayed up to delay (Theorem 3)
+        late, delay = TIMED
+        g = np.random.default_rng([loop_seed, 1])
+        res = run_loop(pb.make_controller("barrier", r, bounds), cert.safety_filter, plant_at, bounds, des, q0, dq0,
+                       duration, T, push=ext, noise=noise, rng=np.random.default_rng(loop_seed),
+                       timing=lambda k: (T * g.uniform(0.5, 1.0) if g.random() < 0.3 else T + late * g.random(),
+                                         delay * g.random()))  # fmt: skip
+        row["certified"] = dict(crossed=res.crossings > 0, finite=bool(res.finite), uncertified=int(res.uncertified),
+                                worst_margin=float(res.worst_margin))  # fmt: skip
+        return row
     runs = {
         "certified": ("barrier", cert.safety_filter),
         "barrier": ("barrier", None),
@@ -251,6 +270,7 @@ def campaign(
     cache: Path,
     mujoco: int = 0,
     first: int = 0,
+    timed: int = 0,
 ) -> None:
     rows = read_rows(cache)
     sets_path = cache.with_suffix(".sets.json")
@@ -265,6 +285,8 @@ def campaign(
             for i in range(first, trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
     jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "mujoco")
              for i in range(mujoco) for a in arms if (a, i, seed, duration, "mujoco") not in done]  # fmt: skip
+    jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "timed")
+             for i in range(timed) for a in arms if (a, i, seed, duration, "timed") not in done]  # fmt: skip
     print(f"{len(jobs)} trials to run ({len(done)} cached)", flush=True)
     with cache.open("a") as out:
         if workers > 1:
@@ -328,6 +350,33 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             f"{sum(not r['certified']['finite'] for r in mj)}"
             f"{_mujoco_note([r for r in mj_all if 'mujoco_error' in r])} |"
         )
+    return "\n".join(out)
+
+
+def timed_table(cache: Path, arms: list[str] | None = None) -> str:
+    """The "timed" trials (Theorem 3): the campaign's sets with late = delay = T/2 declared, the certified law in a
+    loop whose samples come 0.5 T to 1.5 T apart and whose torques arrive up to T/2 after their sample."""
+    rows = [r for r in read_rows(cache) if r.get("plant") == "timed"]
+    names = [a for a in (arms or ARM_NAMES) if any(r["arm"] == a for r in rows)]
+    if not names:
+        return ""
+    out = ["| arm | timed trials | feasible | accepted of feasible | refused by | crossed | non-finite "
+           "| runs with an uncertified sample |", "|" + "---|" * 8]  # fmt: skip
+    for a in names:
+        rs = [r for r in rows if r["arm"] == a]
+        feas = [r for r in rs if r["feasible"]]
+        acc = [r for r in rs if r["accepted"]]
+        acc_f = [r for r in feas if r["accepted"]]
+        why: dict[str, int] = {}
+        for r in feas:
+            for c in r["refusal"]:
+                why[c] = why.get(c, 0) + 1
+        rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
+        out.append(
+            f"| {a} | {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
+            f"| {sum(r['certified']['crossed'] for r in acc)} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
+            f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} |"
+        )  # fmt: skip
     return "\n".join(out)
 
 
@@ -428,6 +477,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--first", type=int, default=0, help="first trial index (split a long run over processes)")
     ap.add_argument("--mujoco", type=int, default=0, help="trials per arm also run on the MuJoCo plant (certified)")
+    ap.add_argument(
+        "--timed", type=int, default=0, help="trials per arm with a declared and jittered timing (certified)"
+    )
     ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
     ap.add_argument("--table", action="store_true", help="only print the table from the cache")
@@ -446,8 +498,10 @@ def main() -> None:
         return
     if not args.table:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
-        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco, args.first)
+        campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco, args.first,
+                 args.timed)  # fmt: skip
     print(table(args.cache, args.arms))
+    print(timed_table(args.cache, args.arms))
 
 
 if __name__ == "__main__":

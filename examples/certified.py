@@ -9,7 +9,8 @@
    certifies on the UR5, docs/benchmarks.md).
 2. Certify a motion at 90 % of each range and 80 % of each velocity bound for a set with a 30 % payload:
    the certificate refuses it and says which joint, when and why, and what would pass; nothing runs.
-3. Certify the same motion for the declared set, then run it with ``pb.track(..., uncertainty=u)`` on a
+3. Certify the same motion for the declared set, and for a loop with a declared timing (states up to 0.5 ms
+   late, torques at the motors up to 0.5 ms after their state), then run it with ``pb.track(..., uncertainty=u)`` on a
    plant drawn at a corner of the set (each link at an end of its scale range, the payload at a corner
    of its box). The bounds hold at
    every instant for every plant of the set (docs/theory.md §8, with its assumptions); the run records
@@ -19,6 +20,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +67,12 @@ def main() -> None:
     cert = certify(robot, bounds, u, desired, q0, dq0, T, duration=args.duration)
     print("a motion at 90 % of the ranges and 80 % of the velocity bounds, the declared set above:")
     print(cert.format(), "\n")
+
+    # a real loop's timing: states up to 0.5 ms late, each torque at the motors up to 0.5 ms after its state
+    # (docs/theory.md §8.5, Theorem 3); the layer then certifies each torque over T + late + delay
+    timed = replace(u, late=5e-4, delay=5e-4)
+    print("the same, for a loop whose states may come 0.5 ms late and whose torques arrive 0.5 ms after them:")
+    print(certify(robot, bounds, timed, desired, q0, dq0, T, duration=args.duration).format(), "\n")
     if not cert.ok:
         raise SystemExit("not certified: nothing runs")
 
