@@ -322,13 +322,7 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
         mj_all = [r for r in rows if r["arm"] == a and r.get("plant") == "mujoco" and r["accepted"]]
         mj = [r for r in mj_all if "certified" in r]
         s = sets[a]
-        feas = [r for r in rs if r["feasible"]]
-        acc = [r for r in rs if r["accepted"]]
-        acc_f = [r for r in feas if r["accepted"]]
-        why: dict[str, int] = {}
-        for r in feas:
-            for c in r["refusal"]:
-                why[c] = why.get(c, 0) + 1
+        feas, acc, rate, why = _acceptance(rs)
 
         def ratio(other: str, rows_: list[dict[str, Any]] = acc) -> str:
             v = [r["certified"]["rms"] / r[other]["rms"] for r in rows_
@@ -339,10 +333,9 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             return f"{sum(r[key]['crossed'] for r in rows_)}"
 
         pay = f"{s['frac']:.1%} ({s['payload_kg']:.3g} kg of {s['moving_mass']:.3g} kg)"
-        rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
         out.append(
             f"| {a} | ±{s['w']:.0%}, {pay}, {s['push']:.1%} τmax{'' if s['passes'] else ' (no set of the grids passes)'} "
-            f"| {holding_payload(a, s['w']):.0%} | {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
+            f"| {holding_payload(a, s['w']):.0%} | {len(rs)} | {len(feas)} | {rate} | {why} "
             f"| {crossed('certified')} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
             f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} | {ratio('slotine_li')} | {ratio('barrier')} "
             f"| {crossed('barrier')}, {crossed('slotine_li')}, {crossed('del_prete')} "
@@ -351,6 +344,19 @@ def table(cache: Path, arms: list[str] | None = None) -> str:
             f"{_mujoco_note([r for r in mj_all if 'mujoco_error' in r])} |"
         )
     return "\n".join(out)
+
+
+def _acceptance(rs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]], str, str]:
+    """Of one arm's trials: the feasible ones, the accepted ones, "accepted of feasible" and what refused the rest."""
+    feas = [r for r in rs if r["feasible"]]
+    acc = [r for r in rs if r["accepted"]]
+    acc_f = [r for r in feas if r["accepted"]]
+    why: dict[str, int] = {}
+    for r in feas:
+        for c in r["refusal"]:
+            why[c] = why.get(c, 0) + 1
+    rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
+    return feas, acc, rate, ", ".join(f"{k} {v}" for k, v in sorted(why.items())) or "–"
 
 
 def timed_table(cache: Path, arms: list[str] | None = None) -> str:
@@ -364,16 +370,9 @@ def timed_table(cache: Path, arms: list[str] | None = None) -> str:
            "| runs with an uncertified sample |", "|" + "---|" * 8]  # fmt: skip
     for a in names:
         rs = [r for r in rows if r["arm"] == a]
-        feas = [r for r in rs if r["feasible"]]
-        acc = [r for r in rs if r["accepted"]]
-        acc_f = [r for r in feas if r["accepted"]]
-        why: dict[str, int] = {}
-        for r in feas:
-            for c in r["refusal"]:
-                why[c] = why.get(c, 0) + 1
-        rate = f"{len(acc_f)}/{len(feas)} ({len(acc_f) / len(feas):.0%})" if feas else "–"
+        feas, acc, rate, why = _acceptance(rs)
         out.append(
-            f"| {a} | {len(rs)} | {len(feas)} | {rate} | {', '.join(f'{k} {v}' for k, v in sorted(why.items())) or '–'} "
+            f"| {a} | {len(rs)} | {len(feas)} | {rate} | {why} "
             f"| {sum(r['certified']['crossed'] for r in acc)} of {len(acc)} | {sum(not r['certified']['finite'] for r in acc)} "
             f"| {sum(r['certified']['uncertified'] > 0 for r in acc)} |"
         )  # fmt: skip
