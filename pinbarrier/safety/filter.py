@@ -233,8 +233,11 @@ class SafetyFilter:
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
             cands.insert(0, ("estimate", th))
         offsets = None
-        if successor and self.delay > 0 and self._prev_accel is not None:  # the last torque acts until this one does
-            offsets = delay_offsets(dq, self._ev, *self._prev_accel, self.delay)
+        if successor and self.delay > 0:  # the last torque acts until this one does: its acceleration range
+            if self._prev_accel is None:  # not known (the last sample was not this filter's, or not certified)
+                successor = False
+            else:
+                offsets = delay_offsets(dq, self._ev, *self._prev_accel, self.delay)
         limits = self.true_limits(q, dq, viable_start=bool(successor), offsets=offsets)
         results = []
         for name, th in cands:
