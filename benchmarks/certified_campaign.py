@@ -111,19 +111,21 @@ def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertai
     )
 
 
-def choose_set(name: str, probes: int = PROBES, probe_seed: int = PROBE_SEED) -> dict[str, Any]:
+def choose_set(
+    name: str, probes: int = PROBES, probe_seed: int = PROBE_SEED, timing: tuple[float, float] = (0.0, 0.0)
+) -> dict[str, Any]:
     """The largest payload fraction, then with pushes if a set passes with them, then the largest scale range of
     the grids whose design passes the braking check (every joint's margin > 0) and whose certificate accepts at
     least 90 % of ``probes`` probe trials drawn with ``probe_seed`` (not the campaign's seed; a set whose braking
     margin is positive but tiny passes check 3 and then refuses every motion); the smallest set of the grids if
-    none does (then every trial is refused)."""
+    none does (then every trial is refused). ``timing``: the declared (late, delay) of the sets searched."""
     r = load(name)
     bounds = campaign_bounds(r)
     t0 = time.perf_counter()
     for frac in PAYLOADS:
         for push in PUSHES:
             for w in SCALES:
-                u = declared(r, w, frac, push)
+                u = dataclasses.replace(declared(r, w, frac, push), late=timing[0], delay=timing[1])
                 design = SafetyFilter(r, bounds, u, T).design
                 if not (design.margin > 0).all():
                     continue
@@ -257,6 +259,10 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     return row
 
 
+def _choose_set_job(job: tuple[str, int, int, tuple[float, float]]) -> dict[str, Any]:
+    return choose_set(*job)
+
+
 def _key(row: dict[str, Any]) -> tuple[Any, ...]:
     return (row["arm"], row["index"], row["seed"], row["duration"], row.get("plant", "pinocchio"))
 
@@ -271,15 +277,18 @@ def campaign(
     mujoco: int = 0,
     first: int = 0,
     timed: int = 0,
+    timed_sets: bool = False,
 ) -> None:
     rows = read_rows(cache)
     sets_path = cache.with_suffix(".sets.json")
     sets = json.loads(sets_path.read_text()) if sets_path.is_file() else {}
-    for name in arms:
-        if name not in sets:
-            sets[name] = choose_set(name)
-            sets_path.write_text(json.dumps(sets, indent=1))
-            print(json.dumps(sets[name]), flush=True)
+    missing = [(name, PROBES, PROBE_SEED, TIMED if timed_sets else (0.0, 0.0)) for name in arms if name not in sets]
+    if missing:  # the set searches, in parallel: each is tens of seconds to minutes
+        with mp.get_context("spawn").Pool(max(1, min(workers, len(missing)))) as pool:
+            for found in pool.imap_unordered(_choose_set_job, missing):
+                sets[found["arm"]] = found
+                sets_path.write_text(json.dumps(sets, indent=1))
+                print(json.dumps(found), flush=True)
     done = {_key(r) for r in rows if "mujoco_error" not in r}  # a MuJoCo plant that failed to build is retried
     jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "pinocchio")
             for i in range(first, trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
@@ -479,6 +488,7 @@ def main() -> None:
     ap.add_argument(
         "--timed", type=int, default=0, help="trials per arm with a declared and jittered timing (certified)"
     )
+    ap.add_argument("--timed-sets", action="store_true", help="search the sets with that timing declared (new cache)")
     ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
     ap.add_argument("--table", action="store_true", help="only print the table from the cache")
@@ -498,7 +508,7 @@ def main() -> None:
     if not args.table:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
         campaign(args.arms, args.trials, args.duration, args.seed, args.workers, args.cache, args.mujoco, args.first,
-                 args.timed)  # fmt: skip
+                 args.timed, args.timed_sets)  # fmt: skip
     print(table(args.cache, args.arms))
     print(timed_table(args.cache, args.arms))
 
