@@ -17,6 +17,7 @@ venv install: $(STAMP)
 
 test: $(STAMP)
 	-$(BIN)/python tests/fetch_pybullet_data.py  # pybullet_data arms for tests/test_all_arms.py; never fails the build
+	MPLBACKEND=Agg $(BIN)/python tests/warm_kernels.py  # compile numba's kernels in one process first (docstring)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
 demo: $(STAMP)

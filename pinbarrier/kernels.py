@@ -21,8 +21,38 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+
+def _cache_dir() -> str | None:
+    """Where numba keeps the compiled kernels: one folder per exact source of the modules that hold compiled code.
+
+    numba's own cache (``__pycache__``, keyed per file by its time stamp) does not see a change to a function that
+    another file's cached kernel calls and compiled in: after such a change, or an upgrade that leaves old cache
+    files behind, the old and the new code are mixed (seen: ``NRT_adapt_ndarray_to_python: descr is NULL`` from
+    the safety layer after plant_set.py changed and filter.py did not). None when ``NUMBA_CACHE_DIR`` is set (the
+    user's choice stands)."""
+    import hashlib
+    import os
+    from pathlib import Path
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return None
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"jit" in text or b"vectorize" in text:
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + text)
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return str(base / "pinbarrier" / "numba" / digest.hexdigest()[:16])
+
+
 try:
     import numba
+    from numba.core import config as _numba_config
+
+    _folder = _cache_dir()
+    if _folder is not None:  # read when each kernel below is decorated (numba's cache locator), so set it first
+        _numba_config.CACHE_DIR = _folder  # type: ignore[attr-defined]
 
     jit: Callable[[Any], Any] = numba.njit(cache=True, nogil=True)
     COMPILED = True

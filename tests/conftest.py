@@ -73,3 +73,17 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def two_link_urdf() -> Path:
     return pb.bundled_urdf("two_link")
+
+
+class Reckless:
+    """A nominal 'law' that drives every joint toward a bound at full effort, switching direction every 0.15 s."""
+
+    def __init__(self, r: pb.Robot) -> None:
+        self.r, self.theta_hat, self.t = r, r.theta, 0.0
+
+    def step(self, q, dq, q_d, dq_d, ddq_d, dt):  # type: ignore[no-untyped-def]
+        self.t += dt
+        sign = 1.0 if int(self.t / 0.15) % 2 == 0 else -1.0
+        return np.clip(
+            self.r.inverse_dynamics(q, dq, sign * 1e3 * np.ones(self.r.nv)), -self.r.effort_limit, self.r.effort_limit
+        )

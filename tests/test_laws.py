@@ -358,3 +358,20 @@ def test_plant_kernels_are_ready_when_the_plant_is_built(two_link: pb.Robot) -> 
     RigidBodyPlant(two_link.copy())
     if kernels.COMPILED:
         assert plant.rk4_first.signatures and plant.rk4_stage.signatures and plant.rk4_final.signatures
+
+
+def test_numba_cache_is_one_folder_per_source_of_the_compiled_modules(
+    monkeypatch: pytest.MonkeyPatch, tmp_path
+) -> None:  # type: ignore[no-untyped-def]
+    """numba's per-file cache misses a change to a kernel another file's cached kernel compiled in (kernels._cache_dir);
+    the project keys one folder by the source of every module with compiled code, and leaves NUMBA_CACHE_DIR alone."""
+    import numba.core.config
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    folder = kernels._cache_dir()
+    assert folder is not None and folder.startswith(str(tmp_path / "pinbarrier" / "numba"))
+    assert len(folder.rsplit("/", 1)[1]) == 16 and folder == kernels._cache_dir()  # the same source, the same folder
+    assert numba.core.config.CACHE_DIR.rsplit("/", 1)[1] == folder.rsplit("/", 1)[1]  # what this process uses
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/somewhere")
+    assert kernels._cache_dir() is None

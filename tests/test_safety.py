@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import Reckless
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -557,20 +558,6 @@ def test_holding_failure_names_the_payload_that_would_pass() -> None:
     assert (holding_bound(r, Uncertainty.for_robot(r, payload_mass=m_ok)) <= 0.9 * r.effort_limit + 1e-6).all()
 
 
-class _Reckless:
-    """A nominal 'law' that drives every joint toward a bound at full effort, switching direction every 0.15 s."""
-
-    def __init__(self, r: pb.Robot) -> None:
-        self.r, self.theta_hat, self.t = r, r.theta, 0.0
-
-    def step(self, q, dq, q_d, dq_d, ddq_d, dt):  # type: ignore[no-untyped-def]
-        self.t += dt
-        sign = 1.0 if int(self.t / 0.15) % 2 == 0 else -1.0
-        return np.clip(
-            self.r.inverse_dynamics(q, dq, sign * 1e3 * np.ones(self.r.nv)), -self.r.effort_limit, self.r.effort_limit
-        )
-
-
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_filter_stops_a_reckless_command_that_crosses_without_it(name: str) -> None:
     r = robot(name)
@@ -584,9 +571,9 @@ def test_filter_stops_a_reckless_command_that_crosses_without_it(name: str) -> N
     light = r.with_parameters(u.plant_theta(r, np.full(r.n_parameters // 10, u.scale[0])))
     ext = lambda t: push * np.sign(np.sin(25 * t + np.arange(r.nv)))  # noqa: E731
     for plant in (heavy, light):
-        bare = run_loop(_Reckless(r), None, lambda t, p=plant: p, bounds, des, q0, dq0, 0.6, T, push=ext)
+        bare = run_loop(Reckless(r), None, lambda t, p=plant: p, bounds, des, q0, dq0, 0.6, T, push=ext)
         assert bare.crossings > 0  # the scenario is a real test: without the layer the arm leaves its bounds
-        safe = run_loop(_Reckless(r), cert.safety_filter, lambda t, p=plant: p, bounds, des, q0, dq0, 0.6, T, push=ext)
+        safe = run_loop(Reckless(r), cert.safety_filter, lambda t, p=plant: p, bounds, des, q0, dq0, 0.6, T, push=ext)
         assert safe.finite and safe.uncertified == 0, safe.uncertified
         assert safe.crossings == 0, safe.worst_margin
         assert safe.clipped > 0
@@ -913,7 +900,7 @@ def test_certified_loop_with_late_samples_and_delayed_torques(name: str) -> None
                                        delay * g.random())  # fmt: skip
             runs.append(
                 run_loop(
-                    _Reckless(r),
+                    Reckless(r),
                     cert.safety_filter,
                     lambda t, p=plant: p,
                     bounds,

@@ -27,6 +27,8 @@ class CertifiedBarrier(BarrierLaw):
     Args (besides :class:`BarrierLaw`'s):
         uncertainty: the declared plant set; default :meth:`Uncertainty.for_robot` (its stated defaults).
         safety_filter: a ready filter (e.g. ``certify(...).safety_filter``, whose design is then reused).
+        check_drift: the filter it builds also checks Lemma 8's proved drift at each sample
+            (:attr:`drift_proved_samples` counts the samples whose guarantee does not rest on Assumption A2).
     """
 
     name = "certified"
@@ -36,14 +38,16 @@ class CertifiedBarrier(BarrierLaw):
         *args: Any,
         uncertainty: Uncertainty | None = None,
         safety_filter: SafetyFilter | None = None,
+        check_drift: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
         if safety_filter is None:
             u = uncertainty if uncertainty is not None else Uncertainty.for_robot(self.robot)
-            safety_filter = SafetyFilter(self.robot, self.bounds, u, self.control_period)
+            safety_filter = SafetyFilter(self.robot, self.bounds, u, self.control_period, check_drift=check_drift)
         self.safety = safety_filter
         self.uncertified_samples = 0
+        self.drift_proved_samples = 0
         self.filtered_samples = 0
         self._clipped = False
         self._prev_certified = False
@@ -59,6 +63,7 @@ class CertifiedBarrier(BarrierLaw):
         step = self.safety.step(self._x[0], self._x[1], tau_nominal=tau, successor=chained)
         self._prev_certified = step.certified
         self.uncertified_samples += not step.certified
+        self.drift_proved_samples += step.drift_proved is True
         self.filtered_samples += step.clipped
         self._clipped = step.clipped
         return step.tau, bool(np.isfinite(step.tau).all())
@@ -69,5 +74,5 @@ class CertifiedBarrier(BarrierLaw):
 
     def reset(self, theta0: Any = None) -> None:
         super().reset(theta0)
-        self.uncertified_samples = self.filtered_samples = 0
+        self.uncertified_samples = self.filtered_samples = self.drift_proved_samples = 0
         self._prev_certified = False

@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,7 @@ from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
 from .design import Design
 from .filter import SafetyFilter
+from .levers import lever_arms
 from .uncertainty import Uncertainty
 from .viability import viable
 
@@ -86,47 +87,6 @@ class Certificate(NamedTuple):
         return "\n".join(lines)
 
 
-def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
-    r""":math:`r_{il}` (n × n_b) and :math:`r_{i,pay}` (n): upper bounds of the distance from joint i's axis to body l's
-    centre of mass (to the payload) over every configuration; 0 where joint i does not move body l."""
-    model = robot.model
-    n = robot.nv
-    R = np.zeros((n, n))
-    R_pay = np.zeros(n)
-    offsets = [float(np.linalg.norm(model.jointPlacements[k].translation)) for k in range(model.njoints)]
-    # a prismatic joint moves everything after it by up to its travel: part of every distance across it (inf if
-    # the joint has no finite range)
-    travel = [0.0] + [
-        max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if _prismatic(model, k) else 0.0
-        for k in range(1, model.njoints)
-    ]
-    corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
-    for body in range(1, model.njoints):
-        # walk from the body up to the root, accumulating the offsets
-        dist = 0.0
-        k = body
-        chain = []
-        while k > 0:
-            chain.append((k, dist))
-            dist += offsets[k] + travel[k]
-            k = model.parents[k]
-        for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
-            prismatic = _prismatic(model, i)
-            R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
-            if body - 1 == uncertainty.payload_body:
-                R_pay[i - 1] = 1.0 if prismatic else d + corner
-    return R, R_pay
-
-
-def _prismatic(model: Any, k: int) -> bool:
-    return model.joints[k].shortname().replace("JointModel", "").startswith("P")
-
-
-def _corners(u: Uncertainty) -> list[FloatArray]:
-    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
-    return [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
-
-
 def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
     r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (check 2)."""
     R, R_pay = lever_arms(robot, uncertainty)
@@ -149,6 +109,7 @@ def certify(
     effort_margin: float = 0.1,
     design: Design | None = None,
     remedies: bool = True,
+    check_drift: bool = False,
 ) -> Certificate:
     """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter."""
     t_start = time.perf_counter()
@@ -190,7 +151,7 @@ def certify(
                         f"declare a payload of at most {m_ok:.3g} kg, or a smaller upper scale, or a stronger actuator")
             )  # fmt: skip
     # 3. braking (design)
-    sf = SafetyFilter(robot, bounds, u, control_period, design=design)
+    sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)
     d = sf.design
     for j in range(robot.nv):
         if not d.margin[j] > 0:
@@ -233,7 +194,7 @@ def certify(
                         "start at rest further inside the bounds, or reduce the declared uncertainty")
             )  # fmt: skip
     # 5. path
-    slowed = 0
+    slowed = proved = 0
     n_s = max(1, int(round(duration / check_every)))
     reported: set[str] = set()
     for k in range(n_s + 1):
@@ -257,8 +218,12 @@ def certify(
                                 "lower the velocity bound or the desired speed near this point, or reduce the uncertainty")
                     )  # fmt: skip
         slowed += st.clipped
+        proved += st.drift_proved is True
     if slowed:
         notes.append(f"the layer will slow the desired motion at {slowed} of {n_s + 1} checked instants")
+    if check_drift:
+        notes.append(f"the drift is proved (Lemma 8) at {proved} of {n_s + 1} checked instants; elsewhere it rests on "
+                     "Assumption A2")  # fmt: skip
     ok = not findings
     if not ok and remedies and any(f.check == "braking" for f in findings):
         notes.extend(_remedies(robot, bounds, u, control_period))
@@ -269,7 +234,7 @@ def certify(
             uu = replace(u, late=f * u.late, delay=f * u.delay)
             again = certify(robot, bounds, uu, desired, q0, dq0, control_period, duration=duration,
                             check_every=check_every, allow_wider_bounds=allow_wider_bounds,
-                            effort_margin=effort_margin, remedies=False)  # fmt: skip
+                            effort_margin=effort_margin, remedies=False, check_drift=check_drift)  # fmt: skip
             if again.ok:
                 notes.append(f"a loop with samples at most {uu.late:.3g} s late and torques delayed at most "
                              f"{uu.delay:.3g} s would pass this certificate")  # fmt: skip

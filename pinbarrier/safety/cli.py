@@ -36,6 +36,7 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
         "--delay", type=float, metavar="S", help="longest time from a sample to its torque at the motors (s)"
     )
     p.add_argument("--velocity-scale", type=float, default=1.0, help="multiply the velocity bounds (e.g. 0.5)")
+    p.add_argument("--check-drift", action="store_true", help="say where Lemma 8 proves the drift (revolute arms)")
     p.add_argument("--period", type=float, default=None, metavar="S", help="control period (default 0.001)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="run to certify (default 5)")
     p.add_argument("--fraction", type=float, default=None, help="sine amplitude, fraction of each half-range")
@@ -108,7 +109,16 @@ def cmd_check(args: argparse.Namespace) -> int:
     period = args.period if args.period is not None else cfg.control_period
     duration = args.duration if args.duration is not None else cfg.duration
     cert = certify(
-        robot, bounds, u, desired, q0, dq0, period, duration=duration, allow_wider_bounds=args.allow_wider_bounds
+        robot,
+        bounds,
+        u,
+        desired,
+        q0,
+        dq0,
+        period,
+        duration=duration,
+        allow_wider_bounds=args.allow_wider_bounds,
+        check_drift=args.check_drift,
     )
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
     print(

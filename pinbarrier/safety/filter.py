@@ -31,7 +31,17 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import jit
 from .design import Design, choose_design
-from .plant_set import ModelAtState, PlantSet, ms_effort_scale, ms_fits_effort, ms_over_period, pc_command_limits
+from .drift import DriftConstants, derivative_bounds, proved_drift, revolute_chain
+from .plant_set import (
+    ModelAtState,
+    PlantSet,
+    StateTerms,
+    drift_box,
+    ms_effort_scale,
+    ms_fits_effort,
+    ms_over_period,
+    pc_command_limits,
+)
 from .uncertainty import Uncertainty
 from .viability import AccelerationBox, box_rows
 
@@ -56,6 +66,7 @@ class FilterStep(NamedTuple):
     model: str  # "estimate" or "center"
     certified: bool
     clipped: bool
+    drift_proved: bool | None = None  # Lemma 8's bound <= the drift allowed for (no A2 needed); None: not checked
 
 
 class Interval(NamedTuple):
@@ -85,6 +96,9 @@ class SafetyFilter:
         use_estimate: also try the estimate :math:`\\hat\\theta` as the layer's model (default False: the torque is
             always computed with the set's centre, whose torques are the ones Assumption A2's constants were
             sampled for; the estimate still shapes the nominal command).
+        check_drift: at every certified sample, also compute Lemma 8's proved drift bound (revolute joints; about
+            n + 1 RNEA-derivative calls) and record in ``FilterStep.drift_proved`` whether it is below the drift the
+            interval allowed for: where it is, the sample's guarantee does not rest on Assumption A2.
     """
 
     def __init__(
@@ -97,6 +111,7 @@ class SafetyFilter:
         design: Design | None = None,
         brake: float = 0.5,
         use_estimate: bool = False,
+        check_drift: bool = False,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -128,6 +143,14 @@ class SafetyFilter:
                       pad if uncertainty.variable_timing else 0.0)  # the next sample may come at any instant
         )  # fmt: skip
         self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
+        self.drift_constants: DriftConstants | None = None
+        if check_drift:
+            if not revolute_chain(robot):
+                raise ConfigError(
+                    f"{robot.name}: check_drift needs revolute joints (Lemma 8 is derived for them); "
+                    "leave check_drift=False (the drift then rests on Assumption A2)"
+                )
+            self.drift_constants = derivative_bounds(robot, uncertainty)
         # writable copies (the declared arrays are read-only): every compiled call sees one array type, so that no
         # new specialisation is compiled inside a control loop (seen: 6.4 s for one sample of the ROS node)
         self._eq, self._ev = np.array(uncertainty.q_error, dtype=f), np.array(uncertainty.dq_error, dtype=f)
@@ -173,9 +196,7 @@ class SafetyFilter:
         starts from the sensor box widened by ``offsets`` (as :meth:`true_limits`) and lasts :math:`H`."""
         A, G_q, G_v = self._design_args
         dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
-        eq, ev = self._eq, self._ev
-        if offsets is not None:
-            eq, ev = eq + np.maximum(offsets[0], offsets[1]), ev + np.maximum(offsets[2], offsets[3])
+        eq, ev = self._start_errors(offsets)
         return Interval(*search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, eq, ev, self.H, self.max_iterations))
 
     # ------------------------------------------------------------------ the filter
@@ -269,9 +290,13 @@ class SafetyFilter:
         if not np.isfinite(tau).all():
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
         box = limits._replace(lower=iv.lower, upper=iv.upper)
+        proved = None
+        if certified and self.drift_constants is not None:
+            proved = self.drift_is_proved(terms, ms, q, dq, iv, offsets)
         step = FilterStep(
-            tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified, bool((a_cmd != a_nom).any())
-        )
+            tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified,
+            bool((a_cmd != a_nom).any()), proved,
+        )  # fmt: skip
         self.last = step
         if certified:  # the true acceleration while this torque acts (Theorem 1's hypothesis): for the next delay
             reach = iv.a_mag + iv.eta
@@ -281,6 +306,30 @@ class SafetyFilter:
         else:
             self._prev_accel = None
         return step
+
+    def _start_errors(self, offsets: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+        """Lemma 4's box starts from the sensor box, widened by what a delayed torque's predecessor may do."""
+        if offsets is None:
+            return self._eq, self._ev
+        return self._eq + np.maximum(offsets[0], offsets[1]), self._ev + np.maximum(offsets[2], offsets[3])
+
+    def drift_is_proved(
+        self,
+        terms: StateTerms,
+        ms: ModelAtState,
+        q: FloatArray,
+        dq: FloatArray,
+        iv: Interval,
+        offsets: FloatArray | None = None,
+    ) -> bool:
+        """Whether Lemma 8's proved drift over this sample's Lemma 4 box is at most the drift ``iv.eta`` its interval
+        allowed for (then every bound of the sample is proved; §8.3)."""
+        assert self.drift_constants is not None
+        _, G_q, G_v = self._design_args
+        eq, ev = self._start_errors(offsets)
+        a_box, _, _ = drift_box(G_q, G_v, dq, iv.a_mag, eq, ev, self.H)
+        eta = proved_drift(self.plant_set, self.drift_constants, terms, ms, q, dq, iv.a_mag, a_box, eq, ev, self.H)
+        return bool((eta <= iv.eta).all())
 
     def filter(
         self,

@@ -31,6 +31,7 @@ class LoopResult(NamedTuple):
     uncertified: int  # samples where the filter's interval was empty
     clipped: int  # samples where the filter changed the nominal command
     finite: bool
+    drift_proved: int = 0  # samples whose drift Lemma 8 proved (with a filter that checks it; §8.3)
 
 
 def rk4_hold(plant: Robot, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
@@ -83,7 +84,7 @@ def run_loop(
         steps = len(plan)
     Q, V, QD = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
     Q[0], V[0] = q, dq
-    crossings = uncertified = clipped = 0
+    crossings = uncertified = clipped = proved = 0
     prev_certified = False  # Lemma 7 only after a certified sample (within the declared timing)
     worst = np.inf
     finite = True
@@ -107,6 +108,7 @@ def run_loop(
             tau = st.tau
             uncertified += not st.certified
             clipped += st.clipped
+            proved += st.drift_proved is True
         else:
             tau = tau_nom
         pieces = [(tau_prev if tau_prev is not None else tau, delay), (tau, period - delay)]
@@ -144,4 +146,5 @@ def run_loop(
         uncertified,
         clipped,
         finite,
+        proved,
     )

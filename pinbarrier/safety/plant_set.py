@@ -779,11 +779,12 @@ def drift_bound(G_q, G_v, dq, a_box, eps_model, eps_q, eps_v, T, beta=0.5):  # t
 
 
 @jit
-def drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
+def drift_box(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
     r""":func:`drift_bound` for a bound ``a_mag`` on :math:`|a^{(m)}|`. Any larger number bounds it too, so where
     Lemma 4's consistency :math:`\eta_j < \beta\,\bar a_j` fails the bound is raised to :math:`2\eta_j/\beta`
     and the drift recomputed (the drift grows only by :math:`(G_qT^2/2 + G_vT)` times the raise, tiny for a
-    short period)."""
+    short period). Returns ``(a, eta, consistent)``, ``a`` the raised bound (Lemma 4's box is that of
+    :math:`(1 + \beta)a`)."""
     a = a_mag.copy()
     zero = np.zeros_like(a)
     eta, ok = drift_bound(G_q, G_v, dq, a, zero, eps_q, eps_v, T, beta)
@@ -792,4 +793,11 @@ def drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-un
             break
         a = np.where(ok, a, np.maximum(a, 2.0 * eta / beta))
         eta, ok = drift_bound(G_q, G_v, dq, a, zero, eps_q, eps_v, T, beta)
+    return a, eta, ok
+
+
+@jit
+def drift(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
+    """:func:`drift_box`'s ``(eta, consistent)``."""
+    _, eta, ok = drift_box(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta)
     return eta, ok

@@ -1,0 +1,213 @@
+r"""A proved bound on the drift of the acceleration over one horizon (``docs/theory.md`` §8.3, Lemma 8).
+
+Assumption A2 bounds how far the true acceleration moves from :math:`a^{(m)}` while the state moves through
+Lemma 4's excursion box, with sampled constants. For a chain of revolute joints the same quantity has a proved
+bound: :math:`M_p(q)(a - a^{(m)}) = ID_p(x_m, a^{(m)}) - ID_p(x, a^{(m)})` for one torque, and the right side is
+its first-order Taylor term at the sample (Pinocchio's exact derivatives of the set's centre, plus the other
+plants' deviation) and a second-order remainder over the box. The remainder and the deviation are bounded over
+*every* configuration by the chain's lever arms (:func:`derivative_bounds`): with :math:`S_a` the joint twists,
+:math:`\partial_r S_a = [S_r, S_a]` for :math:`r \prec a`, and a body's inertia moving with every joint before it,
+every derivative of :math:`M_{ij}` is a sum over bodies of :math:`x^TI_ly` for nested brackets :math:`x, y` of
+joint twists (gravity: one letter the constant twist of :math:`g`), and
+:math:`|x^TI_ly| \le \|x\|_{I_l}\|y\|_{I_l}`.
+
+The filter uses A2's constants to choose the command; :func:`proved_drift` then says, per sample, whether the
+proved bound is below the drift the filter allowed for (``FilterStep.drift_proved``). Where it is, that sample's
+guarantee does not rest on A2.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .levers import lever_arms
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+    from .plant_set import ModelAtState, PlantSet, StateTerms
+    from .uncertainty import Uncertainty
+
+FloatArray = NDArray[np.float64]
+
+_GRAVITY = -1  # the letter of gravity's constant twist in a bracket word
+
+
+class DriftConstants(NamedTuple):
+    """Bounds over every configuration (revolute joints): ``M[k][i, j, r1..rk] >= |d^k M_ij/dq_r1..dq_rk|`` and
+    ``g[k][i, r1..rk] >= |d^k g_i/...|`` for every plant of the set; ``M_dev``, ``g_dev`` the same for the plants'
+    deviation from the set's centre (links ±half the scale range, the whole payload)."""
+
+    M: tuple[FloatArray, ...]  # k = 1, 2, 3
+    g: tuple[FloatArray, ...]  # k = 1, 2
+    M_dev: tuple[FloatArray, ...]  # k = 1, 2
+    g_dev: tuple[FloatArray, ...]  # k = 1
+
+
+def revolute_chain(robot: Robot) -> bool:
+    """Whether every joint is revolute (continuous included): where Lemma 8 is derived."""
+    return all(j.shortname().replace("JointModel", "").startswith("R") for j in robot.model.joints[1:])
+
+
+def _ancestry(robot: Robot) -> NDArray[np.bool_]:
+    """``anc[a, l]``: joint ``a`` is an ancestor of body ``l`` or its own joint."""
+    model, n = robot.model, robot.nv
+    anc = np.zeros((n, n), dtype=bool)
+    for body in range(1, model.njoints):
+        k = body
+        while k > 0:
+            anc[k - 1, body - 1] = True
+            k = model.parents[k]
+    return anc
+
+
+def _derive(
+    terms: list[tuple[tuple[int, ...], tuple[int, ...]]], r: int, anc: NDArray[np.bool_]
+) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
+    r""":math:`\partial_r` of a sum of :math:`x^TI_ly` over words, for a joint ``r`` that moves body :math:`l`: minus
+    the terms with one letter :math:`a` of :math:`x` (then of :math:`y`) that ``r`` does not move bracketed by
+    :math:`S_r` (ad is a derivation; the letters ``r`` moves and :math:`I_l` rotate together, which cancels)."""
+    out: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+    for x, y in terms:
+        for a in x:
+            if a == _GRAVITY or (a != r and not anc[r, a]):
+                out.append(((*x, r), y))
+        for a in y:
+            if a == _GRAVITY or (a != r and not anc[r, a]):
+                out.append((x, (*y, r)))
+    return out
+
+
+def _tensors(robot: Robot, bodies: list[tuple[float, float, FloatArray, NDArray[np.bool_]]], order_m: int,
+             order_g: int) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]]:  # fmt: skip
+    n = robot.nv
+    g0 = float(np.linalg.norm(robot.model.gravity.linear))
+    anc = _ancestry(robot)
+    M = [np.zeros((n, n) + (n,) * k) for k in range(1, order_m + 1)]
+    g = [np.zeros((n,) + (n,) * k) for k in range(1, order_g + 1)]
+    for mass, lam, rho, support in bodies:
+
+        @functools.cache
+        def norm(letters: tuple[int, ...], mass: float = mass, lam: float = lam, rho: FloatArray = rho) -> float:
+            # a word's angular part is a unit vector or shorter and its velocity at the body's centre at most the
+            # sum of its letters' lever arms; with gravity's letter it is a translation of size at most g0
+            if _GRAVITY in letters:
+                return float(np.sqrt(mass) * g0)
+            return float(np.sqrt(mass * sum(rho[a] for a in letters) ** 2 + lam))
+
+        joints = [int(j) for j in np.flatnonzero(support)]
+        Words = list[tuple[tuple[int, ...], tuple[int, ...]]]
+        starts: list[tuple[tuple[int, ...], Words, list[FloatArray], int]] = [
+            ((i, j), [((i,), (j,))], M, order_m) for i in joints for j in joints
+        ]
+        starts += [((i,), [((i,), (_GRAVITY,))], g, order_g) for i in joints]
+        for index, first, out, order in starts:
+            level: dict[tuple[int, ...], Words] = {(): first}
+            for k in range(order):
+                nxt: dict[tuple[int, ...], Words] = {}
+                for idx, terms in level.items():
+                    for r in joints:
+                        d = _derive(terms, r, anc)
+                        if d:
+                            nxt[(*idx, r)] = d
+                            out[k][(*index, *idx, r)] += sum(
+                                norm(tuple(sorted(x))) * norm(tuple(sorted(y))) for x, y in d
+                            )
+                level = nxt
+    return tuple(M), tuple(g)
+
+
+def derivative_bounds(robot: Robot, uncertainty: Uncertainty) -> DriftConstants:
+    r""":class:`DriftConstants` of the set (revolute joints; raises ``ValueError`` otherwise). Bodies: every link at
+    the largest scale, and the payload as a point mass :math:`m_{\max}` in its box; for the deviation, every link at
+    half the scale range and the whole payload."""
+    if not revolute_chain(robot):
+        raise ValueError(f"{robot.name}: Lemma 8 is derived for revolute joints only")
+    model, n = robot.model, robot.nv
+    rho_links, rho_pay = lever_arms(robot, uncertainty)
+    anc = _ancestry(robot)
+    s_lo, s_hi = uncertainty.scale
+
+    def bodies(scale: float) -> list[tuple[float, float, FloatArray, NDArray[np.bool_]]]:
+        out = [
+            (scale * model.inertias[b + 1].mass, scale * float(np.linalg.eigvalsh(model.inertias[b + 1].inertia).max()),
+             rho_links[:, b], anc[:, b])
+            for b in range(n)
+        ]  # fmt: skip
+        if uncertainty.payload_mass > 0:
+            out.append((uncertainty.payload_mass, 0.0, rho_pay, anc[:, uncertainty.payload_body]))
+        return out
+
+    M, g = _tensors(robot, bodies(max(s_hi, 1.0)), 3, 2)
+    M_dev, g_dev = _tensors(robot, bodies(0.5 * (s_hi - s_lo)), 2, 1)
+    return DriftConstants(M, g, M_dev, g_dev)
+
+
+def christoffel(D: FloatArray) -> FloatArray:
+    r"""A bound on :math:`\Gamma_{ijk} = \tfrac12(\partial_kM_{ij} + \partial_jM_{ik} - \partial_iM_{jk})` (and on its
+    derivatives) from bounds ``D[i, j, k, ...]`` on :math:`|\partial_kM_{ij}|` (...)."""
+    rest = tuple(range(3, D.ndim))
+    return 0.5 * (D + np.swapaxes(D, 1, 2) + np.transpose(D, (2, 0, 1, *rest)))
+
+
+def proved_drift(
+    plant_set: PlantSet,
+    constants: DriftConstants,
+    terms: StateTerms,
+    ms: ModelAtState,
+    q: FloatArray,
+    dq: FloatArray,
+    a_mag: FloatArray,
+    a_box: FloatArray,
+    eps_q: FloatArray,
+    eps_v: FloatArray,
+    T: float,
+    beta: float = 0.5,
+) -> FloatArray:
+    r"""Lemma 8: :math:`|a(t) - a^{(m)}| \le \eta` for every plant of the set and every state of Lemma 4's box of
+    :math:`\hat a = (1 + \beta)` ``a_box`` over ``T``, when :math:`|a^{(m)}| \le` ``a_mag``; ``inf`` where the
+    Neumann bound on :math:`M_p(q)^{-1}` does not apply."""
+    n = q.shape[0]
+    a_hat = (1.0 + beta) * a_box
+    dQ = eps_q + (np.abs(dq) + eps_v) * T + 0.5 * a_hat * T**2
+    dV = eps_v + a_hat * T
+    v_bar = np.abs(dq) + dV
+    c = plant_set.center_robot
+    qc = c.configuration(q)
+    # first order at the sample: the centre's exact derivatives, sup over |a| <= a_mag, plus the other plants'
+    pin.computeRNEADerivatives(c.model, c.data, qc, dq, np.zeros(n))
+    J_q, J_v = np.abs(c.data.dtau_dq), np.abs(c.data.dtau_dv)
+    dM = np.empty((n, n, n))  # dM_ij/dq_s of the centre: RNEA derivatives at unit accelerations, no velocity/gravity
+    for j in range(n):
+        pin.computeRNEADerivatives(c._model_nog, c._data_nog, qc, np.zeros(n), np.eye(n)[j])
+        dM[:, j, :] = c._data_nog.dtau_dq
+    Md, gd = constants.M_dev, constants.g_dev
+    J_q = J_q + np.einsum("ijs,j->is", np.abs(dM) + Md[0], a_mag)
+    J_q += np.einsum("ijks,j,k->is", christoffel(Md[1]), np.abs(dq), np.abs(dq)) + gd[0]
+    J_v = J_v + 2.0 * np.einsum("ijk,j->ik", christoffel(Md[0]), np.abs(dq))
+    # second order over the box, every plant
+    M, g = constants.M, constants.g
+    H_qq = np.einsum("ijst,j->ist", M[1], a_mag) + np.einsum("ijkst,j,k->ist", christoffel(M[2]), v_bar, v_bar) + g[1]
+    H_qv = 2.0 * np.einsum("ijks,j->isk", christoffel(M[1]), v_bar)
+    H_vv = 2.0 * christoffel(M[0])
+    rest = 0.5 * (
+        np.einsum("ist,s,t->i", H_qq, dQ, dQ)
+        + 2.0 * np.einsum("isk,s,k->i", H_qv, dQ, dV)
+        + np.einsum("ijk,j,k->i", H_vv, dV, dV)
+    )
+    r_bar = J_q @ dQ + J_v @ dV + rest
+    # M_p(q) = M_p(q_m) + E over the box; |M_p(q_m)^{-1}| <= Z (Lemma 3's (I - K)^{-1}|R|, Lemma 1's sqrt bound)
+    E_bar = np.einsum("ijs,s->ij", np.abs(dM) + Md[0], dQ) + 0.5 * np.einsum("ijst,s,t->ij", M[1], dQ, dQ)
+    N = ms.N
+    Z = np.sqrt(np.outer(np.diag(N), np.diag(N))) / ms.sigma
+    if ms.pc.invertible:  # |M_p^{-1}| = |(R M_p)^{-1} R| <= (I - K)^{-1}|R|, R = M_c(q_m)^{-1} the centre's
+        M_c = plant_set.model(terms, plant_set.theta_center)[0]
+        Z = np.minimum(Z, ms.pc.IK @ np.abs(np.linalg.inv(M_c)))
+    K = Z @ E_bar
+    if not np.isfinite(K).all() or np.max(np.abs(np.linalg.eigvals(K))) >= 1.0:
+        return np.full(n, np.inf)
+    return np.linalg.solve(np.eye(n) - K, Z @ r_bar)  # type: ignore[no-any-return]

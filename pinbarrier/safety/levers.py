@@ -1,0 +1,58 @@
+r"""Lever arms of a chain, over every configuration: the lengths Proposition 6 (holding) and Lemma 8 (drift) use
+(``docs/theory.md`` §8.3, §8.6)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+    from .uncertainty import Uncertainty
+
+FloatArray = NDArray[np.float64]
+
+
+def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
+    r""":math:`r_{il}` (n × n_b) and :math:`r_{i,pay}` (n): upper bounds of the distance from joint i's axis to body l's
+    centre of mass (to the payload) over every configuration; 0 where joint i does not move body l."""
+    model = robot.model
+    n = robot.nv
+    R = np.zeros((n, n))
+    R_pay = np.zeros(n)
+    offsets = [float(np.linalg.norm(model.jointPlacements[k].translation)) for k in range(model.njoints)]
+    # a prismatic joint moves everything after it by up to its travel: part of every distance across it (inf if
+    # the joint has no finite range)
+    travel = [0.0] + [
+        max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if _prismatic(model, k) else 0.0
+        for k in range(1, model.njoints)
+    ]
+    corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
+    for body in range(1, model.njoints):
+        # walk from the body up to the root, accumulating the offsets
+        dist = 0.0
+        k = body
+        chain = []
+        while k > 0:
+            chain.append((k, dist))
+            dist += offsets[k] + travel[k]
+            k = model.parents[k]
+        for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
+            prismatic = _prismatic(model, i)
+            R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
+            if body - 1 == uncertainty.payload_body:
+                R_pay[i - 1] = 1.0 if prismatic else d + corner
+    return R, R_pay
+
+
+def _prismatic(model: Any, k: int) -> bool:
+    """Whether joint ``k`` of the Pinocchio model is prismatic."""
+    return model.joints[k].shortname().replace("JointModel", "").startswith("P")
+
+
+def _corners(u: Uncertainty) -> list[FloatArray]:
+    """The eight corners of the payload's centre box."""
+    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
+    return [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
