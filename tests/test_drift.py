@@ -129,8 +129,8 @@ def test_check_drift_needs_revolute_joints() -> None:
 def test_a_certified_run_whose_guarantee_needs_no_assumption_a2() -> None:
     """The double pendulum with its campaign set (links ±2 %, a 20 % payload picked up or dropped, sensor errors), on
     the campaign's trial 0 (a seeded sinusoid): every sample is certified and Lemma 8 proves its drift, so that run's
-    guarantee (Theorem 2) rests on no assumption. (Elsewhere it need not: trial 1 of the same arm, which passes
-    the links' straight configuration, gets no sample proved; docs/benchmarks.md.)"""
+    guarantee (Theorem 2) rests on no assumption. (Not every run is: one that passes the links' straight
+    configuration is proved only in part; docs/benchmarks.md.)"""
     r = arm("double_pendulum")
     u = Uncertainty.for_robot(
         r, scale=(0.98, 1.02), payload_mass=0.2 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
@@ -148,3 +148,20 @@ def test_a_certified_run_whose_guarantee_needs_no_assumption_a2() -> None:
     steps = len(res.t) - 1
     assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
     assert res.drift_proved == steps, (res.drift_proved, steps)
+
+
+def test_the_deviation_models_add_up_to_the_scaled_arm() -> None:
+    """The exact deviation shares (each link at half the scale range, the others massless): their RNEA derivatives
+    add up to half the scale range times the URDF arm's (linearity in the inertias; the payload share is extra)."""
+    r = arm("ur5")
+    u = Uncertainty.for_robot(r, scale=(0.9, 1.1))
+    c = derivative_bounds(r, u)
+    assert len(c.deviation) == r.nv and not c.pay_M[0].any()  # no payload: no payload share, no variation
+    rng = np.random.default_rng(5)
+    q, dq = rng.uniform(-2, 2, r.nv), rng.uniform(-1, 1, r.nv)
+    total = np.zeros((r.nv, r.nv))
+    for model, data, _, _ in c.deviation:
+        pin.computeRNEADerivatives(model, data, q, dq, np.zeros(r.nv))
+        total += data.dtau_dq
+    pin.computeRNEADerivatives(r.model, r.data, q, dq, np.zeros(r.nv))
+    np.testing.assert_allclose(total, 0.1 * r.data.dtau_dq, rtol=1e-9, atol=1e-9)

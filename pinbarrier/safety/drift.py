@@ -39,13 +39,16 @@ _GRAVITY = -1  # the letter of gravity's constant twist in a bracket word
 
 class DriftConstants(NamedTuple):
     """Bounds over every configuration (revolute joints): ``M[k][i, j, r1..rk] >= |d^k M_ij/dq_r1..dq_rk|`` and
-    ``g[k][i, r1..rk] >= |d^k g_i/...|`` for every plant of the set; ``M_dev``, ``g_dev`` the same for the plants'
-    deviation from the set's centre (links ±half the scale range, the whole payload)."""
+    ``g[k][i, r1..rk] >= |d^k g_i/...|`` for every plant of the set; ``pay_M``, ``pay_g`` the same for how much
+    the payload's share changes when its centre moves in its box (k = 1, 2 and 1). ``deviation``: one Pinocchio
+    model per share of the plants' deviation from the set's centre whose derivatives are taken exactly at the
+    sample: each link at half the scale range, and half the payload at its box's centre."""
 
     M: tuple[FloatArray, ...]  # k = 1, 2, 3
     g: tuple[FloatArray, ...]  # k = 1, 2
-    M_dev: tuple[FloatArray, ...]  # k = 1, 2
-    g_dev: tuple[FloatArray, ...]  # k = 1
+    pay_M: tuple[FloatArray, ...]  # k = 1, 2 (zeros without a payload)
+    pay_g: tuple[FloatArray, ...]  # k = 1
+    deviation: tuple[tuple[pin.Model, pin.Data, pin.Model, pin.Data], ...]
 
 
 def revolute_chain(robot: Robot) -> bool:
@@ -83,7 +86,11 @@ def _derive(
 
 
 def _tensors(robot: Robot, bodies: list[tuple[float, float, FloatArray, NDArray[np.bool_]]], order_m: int,
-             order_g: int) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]]:  # fmt: skip
+             order_g: int, shift: float | None = None) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...]]:  # fmt: skip
+    r"""The derivative bounds of :class:`DriftConstants` for ``bodies`` (mass, largest central inertia, lever arms,
+    the joints that move it). With ``shift`` = :math:`d` (a point mass whose centre moves by up to :math:`d`):
+    bounds on how much each term changes, :math:`|V_x\cdot V_y - V_x^0\cdot V_y^0| \le m\,d(\omega_xV_y +
+    \omega_yV_x + \omega_x\omega_yd)`, since a word's velocity moves by :math:`\omega_x \times \delta`."""
     n = robot.nv
     g0 = float(np.linalg.norm(robot.model.gravity.linear))
     anc = _ancestry(robot)
@@ -98,6 +105,17 @@ def _tensors(robot: Robot, bodies: list[tuple[float, float, FloatArray, NDArray[
             if _GRAVITY in letters:
                 return float(np.sqrt(mass) * g0)
             return float(np.sqrt(mass * sum(rho[a] for a in letters) ** 2 + lam))
+
+        @functools.cache
+        def speed(letters: tuple[int, ...], rho: FloatArray = rho) -> tuple[float, float]:
+            """(|angular part| bound, velocity bound at the centre) of a word."""
+            return (0.0, g0) if _GRAVITY in letters else (1.0, float(sum(rho[a] for a in letters)))
+
+        def pair(x: tuple[int, ...], y: tuple[int, ...], mass: float = mass) -> float:
+            if shift is None:
+                return norm(tuple(sorted(x))) * norm(tuple(sorted(y)))
+            (wx, vx), (wy, vy) = speed(tuple(sorted(x))), speed(tuple(sorted(y)))
+            return mass * shift * (wx * vy + wy * vx + wx * wy * shift)
 
         joints = [int(j) for j in np.flatnonzero(support)]
         Words = list[tuple[tuple[int, ...], tuple[int, ...]]]
@@ -114,17 +132,15 @@ def _tensors(robot: Robot, bodies: list[tuple[float, float, FloatArray, NDArray[
                         d = _derive(terms, r, anc)
                         if d:
                             nxt[(*idx, r)] = d
-                            out[k][(*index, *idx, r)] += sum(
-                                norm(tuple(sorted(x))) * norm(tuple(sorted(y))) for x, y in d
-                            )
+                            out[k][(*index, *idx, r)] += sum(pair(x, y) for x, y in d)
                 level = nxt
     return tuple(M), tuple(g)
 
 
 def derivative_bounds(robot: Robot, uncertainty: Uncertainty) -> DriftConstants:
     r""":class:`DriftConstants` of the set (revolute joints; raises ``ValueError`` otherwise). Bodies: every link at
-    the largest scale, and the payload as a point mass :math:`m_{\max}` in its box; for the deviation, every link at
-    half the scale range and the whole payload."""
+    the largest scale, and the payload as a point mass :math:`m_{\max}` in its box; the payload's centre moving by up
+    to :math:`d`, the half-diagonal of its box; the deviation models."""
     if not revolute_chain(robot):
         raise ValueError(f"{robot.name}: Lemma 8 is derived for revolute joints only")
     model, n = robot.model, robot.nv
@@ -143,8 +159,24 @@ def derivative_bounds(robot: Robot, uncertainty: Uncertainty) -> DriftConstants:
         return out
 
     M, g = _tensors(robot, bodies(max(s_hi, 1.0)), 3, 2)
-    M_dev, g_dev = _tensors(robot, bodies(0.5 * (s_hi - s_lo)), 2, 1)
-    return DriftConstants(M, g, M_dev, g_dev)
+    u = uncertainty
+    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
+    payload = [(u.payload_mass, 0.0, rho_pay, anc[:, u.payload_body])] if u.payload_mass > 0 else []
+    pay_M, pay_g = _tensors(robot, payload, 2, 1, shift=float(np.linalg.norm(0.5 * (hi - lo))))
+    # the deviation's shares, each its own model (the other bodies massless; Pinocchio's derivatives are linear in them)
+    shares = [(b + 1, pin.Inertia.FromDynamicParameters(0.5 * (s_hi - s_lo) * robot.theta[10 * b : 10 * b + 10]))
+              for b in range(n)]  # fmt: skip
+    if u.payload_mass > 0:
+        shares.append((u.payload_body + 1, pin.Inertia(0.5 * u.payload_mass, 0.5 * (lo + hi), np.zeros((3, 3)))))
+    deviation = []
+    for joint, inertia in shares:
+        with_g = pin.Model(model)
+        for k in range(1, with_g.njoints):
+            with_g.inertias[k] = inertia if k == joint else pin.Inertia.Zero()
+        no_g = pin.Model(with_g)
+        no_g.gravity = pin.Motion.Zero()
+        deviation.append((with_g, with_g.createData(), no_g, no_g.createData()))
+    return DriftConstants(M, g, pay_M, pay_g, tuple(deviation))
 
 
 def christoffel(D: FloatArray) -> FloatArray:
@@ -185,10 +217,19 @@ def proved_drift(
     for j in range(n):
         pin.computeRNEADerivatives(c._model_nog, c._data_nog, qc, np.zeros(n), np.eye(n)[j])
         dM[:, j, :] = c._data_nog.dtau_dq
-    Md, gd = constants.M_dev, constants.g_dev
-    J_q = J_q + np.einsum("ijs,j->is", np.abs(dM) + Md[0], a_mag)
-    J_q += np.einsum("ijks,j,k->is", christoffel(Md[1]), np.abs(dq), np.abs(dq)) + gd[0]
-    J_v = J_v + 2.0 * np.einsum("ijk,j->ik", christoffel(Md[0]), np.abs(dq))
+    # the other plants: each share of the deviation exactly at the sample, and the payload's centre moving in its box
+    dM_dev = constants.pay_M[0].copy()
+    for model, data, no_g, data_no_g in constants.deviation:
+        pin.computeRNEADerivatives(model, data, qc, dq, np.zeros(n))
+        J_q = J_q + np.abs(data.dtau_dq)
+        J_v = J_v + np.abs(data.dtau_dv)
+        for j in range(n):
+            pin.computeRNEADerivatives(no_g, data_no_g, qc, np.zeros(n), np.eye(n)[j])
+            dM_dev[:, j, :] += np.abs(data_no_g.dtau_dq)
+    pM, pg = constants.pay_M, constants.pay_g
+    J_q = J_q + np.einsum("ijs,j->is", np.abs(dM) + dM_dev, a_mag)
+    J_q += np.einsum("ijks,j,k->is", christoffel(pM[1]), np.abs(dq), np.abs(dq)) + pg[0]
+    J_v = J_v + 2.0 * np.einsum("ijk,j->ik", christoffel(pM[0]), np.abs(dq))
     # second order over the box, every plant
     M, g = constants.M, constants.g
     H_qq = np.einsum("ijst,j->ist", M[1], a_mag) + np.einsum("ijkst,j,k->ist", christoffel(M[2]), v_bar, v_bar) + g[1]
@@ -201,7 +242,7 @@ def proved_drift(
     )
     r_bar = J_q @ dQ + J_v @ dV + rest
     # M_p(q) = M_p(q_m) + E over the box; |M_p(q_m)^{-1}| <= Z (Lemma 3's (I - K)^{-1}|R|, Lemma 1's sqrt bound)
-    E_bar = np.einsum("ijs,s->ij", np.abs(dM) + Md[0], dQ) + 0.5 * np.einsum("ijst,s,t->ij", M[1], dQ, dQ)
+    E_bar = np.einsum("ijs,s->ij", np.abs(dM) + dM_dev, dQ) + 0.5 * np.einsum("ijst,s,t->ij", M[1], dQ, dQ)
     N = ms.N
     Z = np.sqrt(np.outer(np.diag(N), np.diag(N))) / ms.sigma
     if ms.pc.invertible:  # |M_p^{-1}| = |(R M_p)^{-1} R| <= (I - K)^{-1}|R|, R = M_c(q_m)^{-1} the centre's
