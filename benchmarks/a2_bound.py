@@ -24,9 +24,7 @@ import certified_campaign as cc
 
 import pinbarrier as pb
 from pinbarrier.safety import SafetyFilter
-from pinbarrier.safety.drift import proved_drift
 from pinbarrier.safety.loop import run_loop
-from pinbarrier.safety.plant_set import drift_box
 
 SETS = {
     "two_link": (0.1, 0.1, 0.002),
@@ -41,16 +39,12 @@ SETS = {
 def ratios(f: SafetyFilter, des: pb.SumOfSines, states: int = 30) -> np.ndarray:
     """Proved drift over the drift the interval allowed for, at ``states`` desired states of one trial."""
     out = []
-    assert f.drift_constants is not None
-    _, G_q, G_v = f._design_args
     for t in np.linspace(0.0, 1.0, states):
         q, dq, ddq = des(float(t))
         terms = f.plant_set.terms(q, dq)
         ms = f.plant_set.at(terms, f.theta_center)
         iv = f.search(ms, dq, f.true_limits(q, dq), ddq)
-        a_box, _, _ = drift_box(G_q, G_v, dq, iv.a_mag, f._eq, f._ev, f.H)
-        eta = proved_drift(f.plant_set, f.drift_constants, terms, ms, q, dq, iv.a_mag, a_box, f._eq, f._ev, f.H)
-        out.append(np.max(eta / iv.eta))
+        out.append(np.max(f.proved_drift(terms, ms, q, dq, iv) / iv.eta))
     return np.array(out)
 
 

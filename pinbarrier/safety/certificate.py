@@ -164,8 +164,8 @@ def certify(
     # 4. start
     q0, dq0 = np.asarray(q0, dtype=float), np.asarray(dq0, dtype=float)
     eq, ev = u.q_error, u.dq_error
-    if u.variable_timing:  # the next sample may come at any instant: the true start must be viable with the pad 2 ε_v
-        ev = 3.0 * ev  # (Lemma 4c, Theorem 3)
+    if u.variable_timing:  # the next sample may come at any instant: the true start must be viable with the filter's
+        ev = ev + sf.velocity_pad  # velocity pad (Lemma 4c, Theorem 3)
     holds = np.ones(robot.nv, dtype=bool)
     for sq in (-1, 1):  # every corner of the sensor box
         for sv in (-1, 1):

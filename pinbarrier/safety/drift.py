@@ -49,6 +49,8 @@ class DriftConstants(NamedTuple):
     pay_M: tuple[FloatArray, ...]  # k = 1, 2 (zeros without a payload)
     pay_g: tuple[FloatArray, ...]  # k = 1
     deviation: tuple[tuple[pin.Model, pin.Data, pin.Model, pin.Data], ...]
+    gamma: tuple[FloatArray, ...]  # christoffel(M[k]): Γ and its first two derivatives, built once
+    pay_gamma: tuple[FloatArray, ...]  # christoffel(pay_M[k]), k = 1, 2
 
 
 def revolute_chain(robot: Robot) -> bool:
@@ -143,25 +145,19 @@ def derivative_bounds(robot: Robot, uncertainty: Uncertainty) -> DriftConstants:
     to :math:`d`, the half-diagonal of its box; the deviation models."""
     if not revolute_chain(robot):
         raise ValueError(f"{robot.name}: Lemma 8 is derived for revolute joints only")
-    model, n = robot.model, robot.nv
-    rho_links, rho_pay = lever_arms(robot, uncertainty)
+    model, n, u = robot.model, robot.nv, uncertainty
+    rho_links, rho_pay = lever_arms(robot, u)
     anc = _ancestry(robot)
-    s_lo, s_hi = uncertainty.scale
-
-    def bodies(scale: float) -> list[tuple[float, float, FloatArray, NDArray[np.bool_]]]:
-        out = [
-            (scale * model.inertias[b + 1].mass, scale * float(np.linalg.eigvalsh(model.inertias[b + 1].inertia).max()),
-             rho_links[:, b], anc[:, b])
-            for b in range(n)
-        ]  # fmt: skip
-        if uncertainty.payload_mass > 0:
-            out.append((uncertainty.payload_mass, 0.0, rho_pay, anc[:, uncertainty.payload_body]))
-        return out
-
-    M, g = _tensors(robot, bodies(max(s_hi, 1.0)), 3, 2)
-    u = uncertainty
-    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
+    s_lo, s_hi = u.scale
+    scale = max(s_hi, 1.0)
+    links = [
+        (scale * model.inertias[b + 1].mass, scale * float(np.linalg.eigvalsh(model.inertias[b + 1].inertia).max()),
+         rho_links[:, b], anc[:, b])
+        for b in range(n)
+    ]  # fmt: skip
     payload = [(u.payload_mass, 0.0, rho_pay, anc[:, u.payload_body])] if u.payload_mass > 0 else []
+    M, g = _tensors(robot, links + payload, 3, 2)
+    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
     pay_M, pay_g = _tensors(robot, payload, 2, 1, shift=float(np.linalg.norm(0.5 * (hi - lo))))
     # the deviation's shares, each its own model (the other bodies massless; Pinocchio's derivatives are linear in them)
     shares = [(b + 1, pin.Inertia.FromDynamicParameters(0.5 * (s_hi - s_lo) * robot.theta[10 * b : 10 * b + 10]))
@@ -176,7 +172,8 @@ def derivative_bounds(robot: Robot, uncertainty: Uncertainty) -> DriftConstants:
         no_g = pin.Model(with_g)
         no_g.gravity = pin.Motion.Zero()
         deviation.append((with_g, with_g.createData(), no_g, no_g.createData()))
-    return DriftConstants(M, g, pay_M, pay_g, tuple(deviation))
+    gamma = tuple(christoffel(D) for D in M)
+    return DriftConstants(M, g, pay_M, pay_g, tuple(deviation), gamma, tuple(christoffel(D) for D in pay_M))
 
 
 def christoffel(D: FloatArray) -> FloatArray:
@@ -210,31 +207,27 @@ def proved_drift(
     v_bar = np.abs(dq) + dV
     c = plant_set.center_robot
     qc = c.configuration(q)
-    # first order at the sample: the centre's exact derivatives, sup over |a| <= a_mag, plus the other plants'
-    pin.computeRNEADerivatives(c.model, c.data, qc, dq, np.zeros(n))
-    J_q, J_v = np.abs(c.data.dtau_dq), np.abs(c.data.dtau_dv)
-    dM = np.empty((n, n, n))  # dM_ij/dq_s of the centre: RNEA derivatives at unit accelerations, no velocity/gravity
-    for j in range(n):
-        pin.computeRNEADerivatives(c._model_nog, c._data_nog, qc, np.zeros(n), np.eye(n)[j])
-        dM[:, j, :] = c._data_nog.dtau_dq
-    # the other plants: each share of the deviation exactly at the sample, and the payload's centre moving in its box
-    dM_dev = constants.pay_M[0].copy()
-    for model, data, no_g, data_no_g in constants.deviation:
+    # first order at the sample, sup over |a| <= a_mag: the centre's exact derivatives, plus every share of the other
+    # plants' deviation exactly, plus the payload's centre moving in its box
+    models = [(c.model, c.data, c._model_nog, c._data_nog), *constants.deviation]
+    J_q, J_v = np.zeros((n, n)), np.zeros((n, n))
+    dM = constants.pay_M[0].copy()  # >= |dM_ij/dq_s| of every plant at the sample
+    for model, data, no_g, data_no_g in models:
         pin.computeRNEADerivatives(model, data, qc, dq, np.zeros(n))
-        J_q = J_q + np.abs(data.dtau_dq)
-        J_v = J_v + np.abs(data.dtau_dv)
-        for j in range(n):
+        J_q += np.abs(data.dtau_dq)
+        J_v += np.abs(data.dtau_dv)
+        for j in range(n):  # column j of dM/dq: RNEA derivatives at a unit acceleration, no velocity or gravity
             pin.computeRNEADerivatives(no_g, data_no_g, qc, np.zeros(n), np.eye(n)[j])
-            dM_dev[:, j, :] += np.abs(data_no_g.dtau_dq)
-    pM, pg = constants.pay_M, constants.pay_g
-    J_q = J_q + np.einsum("ijs,j->is", np.abs(dM) + dM_dev, a_mag)
-    J_q += np.einsum("ijks,j,k->is", christoffel(pM[1]), np.abs(dq), np.abs(dq)) + pg[0]
-    J_v = J_v + 2.0 * np.einsum("ijk,j->ik", christoffel(pM[0]), np.abs(dq))
+            dM[:, j, :] += np.abs(data_no_g.dtau_dq)
+    pG, pg = constants.pay_gamma, constants.pay_g
+    J_q = J_q + np.einsum("ijs,j->is", dM, a_mag)
+    J_q += np.einsum("ijks,j,k->is", pG[1], np.abs(dq), np.abs(dq)) + pg[0]
+    J_v = J_v + 2.0 * np.einsum("ijk,j->ik", pG[0], np.abs(dq))
     # second order over the box, every plant
-    M, g = constants.M, constants.g
-    H_qq = np.einsum("ijst,j->ist", M[1], a_mag) + np.einsum("ijkst,j,k->ist", christoffel(M[2]), v_bar, v_bar) + g[1]
-    H_qv = 2.0 * np.einsum("ijks,j->isk", christoffel(M[1]), v_bar)
-    H_vv = 2.0 * christoffel(M[0])
+    M, g, G = constants.M, constants.g, constants.gamma
+    H_qq = np.einsum("ijst,j->ist", M[1], a_mag) + np.einsum("ijkst,j,k->ist", G[2], v_bar, v_bar) + g[1]
+    H_qv = 2.0 * np.einsum("ijks,j->isk", G[1], v_bar)
+    H_vv = 2.0 * G[0]
     rest = 0.5 * (
         np.einsum("ist,s,t->i", H_qq, dQ, dQ)
         + 2.0 * np.einsum("isk,s,k->i", H_qv, dQ, dV)
@@ -242,7 +235,7 @@ def proved_drift(
     )
     r_bar = J_q @ dQ + J_v @ dV + rest
     # M_p(q) = M_p(q_m) + E over the box; |M_p(q_m)^{-1}| <= Z (Lemma 3's (I - K)^{-1}|R|, Lemma 1's sqrt bound)
-    E_bar = np.einsum("ijs,s->ij", np.abs(dM) + dM_dev, dQ) + 0.5 * np.einsum("ijst,s,t->ij", M[1], dQ, dQ)
+    E_bar = np.einsum("ijs,s->ij", dM, dQ) + 0.5 * np.einsum("ijst,s,t->ij", M[1], dQ, dQ)
     N = ms.N
     Z = np.sqrt(np.outer(np.diag(N), np.diag(N))) / ms.sigma
     if ms.pc.invertible:  # |M_p^{-1}| = |(R M_p)^{-1} R| <= (I - K)^{-1}|R|, R = M_c(q_m)^{-1} the centre's

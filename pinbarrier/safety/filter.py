@@ -97,7 +97,7 @@ class SafetyFilter:
             always computed with the set's centre, whose torques are the ones Assumption A2's constants were
             sampled for; the estimate still shapes the nominal command).
         check_drift: at every certified sample, also compute Lemma 8's proved drift bound (revolute joints; about
-            n + 1 RNEA-derivative calls) and record in ``FilterStep.drift_proved`` whether it is below the drift the
+            (n_b + 2)(n + 1) RNEA-derivative calls) and record in ``FilterStep.drift_proved`` whether it is below the drift the
             interval allowed for: where it is, the sample's guarantee does not rest on Assumption A2.
     """
 
@@ -136,12 +136,14 @@ class SafetyFilter:
             np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
             for x in (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)
         )
-        pad = 2.0 * uncertainty.dq_error  # the next sample's worst sensor corner must be inside again (§8.5)
+        # the next sample's worst sensor corner must be inside again (§8.5): the end velocity is kept this far inside,
+        # at every instant of the horizon when the next sample may come at any instant (Lemma 4c)
+        self.velocity_pad = 2.0 * uncertainty.dq_error
+        every_instant = self.velocity_pad if uncertainty.variable_timing else 0.0
         self._box_err = tuple(
             np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
-            for x in (self.b, 0.0, uncertainty.q_error, uncertainty.dq_error, np.inf, pad,
-                      pad if uncertainty.variable_timing else 0.0)  # the next sample may come at any instant
-        )  # fmt: skip
+            for x in (self.b, 0.0, np.inf, self.velocity_pad, every_instant)
+        )
         self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
         self.drift_constants: DriftConstants | None = None
         if check_drift:
@@ -175,7 +177,8 @@ class SafetyFilter:
         inside again (§8.5). ``offsets``: rows ``(q_up, q_dn, v_up, v_dn)`` that the previous torque may still move
         the state by before this one acts (:func:`delay_offsets`)."""
         q, dq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq))
-        b, e_a, eq, ev, a_max, e_v, e_p = self._box_err
+        b, e_a, a_max, e_v, e_p = self._box_err
+        eq, ev = self._eq, self._ev
         if offsets is None:
             err = (eq, eq, ev, ev)
         else:
@@ -298,7 +301,8 @@ class SafetyFilter:
             bool((a_cmd != a_nom).any()), proved,
         )  # fmt: skip
         self.last = step
-        if certified:  # the true acceleration while this torque acts (Theorem 1's hypothesis): for the next delay
+        if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
+            # the range the next sample's delay starts from
             reach = iv.a_mag + iv.eta
             U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper)
             L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower)
@@ -324,12 +328,23 @@ class SafetyFilter:
     ) -> bool:
         """Whether Lemma 8's proved drift over this sample's Lemma 4 box is at most the drift ``iv.eta`` its interval
         allowed for (then every bound of the sample is proved; §8.3)."""
-        assert self.drift_constants is not None
+        return bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
+
+    def proved_drift(
+        self,
+        terms: StateTerms,
+        ms: ModelAtState,
+        q: FloatArray,
+        dq: FloatArray,
+        iv: Interval,
+        offsets: FloatArray | None = None,
+    ) -> FloatArray:
+        """Lemma 8's drift bound over the Lemma 4 box of the interval ``iv`` (:func:`~.drift.proved_drift`)."""
+        assert self.drift_constants is not None, "built with check_drift=False"
         _, G_q, G_v = self._design_args
         eq, ev = self._start_errors(offsets)
         a_box, _, _ = drift_box(G_q, G_v, dq, iv.a_mag, eq, ev, self.H)
-        eta = proved_drift(self.plant_set, self.drift_constants, terms, ms, q, dq, iv.a_mag, a_box, eq, ev, self.H)
-        return bool((eta <= iv.eta).all())
+        return proved_drift(self.plant_set, self.drift_constants, terms, ms, q, dq, iv.a_mag, a_box, eq, ev, self.H)
 
     def filter(
         self,
@@ -383,7 +398,7 @@ def delay_offsets(dq, eps_v, a_lo, a_hi, delay):  # type: ignore[no-untyped-def]
     r"""How far the state may move, beyond the sensor box, before the new torque acts: over :math:`[0, d]`,
     :math:`d \le` ``delay``, the previous torque keeps the true acceleration in :math:`[a_{lo}, a_{hi}]` (its
     Theorem 1 hypothesis), so the start of the new torque lies within
-    :math:`q_{up} = \max_t (\dot q_m + arepsilon_v)t + a_{hi}t^2/2` above and
+    :math:`q_{up} = \max_t (\dot q_m + \varepsilon_v)t + a_{hi}t^2/2` above and
     :math:`v_{up} = \max(0, a_{hi}d)` faster (mirror below). Rows ``(q_up, q_dn, v_up, v_dn)``."""
     n = dq.shape[0]
     out = np.empty((4, n))
