@@ -295,7 +295,8 @@ class SafetyFilter:
         box = limits._replace(lower=iv.lower, upper=iv.upper)
         proved = None
         if certified and self.drift_constants is not None:
-            proved = self.drift_is_proved(terms, ms, q, dq, iv, offsets)
+            # Lemma 8 within the drift the interval allowed for: every bound of the sample is proved (§8.3)
+            proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified,
             bool((a_cmd != a_nom).any()), proved,
@@ -316,19 +317,6 @@ class SafetyFilter:
         if offsets is None:
             return self._eq, self._ev
         return self._eq + np.maximum(offsets[0], offsets[1]), self._ev + np.maximum(offsets[2], offsets[3])
-
-    def drift_is_proved(
-        self,
-        terms: StateTerms,
-        ms: ModelAtState,
-        q: FloatArray,
-        dq: FloatArray,
-        iv: Interval,
-        offsets: FloatArray | None = None,
-    ) -> bool:
-        """Whether Lemma 8's proved drift over this sample's Lemma 4 box is at most the drift ``iv.eta`` its interval
-        allowed for (then every bound of the sample is proved; §8.3)."""
-        return bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
 
     def proved_drift(
         self,
