@@ -952,3 +952,61 @@ def test_holding_bound_holds_across_prismatic_joints(seed: int) -> None:
     for _ in range(50):
         p = r.with_parameters(u.sample_plant(r, rng, corner=True))
         assert (np.abs(p.gravity(rng.uniform(r.lower, r.upper))) <= bound + 1e-9).all()
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=seeds)
+def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
+    """The filter builds the mass matrix's regressor from each body's Jacobian (one Pinocchio pass instead of n
+    regressor calls): it must equal the regressor with unit accelerations, no velocity and no gravity, on example arms
+    (kinova's continuous joints too) and on generated arms with revolute, prismatic and continuous joints."""
+    import tempfile
+
+    from pinbarrier.campaign.arms import random_arm_urdf
+    from pinbarrier.safety.plant_set import mass_regressor
+
+    rng = np.random.default_rng(seed)
+    with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+        f.write(random_arm_urdf(rng, int(rng.integers(1, 7))))
+    arms = [pb.Robot.from_urdf(f.name), robot(("two_link", "ur5", "panda", "kinova")[seed % 4])]
+    for r in arms:
+        ps = PlantSet(r, Uncertainty.for_robot(r, payload_mass=0.0))
+        q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
+        Js = ps.pinocchio_terms(q, rng.standard_normal(r.nv))[1]
+        YM = mass_regressor(Js)
+        qc, eye = r.configuration(q), np.eye(r.nv)
+        for k in range(r.nv):
+            Y = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, np.zeros(r.nv), eye[k])
+            np.testing.assert_allclose(YM[k], np.reshape(Y, YM[k].shape), rtol=0, atol=1e-12 * (1 + np.abs(Y).max()))
+        # and the model it gives is Pinocchio's mass matrix
+        np.testing.assert_allclose(
+            np.einsum("kip,p->ik", YM, r.theta) + np.diag(r.model.armature), r.mass_matrix(q), atol=1e-10
+        )
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur5"])
+def test_filter_step_is_its_pieces(name: str) -> None:
+    """SafetyFilter.step runs one compiled kernel per sample; it must decide as its documented pieces do
+    (PlantSet.terms/at, true_limits, search, then the clip and the torque of the centre model)."""
+    r = robot(name)
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
+    sf = SafetyFilter(r, bounds, u, T)
+    rng = np.random.default_rng(3)
+    certified = 0
+    for _ in range(30):
+        q = rng.uniform(0.5 * bounds.q_lower, 0.5 * bounds.q_upper)
+        dq = rng.uniform(0.2 * bounds.dq_lower, 0.2 * bounds.dq_upper)
+        a = rng.normal(0.0, 2.0, r.nv)
+        st = sf.step(q, dq, a)
+        ms = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
+        iv = sf.search(ms, dq, sf.true_limits(q, dq), a)
+        assert st.certified == (iv.ok and bool((np.abs(ms.M_hat @ st.a_cmd + ms.h_hat) <= r.effort_limit).all()))
+        np.testing.assert_array_equal(st.box.lower, iv.lower)
+        np.testing.assert_array_equal(st.box.upper, iv.upper)
+        np.testing.assert_array_equal(st.eps_model, iv.eps)
+        if st.certified:
+            certified += 1
+            np.testing.assert_array_equal(st.a_cmd, np.minimum(np.maximum(a, iv.lower), iv.upper))
+            np.testing.assert_allclose(st.tau, ms.M_hat @ st.a_cmd + ms.h_hat, rtol=1e-13, atol=1e-12)
+    assert certified >= 10  # the comparison covered certified samples, not only refusals

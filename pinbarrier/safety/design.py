@@ -138,15 +138,21 @@ def _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=2,
         )
         return float(np.min(margins.min(axis=0) / a_ref)), margins
 
-    best = max(((*evaluate(alpha * a_ref), alpha * a_ref) for alpha in np.geomspace(0.02, 1.0, 8)), key=lambda b: b[0])
-    score, margins, A = best
+    def better(s2: float, s: float) -> bool:  # by more than round-off: ties are common (a state's own least braking
+        # box often sets the margin, whatever A is), and a choice among them must not follow the last bit
+        return s2 > s + 1e-9 * abs(s)
+
+    grid = [(*evaluate(alpha * a_ref), alpha * a_ref) for alpha in np.geomspace(0.02, 1.0, 8)]
+    top = max(g[0] for g in grid)
+    score, margins, A = next(g for g in grid if not better(top, g[0]))  # of the best (to round-off), the smallest box
+    # (the drift constants, sampled next for the box's torques, grow with it)
     for _ in range(rounds):
         for j in range(A.shape[0]):
             for f in (0.5, 2.0):
                 A2 = A.copy()
                 A2[j] *= f
                 s2, m2 = evaluate(A2)
-                if s2 > score:
+                if better(s2, score):
                     score, margins, A = s2, m2, A2
     return A, margins
 

@@ -17,8 +17,10 @@ the empty interval, within the effort box), and records ``certified = False``; T
 that sample.
 
 The interval of a box (:func:`certified_interval`) and the box search (:func:`search_box`) are compiled
-(numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`; :class:`SafetyFilter` gathers
-Pinocchio's terms in Python and calls them.
+(numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`. :meth:`SafetyFilter.step` makes
+Pinocchio's calls in Python (:meth:`~.plant_set.PlantSet.pinocchio_terms`) and then one compiled call,
+:func:`filter_kernel`, which runs the same functions as the documented pieces (``PlantSet.terms``/``at``,
+:meth:`SafetyFilter.true_limits`, :meth:`SafetyFilter.search`) without building their Python results.
 """
 
 from __future__ import annotations
@@ -37,10 +39,16 @@ from .plant_set import (
     PlantSet,
     StateTerms,
     drift_box,
+    mass_regressor,
+    model_at_state,
+    model_terms,
     ms_effort_scale,
     ms_fits_effort,
     ms_over_period,
+    payload_force,
     pc_command_limits,
+    state_terms,
+    with_payload_force,
 )
 from .uncertainty import Uncertainty
 from .viability import AccelerationBox, box_rows
@@ -157,6 +165,7 @@ class SafetyFilter:
         # new specialisation is compiled inside a control loop (seen: 6.4 s for one sample of the ROS node)
         self._eq, self._ev = np.array(uncertainty.q_error, dtype=f), np.array(uncertainty.dq_error, dtype=f)
         self._eff_tol = robot.effort_limit * (1 + 1e-12)
+        self._zero = np.zeros(n)
         self._design_args = tuple(
             np.asarray(x, dtype=f) for x in (self.design.accel_limit, self.design.G_q, self.design.G_v)
         )
@@ -226,87 +235,79 @@ class SafetyFilter:
         # writable float64 copies: a read-only view (a ROS message's buffer) would be a new type to every compiled
         # function, compiled anew in the control loop (seen: 11 s for one sample in the ROS node)
         q, dq = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
-        terms = self.plant_set.terms(q, dq) if q.shape == (n,) and dq.shape == (n,) else None
         if (a_star is None) == (tau_nominal is None):
             raise ConfigError("give the nominal command as a_star or as tau_nominal (one of them)")
-        if a_star is None:
-            tau_n = np.asarray(tau_nominal, dtype=float)
-            if terms is None or tau_n.shape != (n,):
-                raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
-            a_star = None
-            if theta_hat is not None:
-                M_e, h_e = self.plant_set.model(terms, theta_hat)
-                try:
-                    a_star = np.linalg.solve(M_e, tau_n - h_e)
-                except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
-                    pass
-            if a_star is None:  # the URDF model, whose inverse mass matrix the terms hold
-                a_star = terms.N @ (tau_n - terms.h_link.sum(axis=1))
-        a_nom = np.asarray(a_star, dtype=float)
-        for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
+        for name, x in (("q", q), ("dq", dq)):
             if x.shape != (n,):
                 raise ShapeError(f"{name} must have shape ({n},), got {x.shape}")
-            if not np.isfinite(x.sum()) and not np.isfinite(x).all():  # the sum: one cheap test when all is well
-                j = int(np.flatnonzero(~np.isfinite(x))[0])
-                raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
-        assert terms is not None
-        cands = [("center", self.theta_center)]
+        ps = self.plant_set
+        raw = ps.pinocchio_terms(q, dq)
+        from_tau = a_star is None
+        if from_tau:
+            tau_n = np.array(tau_nominal, dtype=np.float64)
+            if tau_n.shape != (n,):
+                raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
+            if theta_hat is not None:  # the estimate's model: a* = M̂⁻¹(τ − ĥ), else the URDF's (inside the kernel)
+                M_e, h_e = model_terms(
+                    mass_regressor(raw[1]), raw[0], np.ascontiguousarray(theta_hat, dtype=np.float64), ps.armature
+                )
+                try:
+                    a_star, from_tau = np.linalg.solve(M_e, tau_n - h_e), False
+                except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
+                    pass
+        else:
+            tau_n = self._zero
+        a_in = self._zero if a_star is None else np.array(a_star, dtype=np.float64)
+        if a_in.shape != (n,):
+            raise ShapeError(f"a_star must have shape ({n},), got {a_in.shape}")
+        theta_e = self.theta_center
         if theta_hat is not None and self.use_estimate:
-            th = np.asarray(theta_hat, dtype=float)
-            if th.shape != (self.robot.n_parameters,) or not np.isfinite(th).all():
+            theta_e = np.array(theta_hat, dtype=np.float64)
+            if theta_e.shape != (self.robot.n_parameters,) or not np.isfinite(theta_e).all():
                 raise NonFiniteError("safety filter: theta_hat must be finite with 10 parameters per body")
-            cands.insert(0, ("estimate", th))
         offsets = None
         if successor and self.delay > 0:  # the last torque acts until this one does: its acceleration range
             if self._prev_accel is None:  # not known (the last sample was not this filter's, or not certified)
                 successor = False
             else:
                 offsets = delay_offsets(dq, self._ev, *self._prev_accel, self.delay)
-        limits = self.true_limits(q, dq, viable_start=bool(successor), offsets=offsets)
-        results = []
-        for name, th in cands:
-            ms = self.plant_set.at(terms, th)
-            iv = self.search(ms, dq, limits, a_nom, offsets)
-            score = 0.0
-            if len(cands) > 1:  # the score only ranks candidates
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    score = float(np.sum((iv.eps + iv.eta) / iv.m))
-            results.append((not iv.ok, score, name, ms, iv))
-        results.sort(key=lambda r: (r[0], r[1]))
-        bad, _, name, ms, iv = results[0]
-        certified = not bad
-        if certified:
-            a_cmd = np.minimum(np.maximum(a_nom, iv.lower), iv.upper)  # np.clip, without its overhead
-        else:  # not certified, best effort without a guarantee: per joint the nominal command clipped into its
-            # interval where that is not empty, else the middle of the empty interval (the command that exceeds
-            # its two ends least), within the effort box
-            m_full = iv.m  # search returns the design box c·A whenever nothing is certified
-            with np.errstate(invalid="ignore"):
-                a_cmd = np.where(iv.lower <= iv.upper, np.clip(a_nom, iv.lower, iv.upper), 0.5 * (iv.lower + iv.upper))
-            a_cmd = np.clip(np.where(np.isfinite(a_cmd), a_cmd, -np.sign(dq) * m_full), -m_full, m_full)
-        tau = ms.M_hat @ a_cmd + ms.h_hat
-        eff = self.robot.effort_limit
-        # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the
-        # clip below changes the torque and the sample is not certified
-        certified = certified and bool((np.abs(tau) <= self._eff_tol).all())
-        tau = np.minimum(np.maximum(tau, -eff), eff)
+        b, e_a, a_max, e_v, e_p = self._box_err
+        eq, ev = self._eq, self._ev
+        err = (
+            (eq, eq, ev, ev)
+            if offsets is None
+            else (eq + offsets[0], eq + offsets[1], ev + offsets[2], ev + offsets[3])
+        )
+        eq_s, ev_s = self._start_errors(offsets)
+        tau, a_cmd, a_nom, rows, iv, model, certified = filter_kernel(
+            *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
+            e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
+            theta_e is not self.theta_center, self._eff_tol,
+        )  # fmt: skip
+        for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
+            if not np.isfinite(x.sum()) and not np.isfinite(x).all():  # the sum: one cheap test when all is well
+                j = int(np.flatnonzero(~np.isfinite(x))[0])
+                raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
         if not np.isfinite(tau).all():
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
-        box = limits._replace(lower=iv.lower, upper=iv.upper)
+        iv = Interval(*iv)
+        box = AccelerationBox(*rows)
         proved = None
         if certified and self.drift_constants is not None:
             # Lemma 8 within the drift the interval allowed for: every bound of the sample is proved (§8.3)
+            terms = ps.terms(q, dq)
+            ms = ps.at(terms, theta_e if model == 0 else self.theta_center)
             proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
-            tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, name, certified,
+            tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, ("estimate", "center")[model], certified,
             bool((a_cmd != a_nom).any()), proved,
         )  # fmt: skip
         self.last = step
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
             # the range the next sample's delay starts from
             reach = iv.a_mag + iv.eta
-            U = np.minimum(np.minimum(limits.position_upper, limits.velocity_upper), limits.viability_upper)
-            L = np.maximum(np.maximum(limits.position_lower, limits.velocity_lower), limits.viability_lower)
+            U = np.minimum(np.minimum(box.position_upper, box.velocity_upper), box.viability_upper)
+            L = np.maximum(np.maximum(box.position_lower, box.velocity_lower), box.viability_lower)
             self._prev_accel = (np.maximum(L, -reach), np.minimum(U, reach))
         else:
             self._prev_accel = None
@@ -454,3 +455,77 @@ def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterati
             if c < best_change:
                 best, best_change = iv, c
     return best
+
+
+@jit
+def _candidate(Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, theta_c, armature, s_lo, s_hi, push,  # type: ignore[no-untyped-def]
+               m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
+               max_iterations):  # fmt: skip
+    r""":meth:`PlantSet.at` for the model ``theta`` (Lemma 6 too for the set's centre) and its :func:`search_box`:
+    the interval and the model's :math:`\hat M, \hat h`."""
+    ms = model_at_state(
+        Y0, YM, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma,
+        effort, gravity, d,
+    )  # fmt: skip
+    if m_pay > 0 and (theta == theta_c).all():  # Lemma 6 takes the torque to be the set centre's
+        pf, ok = payload_force(
+            h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo,
+            phi_hi, sigma, effort, gravity, d,
+        )  # fmt: skip
+        if ok:
+            ms_pf = with_payload_force(ms, pf)
+            iv = search_box(ms_pf, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations)
+            return iv, ms.M_hat, ms.h_hat
+    return search_box(ms, None, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations), ms.M_hat, ms.h_hat
+
+
+@jit
+def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, _L, corners, c0,  # type: ignore[no-untyped-def]
+                  theta_c, _armature, s_lo, s_hi, push, _m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
+                  q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
+                  A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
+                  effort_tol):  # fmt: skip
+    """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
+    state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
+    set's centre; the first certified one with the least score), the command and its torque. Returns
+    ``tau, a_cmd, a_nom, rows, interval, model, certified``; ``model`` 0 is the estimate, 1 the centre."""
+    YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
+        Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, L, corners, c0
+    )
+    Jw = np.ascontiguousarray(J[3:])
+    a_nom = N @ (tau_n - h_link.sum(axis=1)) if from_tau else a_in  # the URDF model's a* of the nominal torque
+    rows = box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable)
+    lim = AccelerationBox(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7])
+    iv, M_hat, h_hat = _candidate(
+        Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, theta_c, armature, s_lo, s_hi, push, m_pay,
+        L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations,
+    )  # fmt: skip
+    model = 1
+    if use_estimate:
+        iv_e, M_e, h_e = _candidate(
+            Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_e, theta_c, armature, s_lo, s_hi, push,
+            m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
+            max_iterations,
+        )  # fmt: skip
+        # ranked by (not certified, sum of (ε + η)/m); ties keep the estimate (it comes first)
+        s_c, s_e = np.sum((iv[5] + iv[6]) / iv[4]), np.sum((iv_e[5] + iv_e[6]) / iv_e[4])
+        if not ((not iv[7]) < (not iv_e[7]) or ((not iv[7]) == (not iv_e[7]) and s_c < s_e)):
+            iv, M_hat, h_hat, model = iv_e, M_e, h_e, 0
+    lower, upper = iv[0], iv[1]
+    certified = iv[7]
+    if certified:
+        a_cmd = np.minimum(np.maximum(a_nom, lower), upper)
+    else:  # not certified, best effort without a guarantee: per joint the nominal command clipped into its
+        # interval where that is not empty, else the middle of the empty interval (the command that exceeds
+        # its two ends least), within the effort box
+        m_full = iv[4]  # search_box returns the design box c·A whenever nothing is certified
+        a_cmd = np.where(lower <= upper, np.minimum(np.maximum(a_nom, lower), upper), 0.5 * (lower + upper))
+        a_cmd = np.where(np.isfinite(a_cmd), a_cmd, -np.sign(dq) * m_full)
+        a_cmd = np.minimum(np.maximum(a_cmd, -m_full), m_full)
+    tau = M_hat @ a_cmd + h_hat
+    # Proposition 5 keeps |tau| within the limits unless the holding torque alone exceeds them (c = 0): then the
+    # clip below changes the torque and the sample is not certified
+    certified = certified and (np.abs(tau) <= effort_tol).all()
+    tau = np.minimum(np.maximum(tau, -effort), effort)
+    rows[0], rows[1] = lower, upper
+    return tau, a_cmd, a_nom, rows, iv, model, certified

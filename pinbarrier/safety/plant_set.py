@@ -18,7 +18,8 @@ and ``pf_*``.
 
 Every bound is one numba-compiled function over float arrays (:func:`pinbarrier.kernels.jit`): the
 NamedTuple methods below call it, and so do the filter's search (:mod:`.filter`) and the design
-(:mod:`.design`), so each is written once. Pinocchio's calls (:meth:`PlantSet.terms`) stay in Python.
+(:mod:`.design`), so each is written once. Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`: one regressor call and
+the bodies' Jacobians, from which :func:`mass_regressor` builds the mass matrix's regressor) stay in Python.
 """
 
 from __future__ import annotations
@@ -407,64 +408,70 @@ class PlantSet:
         self._zero = np.zeros(robot.nv)
         self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload
         self._delta = float(np.linalg.norm(0.5 * (hi - lo)))  # max |c - c0| over the box
+        self._gravity = np.array(robot.model.gravity.linear, dtype=float)
+        n = robot.nv
+        self._no_payload = (np.zeros((6, n)), np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        # state_terms' arguments after Pinocchio's (fixed for the set)
+        self.state_constants = (
+            np.ascontiguousarray(self.theta_blocks, dtype=float), self.armature, float(uncertainty.payload_mass),
+            int(self.L), self._corners, self._c0,
+        )  # fmt: skip
+        # model_at_state's and payload_force's arguments after the state's (fixed for the set)
+        self.model_constants = (
+            self.theta_center, self.armature, float(uncertainty.scale[0]), float(uncertainty.scale[1]), self._push,
+            float(uncertainty.payload_mass), int(self.L), self.phi_lo, self.phi_hi, float(uncertainty.sigma),
+            np.array(robot.effort_limit, dtype=float), self._gravity, self._delta,
+        )  # fmt: skip
 
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
-        r, n = self.robot, self.robot.nv
-        qc = r.configuration(np.asarray(q, dtype=float))
-        Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, np.asarray(dq, dtype=float), self._zero)
-        Y0 = np.array(Y0, dtype=float).reshape(n, 10 * self.nb)  # (1, 10) comes back 1-D on a one-joint arm
-        YM = np.empty((n, n, 10 * self.nb))
-        for k in range(n):
-            YM[k] = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, self._zero, self._eye[k])
-        h_link, M_link, N = link_terms(Y0, YM, self.theta_blocks, self.armature)
-        if self.uncertainty.payload_mass == 0:
-            return StateTerms(Y0, YM, h_link, M_link, N, 0.0, None)
-        pin.computeJointJacobians(r.model, r.data, qc)  # once, for both kappa and the payload's kinematics
-        kappa = self.payload_kappa(N)
-        return StateTerms(Y0, YM, h_link, M_link, N, kappa, self.payload_kinematics(qc, np.asarray(dq, dtype=float)))
+        raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
+        YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(*raw, *self.state_constants)
+        kin = None
+        if self.uncertainty.payload_mass > 0:
+            kin = PayloadKinematics(J0, raw[2][3:].copy(), alpha0, spin, self._gravity)
+        return StateTerms(raw[0], YM, h_link, M_link, N, kappa, kin)
 
-    def payload_kinematics(self, qc: FloatArray, dq: FloatArray) -> PayloadKinematics:
-        """:class:`PayloadKinematics` of the payload's body at the configuration ``qc`` and velocity ``dq``, after
-        ``computeJointJacobians`` at ``qc`` (:meth:`terms` does it)."""
-        r, jid, frame = self.robot, self.L + 1, pin.LOCAL_WORLD_ALIGNED
+    def pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
+        """What :func:`state_terms` takes from Pinocchio at the measured state: the bias regressor ``Y0`` (one
+        regressor call), every body's Jacobian in its own frame ``Js`` (the mass matrix's regressor, built from them,
+        costs a fifth of ``n`` regressor calls) and, with a payload, its body's world-aligned Jacobian, rotation,
+        classical acceleration at zero joint acceleration and angular velocity (placeholders without one)."""
+        r, n = self.robot, self.robot.nv
+        qc = r.configuration(q)
+        Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, dq, self._zero)
+        Y0 = np.array(Y0, dtype=float).reshape(n, 10 * self.nb)  # (1, 10) comes back 1-D on a one-joint arm
+        pin.computeJointJacobians(r.model, r.data, qc)
+        Js = np.empty((self.nb, 6, n))
+        for b in range(self.nb):
+            Js[b] = self._jacobian(b + 1, pin.LOCAL)
+        if self.uncertainty.payload_mass == 0:
+            return (Y0, Js, *self._no_payload)
+        jid, frame = self.L + 1, pin.LOCAL_WORLD_ALIGNED
         pin.forwardKinematics(r.model, r.data, qc, dq, self._zero)
         J = self._jacobian(jid, frame)
         acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
         w = pin.getVelocity(r.model, r.data, jid, frame).angular
-        J0, alpha0, spin = point_kinematics(J, r.data.oMi[jid].rotation, self._c0, acc.linear, acc.angular, w)
-        return PayloadKinematics(J0, J[3:].copy(), alpha0, spin, r.model.gravity.linear.copy())
+        return Y0, Js, J, r.data.oMi[jid].rotation.copy(), acc.linear.copy(), acc.angular.copy(), w.copy()
 
     def payload_force(self, terms: StateTerms) -> PayloadForce | None:
         r"""Lemma 6's pieces at one state (:class:`PayloadForce`), or None without a payload or where
         :math:`\rho(|P^s - I|) \ge 1` (:math:`P^s = M_{sc}^{-1}M_s` over the scales)."""
-        kin, u = terms.kin, self.uncertainty
-        if kin is None or u.payload_mass == 0:
+        kin = terms.kin
+        if kin is None or self.uncertainty.payload_mass == 0:
             return None
-        s_lo, s_hi = u.scale
-        nu, IR, rho_h, W, ok = payload_force_terms(
-            terms.h_link, terms.M_link, self.armature, kin.J0, kin.Jw, float(s_lo), float(s_hi), self._push, self._delta
+        pf, ok = payload_force(
+            terms.h_link,
+            terms.M_link,
+            terms.N,
+            terms.kappa,
+            kin.J0,
+            kin.Jw,
+            kin.alpha0,
+            kin.spin,
+            *self.model_constants,
         )
-        if not ok:
-            return None
-        return PayloadForce(
-            N=terms.N,
-            sigma=float(u.sigma),
-            upper=float(max(s_hi, 1.0) + terms.kappa),
-            rho_h=rho_h,
-            W=W,
-            nu=nu,
-            IR=IR,
-            J0=kin.J0,
-            alpha_g=kin.alpha0 - kin.gravity,
-            absJ0=np.abs(kin.J0),
-            u0=np.abs(kin.alpha0 - kin.gravity),
-            absJw=np.abs(kin.Jw),
-            jw=np.sqrt((kin.Jw**2).sum(axis=0)),
-            spin=float(kin.spin),
-            d=self._delta,
-            m_bar=float(u.payload_mass),
-        )
+        return pf if ok else None
 
     def preconditioned(self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray) -> Preconditioned:
         r"""The pieces of Lemmas 3 and 5 (§8.2) at one state for the model :math:`(\hat M, \hat h)`: with
@@ -482,36 +489,16 @@ class PlantSet:
     def at(self, terms: StateTerms, theta_model: ArrayLike) -> ModelAtState:
         """The bounds of §8.2 for the model ``theta_model`` at the state of ``terms``, as functions of the
         command's magnitude bound :math:`m` (:class:`ModelAtState`)."""
-        u = self.uncertainty
-        M_hat, h_hat = self.model(terms, theta_model)
-        rho_h, W = torque_box(
-            terms.Y0, terms.YM, terms.h_link, terms.M_link, M_hat, h_hat, self.armature, float(u.scale[0]),
-            float(u.scale[1]), self._push, float(u.payload_mass), self.L, self.phi_lo, self.phi_hi,
-        )  # fmt: skip
-        return ModelAtState(
-            M_hat=M_hat,
-            h_hat=h_hat,
-            rho_h=rho_h,
-            W=W,
-            N=terms.N,
-            sigma=float(u.sigma),
-            upper=float(max(u.scale[1], 1.0) + terms.kappa),
-            effort=self.robot.effort_limit,
-            pc=self.preconditioned(terms, M_hat, h_hat),
-            # Lemma 6 takes the torque to be the set centre's; for any other model only Lemmas 2, 3 and 5 hold
-            pf=self.payload_force(terms) if np.array_equal(theta_model, self.theta_center) else None,
+        theta = np.ascontiguousarray(theta_model, dtype=float)
+        ms = model_at_state(
+            terms.Y0, terms.YM, terms.h_link, terms.M_link, terms.N, terms.kappa, theta, *self.model_constants
         )
-
-    def payload_kappa(self, N: FloatArray) -> float:
-        r""":math:`\kappa` with :math:`M_{pay}(q) \preceq \kappa M(q)` for every payload of the set (§8.2, Lemma 1):
-        :math:`m_{\max}\max_c \lambda_{\max}(J_c N J_c^T)`, :math:`J_c` the point's translational Jacobian; the
-        maximum over the centre box is at a corner (the map is convex in :math:`c`). After ``computeJointJacobians``
-        at the state's configuration (:meth:`terms` does it)."""
-        u = self.uncertainty
-        if u.payload_mass == 0:
-            return 0.0
-        J = self._jacobian(self.L + 1, pin.LOCAL)
-        return float(u.payload_mass * max_corner_eigenvalue(J, N, self._corners))
+        # Lemma 6 takes the torque to be the set centre's; for any other model only Lemmas 2, 3 and 5 hold
+        if np.array_equal(theta, self.theta_center):
+            pf = self.payload_force(terms)
+            if pf is not None:
+                return ms._replace(pf=pf)
+        return ms  # type: ignore[no-any-return]
 
     def _jacobian(self, jid: int, frame: pin.ReferenceFrame) -> FloatArray:
         """Joint ``jid``'s (6, n) Jacobian after ``computeJointJacobians`` (a (6, 1) one comes back 1-D)."""
@@ -551,6 +538,56 @@ def link_terms(Y0, YM, tb, armature):  # type: ignore[no-untyped-def]
                 M_link[i, k, b] = s
     M = M_link.sum(axis=2) + np.diag(armature)
     return h_link, M_link, np.linalg.inv(0.5 * (M + M.T))
+
+
+@jit
+def mass_regressor(Js):  # type: ignore[no-untyped-def]
+    r""":math:`Y_M[k, i, 10b + p] = \partial M_{ik}/\partial\theta_{b,p}` from each body's Jacobian ``Js[b]`` in its own
+    frame (rows: linear :math:`v`, angular :math:`\omega`): :math:`M_{ik} = \sum_b J_{b,i}^T I_b J_{b,k}` with the spatial
+    inertia about the body's origin, linear in Pinocchio's dynamic parameters
+    :math:`(m, mc, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`: :math:`m\,v_i\cdot v_k`,
+    :math:`mc\cdot(v_k\times\omega_i + v_i\times\omega_k)`, :math:`\omega_i^T\bar I\omega_k` (the regressor's
+    ``n`` calls with unit accelerations give the same to round-off)."""
+    nb, n = Js.shape[0], Js.shape[2]
+    YM = np.zeros((n, n, 10 * nb))
+    for b in range(nb):
+        J = Js[b]
+        for i in range(n):
+            vix, viy, viz, wix, wiy, wiz = J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i]
+            if vix == 0.0 and viy == 0.0 and viz == 0.0 and wix == 0.0 and wiy == 0.0 and wiz == 0.0:
+                continue  # joint i does not move body b
+            for k in range(i, n):
+                vkx, vky, vkz, wkx, wky, wkz = J[0, k], J[1, k], J[2, k], J[3, k], J[4, k], J[5, k]
+                c = 10 * b
+                y = YM[k, i]
+                y[c] = vix * vkx + viy * vky + viz * vkz
+                y[c + 1] = (vky * wiz - vkz * wiy) + (viy * wkz - viz * wky)
+                y[c + 2] = (vkz * wix - vkx * wiz) + (viz * wkx - vix * wkz)
+                y[c + 3] = (vkx * wiy - vky * wix) + (vix * wky - viy * wkx)
+                y[c + 4] = wix * wkx
+                y[c + 5] = wix * wky + wiy * wkx
+                y[c + 6] = wiy * wky
+                y[c + 7] = wix * wkz + wiz * wkx
+                y[c + 8] = wiy * wkz + wiz * wky
+                y[c + 9] = wiz * wkz
+                if k != i:
+                    YM[i, k, c : c + 10] = y[c : c + 10]
+    return YM
+
+
+@jit
+def state_terms(Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, L, corners, c0):  # type: ignore[no-untyped-def]
+    r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, J, R, acc_lin,
+    acc_ang, w``) and the set's constants: ``YM`` (:func:`mass_regressor`), ``h_link, M_link, N``
+    (:func:`link_terms`), :math:`\kappa` (Lemma 1) and the payload box centre's ``J0, alpha0, spin``
+    (:func:`point_kinematics`; zeros without a payload)."""
+    YM = mass_regressor(Js)
+    h_link, M_link, N = link_terms(Y0, YM, tb, armature)
+    if m_pay == 0:
+        return YM, h_link, M_link, N, 0.0, np.zeros((3, Y0.shape[0])), np.zeros(3), 0.0
+    kappa = m_pay * max_corner_eigenvalue(Js[L], N, corners)
+    J0, alpha0, spin = point_kinematics(J, R, c0, acc_lin, acc_ang, w)
+    return YM, h_link, M_link, N, kappa, J0, alpha0, spin
 
 
 @jit
@@ -702,6 +739,38 @@ def payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d): 
     row = np.sqrt((RJ0**2).sum(axis=1)) + d * np.sqrt((RJw**2).sum(axis=1))
     rho_h = scale_abs_bound(s_c * h_link.sum(axis=1), h_link, s_lo, s_hi) + push
     return IK @ row, IK @ np.abs(R), rho_h, scale_abs_bound(M_sc, M_link, s_lo, s_hi), ok
+
+
+@jit
+def model_at_state(Y0, YM, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo,  # type: ignore[no-untyped-def]
+                   phi_hi, sigma, effort, gravity, d):  # fmt: skip
+    """:meth:`PlantSet.at` without Lemma 6 (``pf`` None): the :class:`ModelAtState` of the model ``theta``."""
+    M_hat, h_hat = model_terms(YM, Y0, theta, armature)
+    rho_h, W = torque_box(Y0, YM, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi)
+    t = preconditioned_terms(
+        YM, Y0, h_link, M_link, theta_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+    )
+    pc = Preconditioned(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9])
+    return ModelAtState(M_hat, h_hat, rho_h, W, N, sigma, max(s_hi, 1.0) + kappa, effort, pc, None)
+
+
+@jit
+def payload_force(h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
+                  phi_lo, phi_hi, sigma, effort, gravity, d):  # fmt: skip
+    """:meth:`PlantSet.payload_force`: the :class:`PayloadForce` at one state and whether Lemma 6 applies there."""
+    nu, IR, rho_h, W, ok = payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d)
+    a_g = alpha0 - gravity
+    pf = PayloadForce(
+        N, sigma, max(s_hi, 1.0) + kappa, rho_h, W, nu, IR, J0, a_g, np.abs(J0), np.abs(a_g), np.abs(Jw),
+        np.sqrt((Jw**2).sum(axis=0)), spin, d, m_pay,
+    )  # fmt: skip
+    return pf, ok
+
+
+@jit
+def with_payload_force(ms, pf):  # type: ignore[no-untyped-def]
+    """``ms`` with Lemma 6's ``pf`` (a compiled ``ms._replace(pf=pf)``)."""
+    return ModelAtState(ms.M_hat, ms.h_hat, ms.rho_h, ms.W, ms.N, ms.sigma, ms.upper, ms.effort, ms.pc, pf)
 
 
 @jit
