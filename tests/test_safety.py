@@ -1010,3 +1010,11 @@ def test_filter_step_is_its_pieces(name: str) -> None:
             np.testing.assert_array_equal(st.a_cmd, np.minimum(np.maximum(a, iv.lower), iv.upper))
             np.testing.assert_allclose(st.tau, ms.M_hat @ st.a_cmd + ms.h_hat, rtol=1e-13, atol=1e-12)
     assert certified >= 10  # the comparison covered certified samples, not only refusals
+
+
+def test_brake_fraction_is_validated() -> None:
+    r = robot("two_link")
+    bounds, u = slow_bounds(r, 0.5), Uncertainty.for_robot(r)
+    for bad in (0.0, -0.1, 1.5, float("nan")):
+        with pytest.raises(PinbarrierError, match="brake must be in"):
+            SafetyFilter(r, bounds, u, T, brake=bad)

@@ -96,11 +96,18 @@ def drift_constants(
     return DRIFT_SAFETY_FACTOR * G_q, DRIFT_SAFETY_FACTOR * G_v
 
 
+BRAKE = 0.8
+"""Default fraction of the braking margin used as :math:`b`. Any :math:`0 < b` is within Theorem 1's proof; the rest
+of the margin is slack for recursive feasibility (states off the design states may brake less; the filter checks
+each sample). 0.5 refused fast motions that 0.8 accepts (pybullet's iiwa 42 → 56 of its first 60 campaign trials,
+random:5 49 → 60) with no uncertified sample in 720 trials on 17 arms (docs/benchmarks.md)."""
+
+
 def choose_design(
     plant_set: PlantSet,
     bounds: JointBounds,
     control_period: float,
-    brake: float = 0.5,
+    brake: float = BRAKE,
     samples: int = 24,
     seed: int = 0,
 ) -> Design:

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import jit
-from .design import Design, choose_design
+from .design import BRAKE, Design, choose_design
 from .drift import DriftConstants, derivative_bounds, proved_drift, revolute_chain
 from .plant_set import (
     ModelAtState,
@@ -100,7 +100,8 @@ class SafetyFilter:
         uncertainty: the declared plant set.
         control_period: :math:`T`, the torque is held for :math:`T`.
         design: the constants :math:`A, b, G_q, G_v`; default :func:`~pinbarrier.safety.design.choose_design`.
-        brake: fraction of the braking margin used as :math:`b` (default design only).
+        brake: fraction of the braking margin used as :math:`b`, in (0, 1] (default design only; default
+            :data:`~pinbarrier.safety.design.BRAKE`).
         use_estimate: also try the estimate :math:`\\hat\\theta` as the layer's model (default False: the torque is
             always computed with the set's centre, whose torques are the ones Assumption A2's constants were
             sampled for; the estimate still shapes the nominal command).
@@ -117,12 +118,14 @@ class SafetyFilter:
         control_period: float,
         *,
         design: Design | None = None,
-        brake: float = 0.5,
+        brake: float = BRAKE,
         use_estimate: bool = False,
         check_drift: bool = False,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
+        if not 0.0 < brake <= 1.0:
+            raise ConfigError(f"brake must be in (0, 1] (the fraction of the braking margin used as b), got {brake}")
         if bounds.nv != robot.nv or uncertainty.nv != robot.nv:
             raise ShapeError(f"bounds ({bounds.nv}) and uncertainty ({uncertainty.nv}) must be for {robot.nv} joints")
         self.robot, self.bounds, self.uncertainty = robot, bounds, uncertainty

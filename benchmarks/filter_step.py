@@ -1,0 +1,93 @@
+"""Cost of the certified safety layer per sample, against the code of another commit.
+
+    python benchmarks/filter_step.py                      # this checkout only
+    python benchmarks/filter_step.py --against REV        # alternate with REV (a git worktree is made in /tmp)
+
+For each arm: the certified law's ``Controller.step`` and ``SafetyFilter.step`` alone, each as a multiple of one
+``pinocchio.computeJointTorqueRegressor`` call timed in the same process (``benchmarks/perf.py``'s states,
+declared set and interleaved best-of-7 timing). With ``--against``, the two checkouts run in alternating
+processes, ``--rounds`` times each, and the table gives every round (the machine's load moves both alike).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ARMS = ("two_link", "ur5", "panda")
+
+
+def measure() -> dict[str, dict[str, float]]:
+    """This checkout's ratios (run inside the checkout's own process)."""
+    import pinocchio as pin
+    from perf import best_times, certified_set, cycling_step, robot, states
+
+    import pinbarrier as pb
+    from pinbarrier.controllers import make_controller
+
+    out = {}
+    for name in ARMS:
+        r = robot(name)
+        bounds = pb.JointBounds.from_robot(r, margin=0.05)
+        xs = states(bounds, 64, seed=1)
+        q, dq, _, _, ddq_d = xs[0]
+        law = make_controller("certified", r, bounds, uncertainty=certified_set(r))
+        pool = itertools.cycle(xs)
+
+        def filter_step(sf=law.safety, pool=pool):  # type: ignore[no-untyped-def]
+            x = next(pool)
+            return sf.step(x[0], x[1], x[4])
+
+        t = best_times(
+            {
+                "floor": lambda r=r, q=q, dq=dq, a=ddq_d: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, a),
+                "law": cycling_step(law, xs),
+                "filter": filter_step,
+            },
+            2000,
+            7,
+        )
+        out[name] = {"law": t["law"] / t["floor"], "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
+    return out
+
+
+def run_in(checkout: Path) -> dict[str, dict[str, float]]:
+    env = {**os.environ, "PYTHONPATH": str(checkout)}
+    code = f"import sys; sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import filter_step, json; "
+    code += "print(json.dumps(filter_step.measure()))"
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=checkout, env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(res.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--against", help="a git revision to compare with")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
+    sides = [(f"this checkout ({head.strip()})", ROOT)]
+    if args.against:
+        other = Path("/tmp") / f"pinbarrier_{args.against}"
+        if not other.exists():
+            subprocess.run(["git", "worktree", "add", "-f", str(other), args.against], cwd=ROOT, check=True,
+                           capture_output=True)  # fmt: skip
+        sides.insert(0, (args.against, other))
+    print("| code | round | " + " | ".join(f"{a}: law step / call, filter step / call (µs)" for a in ARMS) + " |")
+    print("|" + "---|" * (2 + len(ARMS)))
+    for k in range(args.rounds):
+        for label, path in sides:
+            t = run_in(path)
+            cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in ARMS]
+            print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
