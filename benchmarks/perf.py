@@ -222,18 +222,32 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     messages: dict[str, str] = {}
     # the certified law: its declared set (certified_set), on a plant inside it (the set's payload, centre box)
     u = certified_set(r)
+    # a motion the certificate accepts for that set: velocity bounds halved (as in the certified campaign), 80 % of
+    # each range at half the speed bound
+    half = pb.JointBounds(bounds.q_lower, bounds.q_upper, 0.5 * bounds.dq_lower, 0.5 * bounds.dq_upper, r.joint_names)
+    certifiable = pb.SumOfSines.within(half, 0.8, 0.5)
+    cert_plant = r.with_payload(u.payload_mass)
     kwargs: dict[str, dict[str, Any]] = {
         "slotine_li": {"plant": plant},
         "barrier": {"plant": plant},
-        # this fast motion is not certifiable for the set (the run says so); the layer works every sample alike
-        "certified": {"plant": r.with_payload(u.payload_mass), "uncertainty": u, "allow_uncertified": True},
-    }
+        # this fast motion is not certifiable for the set (the run says so): most samples take the search's longer
+        # uncertified path
+        "certified": {"plant": cert_plant, "uncertainty": u, "allow_uncertified": True},
+        "certified, a certified motion": {
+            "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
+        },
+    }  # fmt: skip
+
+    def run(law: str, kw: dict[str, Any], seconds: float) -> Any:
+        kw = {"controller": law, "bounds": bounds, "desired": desired, **kw}
+        return pb.track(r, kw.pop("desired"), duration=seconds, **kw)
+
     for law, kw in kwargs.items():  # warm-up: imports, numba's kernel cache, first allocations
-        pb.track(r, desired, duration=0.05, controller=law, bounds=bounds, **kw)
+        run(law, kw, 0.05)
     for _ in range(repeats):  # interleaved: a burst of load hits every candidate alike
         for law, kw in kwargs.items():
             t0 = time.perf_counter()
-            res = pb.track(r, desired, duration=duration, controller=law, bounds=bounds, **kw)
+            res = run(law, kw, duration)
             walls[law] = min(walls.get(law, np.inf), time.perf_counter() - t0)
             messages[law] = res.message
     for law in kwargs:
@@ -405,7 +419,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"- Panda certified step ≤ 6 regressor calls (issue 10): "
         f"{goal(panda['certified'] / panda['floor'], 6.0, True)}",
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
-        f"slotine_li {goal(sim['slotine_li'], 20.0, False)}; certified (issue 10) {goal(sim['certified'], 20.0, False)}",
+        f"slotine_li {goal(sim['slotine_li'], 20.0, False)}; certified (issue 10) {goal(sim['certified'], 20.0, False)}, "
+        f"on a certified motion {goal(sim['certified, a certified motion'], 20.0, False)}",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
         f"processes {goal(scale['processes'], 1.8, False)}",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
@@ -431,7 +446,8 @@ a payload of 1 % of the moving mass). Random states inside 80 % of the bounds.
 **Simulation speed**: simulated seconds per wall second, `pb.track` of the Panda (1 kg payload on
 the plant; for the certified law its declared set's payload, 1 % of the moving mass, since the certificate
 refuses a plant outside the set; the motion is too fast to be certified for that set, so the run is made with
-`allow_uncertified=True`: the layer does the same work at every sample), 10 s at 1 kHz, 2 RK4 substeps, one
+`allow_uncertified=True`, and most samples take the box search's longer uncertified path; the last row is a motion
+the certificate accepts: velocity bounds halved, 80 % of each range at half the speed bound), 10 s at 1 kHz, 2 RK4 substeps, one
 core, everything included (the certificate too); best of {sim_repeats} interleaved runs. "Pinocchio floor": the
 same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.
 
