@@ -72,19 +72,7 @@ def loop_ms(N, Y0, YM, h_link, M_link, Nn, kappa, th, mc):
             Nn,
             kappa,
             th,
-            mc[0],
-            mc[1],
-            mc[2],
-            mc[3],
-            mc[4],
-            mc[5],
-            mc[6],
-            mc[7],
-            mc[8],
-            mc[9],
-            mc[10],
-            mc[11],
-            mc[12],
+            *mc,
         )
         s += ms.M_hat[0, 0]
     return s
@@ -103,19 +91,7 @@ def loop_pf(N, h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin, mc):
             Jw,
             alpha0,
             spin,
-            mc[0],
-            mc[1],
-            mc[2],
-            mc[3],
-            mc[4],
-            mc[5],
-            mc[6],
-            mc[7],
-            mc[8],
-            mc[9],
-            mc[10],
-            mc[11],
-            mc[12],
+            *mc,
         )
         s += pf.nu[0]
     return s
