@@ -37,9 +37,7 @@ xs = states(bounds, 64, seed=1)
 def loop_state(N, raw, sc):
     s = 0.0
     for _ in range(N):
-        o = state_terms(
-            raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], raw[6], sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
-        )
+        o = state_terms(*raw, *sc)
         s += o[4]
     return s
 
@@ -127,8 +125,8 @@ for label, (q, dq) in (
     q = np.ascontiguousarray(q, float)
     dq = np.ascontiguousarray(dq, float)
     raw = ps.pinocchio_terms(q, dq)
-    sc = ps.state_constants
     mc = ps.model_constants
+    sc = (*ps.state_constants, mc[1], mc[5], mc[6])  # then the armature, the payload mass and its body
     YM, h_link, M_link, Nn, kappa, J0, alpha0, spin = state_terms(*raw, *sc)
     Jw = np.ascontiguousarray(raw[2][3:])
     ms = model_at_state(raw[0], YM, h_link, M_link, Nn, kappa, sf.theta_center, *mc)
@@ -145,7 +143,7 @@ for label, (q, dq) in (
             for k, v in {
                 "state_terms": tm(loop_state, raw, sc),
                 " mass_regressor": tm(loop_mreg, raw[1]),
-                " link_terms": tm(loop_link, raw[0], YM, sc[0], sc[1]),
+                " link_terms": tm(loop_link, raw[0], YM, sc[0], mc[1]),
                 "model_at_state": tm(loop_ms, raw[0], YM, h_link, M_link, Nn, kappa, sf.theta_center, mc),
                 "payload_force": tm(loop_pf, h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin, mc),
                 "search_box": tm(loop_search, msp, pf, lim, dq, a, A, G_q, G_v, sf._eq, sf._ev, sf.H),

@@ -190,11 +190,7 @@ class SafetyFilter:
         the state by before this one acts (:func:`delay_offsets`)."""
         q, dq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq))
         b, e_a, a_max, e_v, e_p = self._box_err
-        eq, ev = self._eq, self._ev
-        if offsets is None:
-            err = (eq, eq, ev, ev)
-        else:
-            err = (eq + offsets[0], eq + offsets[1], ev + offsets[2], ev + offsets[3])
+        err = self._corner_errors(offsets)
         return AccelerationBox(
             *box_rows(q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v, e_p, bool(viable_start))
         )
@@ -275,12 +271,7 @@ class SafetyFilter:
             else:
                 offsets = delay_offsets(dq, self._ev, *self._prev_accel, self.delay)
         b, e_a, a_max, e_v, e_p = self._box_err
-        eq, ev = self._eq, self._ev
-        err = (
-            (eq, eq, ev, ev)
-            if offsets is None
-            else (eq + offsets[0], eq + offsets[1], ev + offsets[2], ev + offsets[3])
-        )
+        err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
         tau, a_cmd, a_nom, rows, iv, model, certified = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
@@ -309,12 +300,19 @@ class SafetyFilter:
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
             # the range the next sample's delay starts from
             reach = iv.a_mag + iv.eta
-            U = np.minimum(np.minimum(box.position_upper, box.velocity_upper), box.viability_upper)
-            L = np.maximum(np.maximum(box.position_lower, box.velocity_lower), box.viability_lower)
+            L, U = true_range(box)
             self._prev_accel = (np.maximum(L, -reach), np.minimum(U, reach))
         else:
             self._prev_accel = None
         return step
+
+    def _corner_errors(self, offsets: FloatArray | None) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The sensor box's one-sided widths ``(q_up, q_dn, v_up, v_dn)`` that Theorem 1's worst corner is read at,
+        widened by what a delayed torque's predecessor may do (:func:`delay_offsets`)."""
+        eq, ev = self._eq, self._ev
+        if offsets is None:
+            return eq, eq, ev, ev
+        return eq + offsets[0], eq + offsets[1], ev + offsets[2], ev + offsets[3]
 
     def _start_errors(self, offsets: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         """Lemma 4's box starts from the sensor box, widened by what a delayed torque's predecessor may do."""
@@ -353,13 +351,21 @@ class SafetyFilter:
 
 # ---------------------------------------------------------------------- compiled (numba)
 @jit
+def true_range(lim):  # type: ignore[no-untyped-def]
+    """Theorem 1's limits on the true acceleration, together: the largest lower and the smallest upper one."""
+    U = np.minimum(np.minimum(lim.position_upper, lim.velocity_upper), lim.viability_upper)
+    L = np.maximum(np.maximum(lim.position_lower, lim.velocity_lower), lim.viability_lower)
+    return L, U
+
+
+@jit
 def certified_interval(ms, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
     r"""The fields of :class:`Interval`: commands certified for :math:`|a^*| \le m` (§8.5). The true acceleration
     stays in ``lim`` over the period by Lemma 3 (additive) or Lemma 5 (row bound), whichever admits more, with
     the drift :math:`\eta` of Lemma 4; then clipped to :math:`\pm m`."""
     eps, a_mag, eta, consistent = ms_over_period(ms, pf, m, G_q, G_v, dq, eps_q, eps_v, T)
-    U = np.minimum(np.minimum(lim.position_upper, lim.velocity_upper), lim.viability_upper) - eta
-    L = np.maximum(np.maximum(lim.position_lower, lim.velocity_lower), lim.viability_lower) + eta
+    L, U = true_range(lim)
+    L, U = L + eta, U - eta
     r_lo, r_hi = pc_command_limits(ms.pc, m, a_mag, L, U)
     hi = np.maximum(U - eps, r_hi)
     lo = np.minimum(L + eps, r_lo)
@@ -483,8 +489,8 @@ def _candidate(Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, th
 
 
 @jit
-def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, _L, corners, c0,  # type: ignore[no-untyped-def]
-                  theta_c, _armature, s_lo, s_hi, push, _m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
+def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: ignore[no-untyped-def]
+                  theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
                   effort_tol):  # fmt: skip
@@ -493,7 +499,7 @@ def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, _L, co
     set's centre; the first certified one with the least score), the command and its torque. Returns
     ``tau, a_cmd, a_nom, rows, interval, model, certified``; ``model`` 0 is the estimate, 1 the centre."""
     YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
-        Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, L, corners, c0
+        Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L
     )
     Jw = np.ascontiguousarray(J[3:])
     a_nom = N @ (tau_n - h_link.sum(axis=1)) if from_tau else a_in  # the URDF model's a* of the nominal torque

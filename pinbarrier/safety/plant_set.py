@@ -404,18 +404,14 @@ class PlantSet:
         lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
         self._corners = np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
         self._push = np.asarray(uncertainty.push, dtype=float)
-        self._eye = np.eye(robot.nv)
         self._zero = np.zeros(robot.nv)
         self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload
         self._delta = float(np.linalg.norm(0.5 * (hi - lo)))  # max |c - c0| over the box
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         n = robot.nv
         self._no_payload = (np.zeros((6, n)), np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
-        # state_terms' arguments after Pinocchio's (fixed for the set)
-        self.state_constants = (
-            np.ascontiguousarray(self.theta_blocks, dtype=float), self.armature, float(uncertainty.payload_mass),
-            int(self.L), self._corners, self._c0,
-        )  # fmt: skip
+        # state_terms' arguments after Pinocchio's and before the model constants' armature, payload mass and body
+        self.state_constants = (np.ascontiguousarray(self.theta_blocks, dtype=float), self._corners, self._c0)
         # model_at_state's and payload_force's arguments after the state's (fixed for the set)
         self.model_constants = (
             self.theta_center, self.armature, float(uncertainty.scale[0]), float(uncertainty.scale[1]), self._push,
@@ -426,7 +422,9 @@ class PlantSet:
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
         raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
-        YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(*raw, *self.state_constants)
+        YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
+            *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L)
+        )
         kin = None
         if self.uncertainty.payload_mass > 0:
             kin = PayloadKinematics(J0, raw[2][3:].copy(), alpha0, spin, self._gravity)
@@ -472,19 +470,6 @@ class PlantSet:
             *self.model_constants,
         )
         return pf if ok else None
-
-    def preconditioned(self, terms: StateTerms, M_hat: FloatArray, h_hat: FloatArray) -> Preconditioned:
-        r"""The pieces of Lemmas 3 and 5 (§8.2) at one state for the model :math:`(\hat M, \hat h)`: with
-        :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the set (exact in the scales,
-        interval-bounded in the payload's centre) and what follows from them (:func:`preconditioned_terms`)."""
-        u = self.uncertainty
-        return Preconditioned(
-            *preconditioned_terms(
-                terms.YM, terms.Y0, terms.h_link, terms.M_link, self.theta_center, self.armature, M_hat, h_hat,
-                float(u.scale[0]), float(u.scale[1]), float(u.payload_mass), self.L, self.phi_lo, self.phi_hi,
-                self._push,
-            )
-        )  # fmt: skip
 
     def at(self, terms: StateTerms, theta_model: ArrayLike) -> ModelAtState:
         """The bounds of §8.2 for the model ``theta_model`` at the state of ``terms``, as functions of the
@@ -576,7 +561,7 @@ def mass_regressor(Js):  # type: ignore[no-untyped-def]
 
 
 @jit
-def state_terms(Y0, Js, J, R, acc_lin, acc_ang, w, tb, armature, m_pay, L, corners, c0):  # type: ignore[no-untyped-def]
+def state_terms(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L):  # type: ignore[no-untyped-def]
     r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, J, R, acc_lin,
     acc_ang, w``) and the set's constants: ``YM`` (:func:`mass_regressor`), ``h_link, M_link, N``
     (:func:`link_terms`), :math:`\kappa` (Lemma 1) and the payload box centre's ``J0, alpha0, spin``
@@ -699,7 +684,9 @@ def _rotate(R, contrib):  # type: ignore[no-untyped-def]
 def preconditioned_terms(
     YM, Y0, h_link, M_link, theta_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
 ):  # type: ignore[no-untyped-def]
-    """The fields of :class:`Preconditioned` (see :meth:`PlantSet.preconditioned`)."""
+    r"""The fields of :class:`Preconditioned`, the pieces of Lemmas 3 and 5 (§8.2) at one state for the model
+    :math:`(\hat M, \hat h)`: with :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the
+    set (exact in the scales, interval-bounded in the payload's centre) and what follows from them."""
     M_c, _ = model_terms(YM, Y0, theta_c, armature)
     R = np.linalg.inv(0.5 * (M_c + M_c.T))
     n = R.shape[0]
