@@ -76,7 +76,10 @@ def test_seed_equations_12_13_14_reproduced_for_center_zero(iv: tuple[float, flo
     assert tr.inverse(yy)[0] == pytest.approx(seed_eq13(yy, a, A)[0], rel=1e-9, abs=1e-12 * scale(a, A))
     K_seed = seed_eq14(yy, a, A)[0]
     assert tr.dinverse(yy)[0] == pytest.approx(K_seed, rel=1e-8, abs=1e-300)
-    assert tr.forward(np.zeros(1))[0] == pytest.approx(0.0, abs=4 * EPS)
+    # B(0) = ln(-a) - ln(A) - μ: each log is rounded, so the zero holds to a few eps times their sizes
+    # ((a, A) = (-29.875, 0.01) gives -1.8e-15, 8 eps, with logs of 3.4, 4.6 and 8.0)
+    logs = abs(np.log(-a)) + abs(np.log(A)) + abs(tr.mu[0])
+    assert tr.forward(np.zeros(1))[0] == pytest.approx(0.0, abs=4 * EPS * (1.0 + logs))
 
 
 def test_seed_bounds_eq49_center_zero_and_known_values() -> None:
