@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 import pinbarrier as pb
 from pinbarrier.errors import NotCertifiedError, PinbarrierError, UncertaintyError
 from pinbarrier.safety import PlantSet, SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
+from pinbarrier.safety.design import BRAKE
 from pinbarrier.safety.filter import delay_offsets
 from pinbarrier.safety.loop import run_loop
 from pinbarrier.safety.plant_set import drift_bound, payload_monomials
@@ -532,7 +533,13 @@ def test_uncertified_start_is_refused() -> None:
     dq0 = 0.9 * bounds.dq_upper  # at the upper bound, moving toward it: cannot stop
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.2)
     assert not cert.ok
-    assert any(f.check == "start" and f.joint == r.joint_names[0] for f in cert.findings)
+    start = [f for f in cert.findings if f.check == "start" and f.joint == r.joint_names[0]]
+    assert start
+    # the message states b's share of the margin as the filter has it (it once said "half" after the default became
+    # 0.8)
+    sf = SafetyFilter(r, bounds, u, T)
+    assert f"b is {sf.b[0] / sf.design.margin[0]:.0%} of the braking margin" in start[0].message
+    assert f"{BRAKE:.0%}" in start[0].message
 
 
 def test_wider_than_urdf_bounds_need_opt_in() -> None:

@@ -172,6 +172,12 @@ def certify(
             holds &= viable(
                 q0 + sq * eq, dq0 + sv * ev, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, sf.b
             )
+
+    def _of_margin(j: int) -> str:
+        m = d.margin[j]
+        where = f"the braking margin {m:.3g} rad/s² the declared set leaves over the design states"
+        return f"b is {sf.b[j] / m:.0%} of {where}" if m > 0 else f"no braking is left: {where}"
+
     for j in map(int, np.flatnonzero(~holds)):
         # the deceleration this start needs: v²/(2d) toward the bound it moves to, at the worst sensor corner
         v = abs(dq0[j]) + ev[j]
@@ -180,8 +186,7 @@ def certify(
         findings.append(
             Finding("start", names[j], 0.0, float(need), float(sf.b[j]),
                     f"the start q = {q0[j]:.4g}, dq = {dq0[j]:.4g} (± sensor error) is outside the bounds or cannot "
-                    f"stop inside the range at b = {sf.b[j]:.3g} rad/s² (it needs {need:.3g} rad/s²; b is half the "
-                    f"braking margin {d.margin[j]:.3g} rad/s² the declared set leaves over the design states)",
+                    f"stop inside the range at b = {sf.b[j]:.3g} rad/s² (it needs {need:.3g} rad/s²; {_of_margin(j)})",
                     "start at rest further inside the bounds, or declare a smaller uncertainty (payload, push, scale "
                     "range) so that more braking is left")
         )  # fmt: skip
