@@ -367,7 +367,8 @@ def goal(value: float, target: float, smaller: bool, unit: str = "×") -> str:
     if ok:
         return f"met ({value:.2f}{unit} vs {'≤' if smaller else '≥'} {target:g}{unit})"
     by = value / target if smaller else target / value
-    return f"**missed** by a factor {by:.2f} ({value:.2f}{unit} vs {'≤' if smaller else '≥'} {target:g}{unit})"
+    d = 2 if by >= 1.005 else 4  # at the edge, enough digits that the miss shows (1.7995 is not "1.80 vs 1.8")
+    return f"**missed** by a factor {by:.{d}f} ({value:.{d}f}{unit} vs {'≤' if smaller else '≥'} {target:g}{unit})"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
