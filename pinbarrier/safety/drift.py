@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .levers import lever_arms
+from .levers import joint_kind, lever_arms, moving_joints
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -55,7 +55,7 @@ class DriftConstants(NamedTuple):
 
 def revolute_chain(robot: Robot) -> bool:
     """Whether every joint is revolute (continuous included): where Lemma 8 is derived."""
-    return all(j.shortname().replace("JointModel", "").startswith("R") for j in robot.model.joints[1:])
+    return all(joint_kind(robot.model, k) == "R" for k in range(1, robot.model.njoints))
 
 
 def _ancestry(robot: Robot) -> NDArray[np.bool_]:
@@ -63,10 +63,7 @@ def _ancestry(robot: Robot) -> NDArray[np.bool_]:
     model, n = robot.model, robot.nv
     anc = np.zeros((n, n), dtype=bool)
     for body in range(1, model.njoints):
-        k = body
-        while k > 0:
-            anc[k - 1, body - 1] = True
-            k = model.parents[k]
+        anc[np.array(moving_joints(model, body)) - 1, body - 1] = True
     return anc
 
 

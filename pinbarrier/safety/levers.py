@@ -31,14 +31,11 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
     ]
     corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
     for body in range(1, model.njoints):
-        # walk from the body up to the root, accumulating the offsets
         dist = 0.0
-        k = body
         chain = []
-        while k > 0:
+        for k in moving_joints(model, body):  # from the body up to the root, accumulating the offsets
             chain.append((k, dist))
             dist += offsets[k] + travel[k]
-            k = model.parents[k]
         for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
             prismatic = _prismatic(model, i)
             R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
@@ -47,9 +44,22 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
     return R, R_pay
 
 
+def moving_joints(model: Any, body: int) -> list[int]:
+    """The joints that move ``body`` (a Pinocchio joint index): its own, then its ancestors up to the root."""
+    chain = []
+    while body > 0:
+        chain.append(body)
+        body = model.parents[body]
+    return chain
+
+
+def joint_kind(model: Any, k: int) -> str:
+    """``"R"`` (revolute, continuous included), ``"P"`` (prismatic) or another letter, for joint ``k`` of the model."""
+    return str(model.joints[k].shortname().replace("JointModel", ""))[:1]
+
+
 def _prismatic(model: Any, k: int) -> bool:
-    """Whether joint ``k`` of the Pinocchio model is prismatic."""
-    return model.joints[k].shortname().replace("JointModel", "").startswith("P")
+    return joint_kind(model, k) == "P"
 
 
 def _corners(u: Uncertainty) -> list[FloatArray]:
