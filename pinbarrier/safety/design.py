@@ -129,8 +129,12 @@ def choose_design(
     for rounds in (0, 1, 2):
         A, _ = _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
         G_q, G_v = drift_constants(plant_set, bounds, A)
+    leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, control_period)
     margins = np.array(
-        [_margin(plant_set, t, A, G_q, G_v, v, control_period, window) for t, v in zip(models, v_s, strict=True)]
+        [
+            _margin(plant_set, t, A, G_q, G_v, v, control_period, window, lb)
+            for t, v, lb in zip(models, v_s, leasts, strict=True)
+        ]
     )
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
@@ -138,11 +142,13 @@ def choose_design(
 
 def _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]
     """A common scale on a grid, then per-joint scales by coordinate search, maximising the smallest margin."""
+    leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, control_period)  # they do not depend on A
 
     def evaluate(A):  # type: ignore[no-untyped-def]
         margins = np.array(
-            [_margin(plant_set, t, A, G_q, G_v, v, control_period, window) for t, v in zip(models, v_s, strict=True)]
-        )
+            [_margin(plant_set, t, A, G_q, G_v, v, control_period, window, lb)
+             for t, v, lb in zip(models, v_s, leasts, strict=True)]
+        )  # fmt: skip
         return float(np.min(margins.min(axis=0) / a_ref)), margins
 
     def better(s2: float, s: float) -> bool:  # by more than round-off: ties are common (a state's own least braking
@@ -164,19 +170,40 @@ def _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=2,
     return A, margins
 
 
-def _margin(plant_set: PlantSet, ms, A, G_q, G_v, dq, T, window) -> FloatArray:  # type: ignore[no-untyped-def]
+def _sensor_errors(plant_set: PlantSet, dq: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The declared sensor errors, one per joint (contiguous, as the compiled functions take them)."""
+    u = plant_set.uncertainty
+    f = np.float64
+    e_q, e_v = (
+        np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), dq.shape)) for x in (u.q_error, u.dq_error)
+    )
+    return e_q, e_v
+
+
+def _least_boxes(plant_set, models, G_q, G_v, v_s, T):  # type: ignore[no-untyped-def]
+    """Each design state's least braking box ``(m, found)`` (:func:`least_braking_box_k`) for the drift constants."""
+    f = np.float64
+    out = []
+    for ms, v in zip(models, v_s, strict=True):
+        dq = np.asarray(v, dtype=f)
+        out.append(least_braking_box_k(ms, ms.pf, G_q, G_v, dq, *_sensor_errors(plant_set, dq), float(T), 60))
+    return out
+
+
+def _margin(plant_set: PlantSet, ms, A, G_q, G_v, dq, T, window, least) -> FloatArray:  # type: ignore[no-untyped-def]
     r"""Braking room at one design state (``ms``, :meth:`PlantSet.at` with the set's centre): with every
     joint commanded at once within the same box :math:`m`, the deceleration each joint is guaranteed (Lemma 3
     additive, or Lemma 5's row bound, whichever is larger) less the drift :math:`\eta`; the best of the boxes
     :math:`m = cA, cA/2, cA/4` (the filter searches such boxes) and of this state's own least braking box and wider
     ones (:func:`least_braking_box`; the filter's search finds it too, §8.5). No more than the velocity window left
     by the error either: (Δ2 − δ2 − 4 ε_v)/(4T) − ε (a period's worth of error must fit in a quarter of the
-    velocity range, or the interval is empty mid-range)."""
-    u = plant_set.uncertainty
+    velocity range, or the interval is empty mid-range). ``least``: this state's ``(m, found)`` of
+    :func:`least_braking_box_k` for the same drift constants."""
     f = np.float64
-    args = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), dq.shape)) for x in (u.q_error, u.dq_error))
+    dq = np.asarray(dq, dtype=f)
     window = np.ascontiguousarray(np.broadcast_to(np.asarray(window, dtype=f), dq.shape))
-    return margin_room(ms, ms.pf, np.asarray(A, dtype=f), G_q, G_v, np.asarray(dq, dtype=f), *args, float(T), window)  # type: ignore[no-any-return]
+    args = (*_sensor_errors(plant_set, dq), float(T), window, *least)
+    return margin_room(ms, ms.pf, np.asarray(A, dtype=f), G_q, G_v, dq, *args)  # type: ignore[no-any-return]
 
 
 def least_braking_box(ms, G_q, G_v, dq, eps_q, eps_v, T, iterations: int = 60):  # type: ignore[no-untyped-def]
@@ -211,12 +238,12 @@ def least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, iterations):  # t
 
 
 @jit
-def margin_room(ms, pf, A, G_q, G_v, dq, eps_q, eps_v, T, window):  # type: ignore[no-untyped-def]
-    """:func:`_margin`'s room, compiled."""
+def margin_room(ms, pf, A, G_q, G_v, dq, eps_q, eps_v, T, window, least, found):  # type: ignore[no-untyped-def]
+    """:func:`_margin`'s room, compiled; ``(least, found)`` from :func:`least_braking_box_k` (computed once per state:
+    it does not depend on ``A``)."""
     m_full = ms_effort_scale(ms, A) * A
     a_ref = np.where(m_full > 0, A, 1.0)
     boxes = [m_full, 0.5 * m_full, 0.25 * m_full]
-    least, found = least_braking_box_k(ms, pf, G_q, G_v, dq, eps_q, eps_v, T, 60)
     if found:
         for f in (1.0, 1.5, 2.0, 3.0):
             if ms_fits_effort(ms, f * least):
