@@ -53,13 +53,21 @@ ARM_NAMES = (
     "pb:kuka_iiwa/model.urdf", "pb:xarm/xarm6_robot.urdf", "pb:franka_panda/panda.urdf",
     "random:4", "random:5", "random:6",
 )  # fmt: skip
-# kept for --margins / --timing: (scale half-width, velocity fraction)
+# Arms with rotor inertia (``--arms panda+rotor ur5+rotor``; not in the default campaign): the URDFs declare none,
+# and 0.1 kg m² on every joint is what MuJoCo Menagerie's models of these arms declare
+# (franka_emika_panda/panda.xml and universal_robots_ur5e/ur5e.xml, the UR5e standing in for the UR5: a modelling
+# value, not a manufacturer's). Their trials are drawn as their base arm's.
+ROTOR = {"panda+rotor": ("panda", 0.1), "ur5+rotor": ("ur5", 0.1)}
+# kept for --timing: (scale half-width, velocity fraction)
 ARMS = {"two_link": (0.1, 0.5), "panda": (0.02, 0.5), "ur5": (0.02, 0.5), "ur3": (0.05, 0.5), "ur10": (0.05, 0.5)}
 PAYLOADS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.0)  # fractions of the moving mass, largest first
 SCALES = (0.1, 0.05, 0.02)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
 PUSHES = (PUSH, 0.0)
-PROBES, PROBE_SEED = 10, 1  # the set search's probe trials (another seed than the campaign's 0)
+# the set search's probe trials (another seed than the campaign's 0) and the share of them a set's certificate must
+# accept. 9 of 10 let pybullet's iiwa declare 1 % (b = 0.8 x the margin) that accepted 80 % of the campaign's
+# trials (.cache/certified_v8.jsonl); 19 of 20 asks the probes for the campaign's 90 % with some room
+PROBES, PROBE_SEED, PROBE_SHARE = 20, 1, 0.95
 TIMED = (0.5 * T, 0.5 * T)  # "timed" trials: declared late and delay (Theorem 3), and the loop's jitter within them
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
@@ -68,6 +76,9 @@ FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 def load(name: str) -> pb.Robot:
     """``two_link``, an example arm, ``pb:<path under pybullet_data>`` or ``random:<dof>`` (revolute, seeded); loaded
     once per process (the set search, the table and every trial share it; a random arm writes one URDF file)."""
+    if name in ROTOR:
+        base, armature = ROTOR[name]
+        return load(base).with_armature(armature)
     if name == "two_link":
         return pb.Robot.from_urdf(pb.bundled_urdf("two_link"))
     if name.startswith("pb:"):
@@ -116,7 +127,7 @@ def choose_set(
 ) -> dict[str, Any]:
     """The largest payload fraction, then with pushes if a set passes with them, then the largest scale range of
     the grids whose design passes the braking check (every joint's margin > 0) and whose certificate accepts at
-    least 90 % of ``probes`` probe trials drawn with ``probe_seed`` (not the campaign's seed; a set whose braking
+    least ``PROBE_SHARE`` of ``probes`` probe trials drawn with ``probe_seed`` (not the campaign's seed; a set whose braking
     margin is positive but tiny passes check 3 and then refuses every motion); the smallest set of the grids if
     none does (then every trial is refused). ``timing``: the declared (late, delay) of the sets searched."""
     r = load(name)
@@ -133,7 +144,7 @@ def choose_set(
                 for i in range(probes):
                     des, q0, dq0 = draw_trial(name, bounds, i, probe_seed)[:3]
                     accepted += certify(r, bounds, u, des, q0, dq0, T, duration=1.0, design=design, remedies=False).ok
-                if accepted >= 0.9 * probes:
+                if accepted >= PROBE_SHARE * probes:
                     return dict(arm=name, w=w, frac=frac, push=push, passes=True, search_s=time.perf_counter() - t0,
                                 payload_kg=frac * moving_mass(r), moving_mass=moving_mass(r),
                                 probes_accepted=f"{accepted}/{probes}")  # fmt: skip
@@ -143,7 +154,7 @@ def choose_set(
 
 def draw_trial(name: str, bounds: pb.JointBounds, index: int, seed: int):  # type: ignore[no-untyped-def]
     """The desired motion, start and random stream of trial ``(seed, arm, index)``: (des, q0, dq0, rng)."""
-    rng = np.random.default_rng([seed, ARM_NAMES.index(name), index])
+    rng = np.random.default_rng([seed, ARM_NAMES.index(ROTOR.get(name, (name,))[0]), index])
     des = pb.SumOfSines.within(
         bounds, float(rng.uniform(0.5, 0.95)), float(rng.uniform(0.3, 0.9)), period=float(rng.uniform(1, 3)),
         phase=rng.uniform(0, 2 * np.pi, bounds.nv),
@@ -398,20 +409,17 @@ def _mujoco_note(refused: list[dict[str, Any]]) -> str:
 
 
 def margins(names: list[str]) -> None:
-    """Braking margins of the design (positive = certifiable) over a grid of declared sets, per arm (sensor errors
-    and centre box as in the campaign)."""
+    """Braking margins of the design (positive = certifiable) over the set search's grids, per arm: the campaign's
+    bounds, sensor errors and centre box (:func:`choose_set` before its probe trials)."""
     for name in names:
         r = load(name)
-        _, vel = ARMS[name]
-        b0 = pb.JointBounds.from_robot(r, margin=0.05)
-        bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
-        for w in (0.2, 0.1, 0.05, 0.02):
-            for frac in (0.0, 0.01, 0.02, 0.05, 0.1, 0.2):
-                for push in (PUSH, 0.0):
-                    u = declared(r, w, frac, push)
-                    m = SafetyFilter(r, bounds, u, T).design.margin
+        bounds = campaign_bounds(r)
+        for frac in PAYLOADS:
+            for push in PUSHES:
+                for w in SCALES:
+                    m = SafetyFilter(r, bounds, declared(r, w, frac, push), T).design.margin
                     verdict = "passes" if (m > 0).all() else "fails"
-                    print(f"{name:9s} v×{vel} scale ±{w:.2f} payload {frac:.2f} push {push:.4f}: {verdict}, "
+                    print(f"{name} scale ±{w:.2f} payload {frac:.3f} push {push:.4f}: {verdict}, "
                           f"smallest margin {m.min():.3g} rad/s² ({r.joint_names[int(m.argmin())]})", flush=True)  # fmt: skip
 
 
@@ -503,7 +511,7 @@ def main() -> None:
         bounds_demo()
         return
     if args.margins:
-        margins([a for a in args.arms if a in ARMS])
+        margins(args.arms)
         return
     if not args.table:
         args.cache.parent.mkdir(parents=True, exist_ok=True)
