@@ -115,7 +115,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
     cfg = load_config(args.config, {k: getattr(args, k) for k in ("controller", "trajectory", "duration")})
-    robot = robot_for(args.urdf, cfg, args.lock)
+    robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
     result = run(robot, cfg, progress)
     progress(1.0)
@@ -156,7 +156,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def cmd_limits(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
-    robot = robot_for(args.urdf, cfg, args.lock)
+    robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     b = bounds_for(robot, cfg)
     print(f"{robot.name}: {robot.nv} actuated joints (locked: {list(robot.locked_joints) or 'none'})")
     print(
@@ -244,6 +244,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("urdf", help="URDF file, or a short arm name: two_link, panda, ur5, ...")
         p.add_argument("--lock", nargs="+", metavar="JOINT", help="joints to lock at their neutral value")
         p.add_argument("--config", type=Path, help="TOML file: bounds overrides, margin, gains (see docs)")
+        p.add_argument(
+            "--armature", type=float, nargs="+", metavar="KG_M2",
+            help="rotor inertia: one number for every joint, or one per joint (URDF has no field for it; "
+            "overrides the config's armature)",
+        )  # fmt: skip
 
     p = sub.add_parser("track", help="track a trajectory while keeping every joint inside its bounds")
     add_robot(p)

@@ -192,10 +192,15 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
     return parse_config({**data, **extra}, str(path))
 
 
-def robot_for(urdf: str | Path, cfg: Config, lock: Sequence[str] | None = ()) -> Robot:
+def robot_for(
+    urdf: str | Path, cfg: Config, lock: Sequence[str] | None = (), armature: Sequence[float] | None = None
+) -> Robot:
     """The robot a configuration describes: ``urdf`` (a path or a short arm name) with the configuration's locked
-    joints, then ``lock``, and its ``armature`` if given (a PinbarrierError naming the joint for a bad value)."""
+    joints, then ``lock``, and its ``armature`` if given, or ``armature`` (the command line's ``--armature``: one
+    number for every joint or one per joint) instead (a PinbarrierError naming the joint for a bad value)."""
     robot = Robot.load(urdf, [*cfg.lock, *(lock or ())])
+    if armature is not None:
+        return robot.with_armature(armature[0] if len(armature) == 1 else list(armature))
     return robot if cfg.armature is None else robot.with_armature(cfg.armature)
 
 

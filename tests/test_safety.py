@@ -598,6 +598,29 @@ def test_check_cli_exit_status(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check", "two_link", "--scale", "1.2", "0.8"]) == 2  # bad input
 
 
+def test_check_cli_takes_the_rotor_inertia(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--armature``: one number for every joint or one per joint, printed, and in the certificate's model (the
+    design's braking deceleration changes); a negative or miscounted one is refused naming the joint."""
+    from pinbarrier.cli import main
+
+    base = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
+    assert main(base) == 0
+    plain = capsys.readouterr().out
+    assert main([*base, "--armature", "0.05"]) == 0
+    rotor = capsys.readouterr().out
+    assert "rotor inertia (kg m², known): joint1 0.05, joint2 0.05" in rotor and "rotor inertia" not in plain
+
+    def brake(out: str) -> str:
+        return next(line for line in out.splitlines() if line.startswith("braking deceleration"))
+
+    assert brake(rotor) != brake(plain)
+    assert main([*base, "--armature", "0.05", "0.02"]) == 0
+    assert "joint1 0.05, joint2 0.02" in capsys.readouterr().out
+    assert main([*base, "--armature", "-0.1"]) == 2
+    assert "joint1" in capsys.readouterr().err
+    assert main([*base, "--armature", "0.1", "0.1", "0.1"]) == 2
+
+
 def test_require_certificate_refuses_unless_opted_out() -> None:
     from pinbarrier.errors import NotCertifiedError
     from pinbarrier.safety import require_certificate

@@ -26,7 +26,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, {"controller": args.controller})
 
-    robot = robot_for(args.urdf, cfg, args.lock)
+    robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     gains = dict(cfg.gains)
     if cfg.controller == "certified":  # the declared set, timing included, before anything starts
         from ..safety.uncertainty import Uncertainty

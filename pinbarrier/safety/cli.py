@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import ConfigError
 
 EXIT_NOT_CERTIFIED = 4
@@ -71,7 +73,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     data, unc = _read_toml(args.config)
     cfg = parse_config(data, str(args.config) if args.config else "command line")
-    robot = robot_for(args.urdf, cfg, args.lock)
+    robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     bounds = bounds_for(robot, cfg)
     if args.velocity_scale != 1.0:
         if not 0 < args.velocity_scale:
@@ -121,6 +123,10 @@ def cmd_check(args: argparse.Namespace) -> int:
         check_drift=args.check_drift,
     )
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
+    armature = np.asarray(robot.model.armature, dtype=float)
+    if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)
+        names = zip(robot.joint_names, armature, strict=True)
+        print("rotor inertia (kg m², known): " + ", ".join(f"{n} {a:.3g}" for n, a in names))
     print(
         "holding bound (N·m): "
         + ", ".join(f"{n} {g:.3g}" for n, g in zip(robot.joint_names, cert.holding, strict=True))
