@@ -984,6 +984,57 @@ def test_holding_bound_holds_across_prismatic_joints(seed: int) -> None:
         assert (np.abs(p.gravity(rng.uniform(r.lower, r.upper))) <= bound + 1e-9).all()
 
 
+_SCARA = """<robot name="scara_like">
+  <link name="base"/>
+  {links}
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.2" rpy="{tilt} 0 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.3 0 0.1"/><axis xyz="0 0 1"/><limit lower="-2.5" upper="2.5" effort="50" velocity="2"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.25 0 0"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="j4" type="prismatic"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.1 0 0"/><axis xyz="0 0 1"/><limit lower="-0.1" upper="0.1" effort="50" velocity="0.5"/></joint>
+</robot>"""
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=seeds, tilted=st.booleans())
+def test_holding_bound_uses_each_axis_angle_to_gravity(seed: int, tilted: bool) -> None:
+    """Proposition 6's factor |ĝ × z_i|: exact where no revolute joint can change axis i's angle to gravity (the
+    base's joint, and a joint below vertical joints only), else 1. On a SCARA-like arm upright, the two vertical
+    joints carry no gravity torque (bound 0); tilted on its base, every bound must still hold, on corner plants at
+    random configurations."""
+    import tempfile
+
+    from pinbarrier.safety.levers import gravity_factors
+
+    rng = np.random.default_rng(seed)
+    links = "".join(
+        f'<link name="l{i}"><inertial><origin xyz="{x} {y} {z}"/><mass value="{m}"/>'
+        f'<inertia ixx="{a}" iyy="{a}" izz="{a}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        for i, (x, y, z, m, a) in enumerate(
+            zip(*rng.uniform(-0.1, 0.1, (3, 4)), rng.uniform(0.5, 3, 4), rng.uniform(0.005, 0.02, 4), strict=True), 1
+        )
+    )
+    tilt = float(rng.uniform(0.2, 1.3)) if tilted else 0.0
+    with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+        f.write(_SCARA.format(links=links, tilt=tilt))
+    r = pb.Robot.from_urdf(f.name)
+    s = gravity_factors(r)
+    if tilted:  # the base joint keeps its angle to gravity; j2 turns with a tilted j1, so it gets the default 1
+        np.testing.assert_allclose(s, [np.sin(tilt), 1.0, 1.0, 1.0], atol=1e-12)
+    else:  # j1 and j2 stay vertical; j3 turns about j1 and j2 only, so its horizontal axis stays horizontal (1);
+        # the prismatic j4 below j3 gets the default 1
+        np.testing.assert_allclose(s, [0.0, 0.0, 1.0, 1.0], atol=1e-12)
+    u = Uncertainty.for_robot(r, payload_mass=0.2 * moving_mass(r))
+    bound = holding_bound(r, u)
+    for _ in range(40):
+        p = r.with_parameters(u.sample_plant(r, rng, corner=True))
+        g = np.abs(p.gravity(rng.uniform(r.lower, r.upper)))
+        assert (g <= bound + 1e-9).all(), (g, bound)
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=seeds)
 def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:

@@ -35,7 +35,7 @@ from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
 from .design import Design
 from .filter import SafetyFilter
-from .levers import lever_arms
+from .levers import gravity_factors, lever_arms
 from .uncertainty import Uncertainty
 from .viability import viable
 
@@ -89,9 +89,24 @@ class Certificate(NamedTuple):
 
 def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
     r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (check 2)."""
+    links, per_kg = _holding_terms(robot, uncertainty)
+    return links + uncertainty.payload_mass * per_kg
+
+
+def _round_down(x: float, digits: int = 3) -> float:
+    """``x`` rounded down to ``digits`` significant digits (a remedy's limit must pass once printed)."""
+    if not (np.isfinite(x) and x > 0):
+        return x
+    e = 10.0 ** (np.floor(np.log10(x)) - digits + 1)
+    return float(np.floor(x / e) * e)
+
+
+def _holding_terms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
+    """Proposition 6's bound as (the links' share at the upper scale, the payload's share per kg)."""
     R, R_pay = lever_arms(robot, uncertainty)
+    s = G0 * gravity_factors(robot)
     masses = np.array([robot.model.inertias[i].mass for i in range(1, robot.model.njoints)])
-    return G0 * (R @ (uncertainty.scale[1] * masses) + uncertainty.payload_mass * R_pay)
+    return s * (R @ (uncertainty.scale[1] * masses)), s * R_pay
 
 
 def certify(
@@ -136,19 +151,25 @@ def certify(
         )
         return Certificate(False, tuple(findings), (), np.zeros(robot.nv), None, None, time.perf_counter() - t_start)
     # 2. holding
-    gbar = holding_bound(robot, u)
+    links, per_kg = _holding_terms(robot, u)
+    gbar = links + u.payload_mass * per_kg
     eff = robot.effort_limit
-    _, R_pay = lever_arms(robot, u)
+    rooms = (1.0 - effort_margin) * eff
+    with np.errstate(divide="ignore", invalid="ignore"):  # the payload every joint holds (a joint it does not load:
+        # inf), rounded down so that the number printed passes too
+        m_ok = _round_down(max(0.0, float(np.min(np.where(per_kg > 0, (rooms - links) / per_kg, np.inf)))))
     for j in range(robot.nv):
-        room = (1.0 - effort_margin) * eff[j]
+        room = rooms[j]
         if gbar[j] > room:
-            base = gbar[j] - G0 * u.payload_mass * R_pay[j]
-            m_ok = max(0.0, (room - base) / (G0 * R_pay[j])) if R_pay[j] > 0 else 0.0
+            fix = (
+                f"declare a payload of at most {m_ok:.3g} kg, or a smaller upper scale, or a stronger actuator"
+                if links[j] <= room
+                else f"a smaller upper scale or a stronger actuator (the links alone may need {links[j]:.4g} N·m)"
+            )
             findings.append(
                 Finding("holding", names[j], None, float(gbar[j]), float(room),
                         f"the heaviest plant may need {gbar[j]:.4g} N·m to hold itself against gravity (lever-arm bound), "
-                        f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}",
-                        f"declare a payload of at most {m_ok:.3g} kg, or a smaller upper scale, or a stronger actuator")
+                        f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}", fix)
             )  # fmt: skip
     # 3. braking (design)
     sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)

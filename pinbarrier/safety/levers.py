@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
@@ -42,6 +43,35 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
             if body - 1 == uncertainty.payload_body:
                 R_pay[i - 1] = 1.0 if prismatic else d + corner
     return R, R_pay
+
+
+def gravity_factors(robot: Robot) -> FloatArray:
+    r""":math:`s_i \ge |\hat g \times z_i(q)|` (revolute joint :math:`i`) or :math:`|\hat g \cdot z_i(q)|` (prismatic)
+    over every configuration, :math:`\hat g` the direction of gravity and :math:`z_i` the joint's axis in the world:
+    the value at the neutral configuration where that angle cannot change (every revolute joint that moves the axis
+    turns about an axis parallel to gravity, which keeps it; e.g. a base's vertical yaw joint, then 0), else 1
+    (Proposition 6)."""
+    model = robot.model
+    g = np.asarray(model.gravity.linear, dtype=float)
+    if not np.linalg.norm(g) > 0:
+        return np.zeros(robot.nv)
+    g_hat = g / np.linalg.norm(g)
+    data = model.createData()
+    pin.computeJointJacobians(model, data, robot.configuration(robot.neutral()))
+    J = np.asarray(data.J, dtype=float).reshape(6, robot.nv)  # world frame: linear rows 0-2, angular 3-5
+    s = np.ones(robot.nv)
+    vertical = {0}  # joints whose axis is parallel to gravity at every configuration (0: the universe)
+    for k in range(1, model.njoints):
+        v = model.joints[k].idx_v
+        kind = joint_kind(model, k)
+        revolute = kind == "R"
+        turning = [a for a in moving_joints(model, k)[1:] if joint_kind(model, a) != "P"]  # all but translations
+        if kind in ("R", "P") and all(a in vertical for a in turning):  # the axis keeps its angle to gravity
+            z = J[3:, v] if revolute else J[:3, v]
+            s[v] = float(np.linalg.norm(np.cross(g_hat, z))) if revolute else abs(float(g_hat @ z))
+            if revolute and s[v] < 1e-12:
+                vertical.add(k)
+    return s
 
 
 def moving_joints(model: Any, body: int) -> list[int]:
