@@ -12,7 +12,8 @@
     pinbarrier ros URDF|ARM [--lock J ...] [--controller LAW] [--config FILE.toml]
     pinbarrier ros-sim URDF|ARM [--payload KG] [--rate HZ]
 
-``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
+Every command that loads an arm also takes ``--armature KG_M2 ...`` (rotor inertia: one number for every joint,
+or one per joint; URDF has no field for it). ``ARM`` is a short name where a URDF is expected: ``two_link`` (bundled) or an example-robot-data
 arm (``panda``, ``ur5``, ...; fingers locked). ``LAW`` is any registered law
 (:data:`pinbarrier.controllers.CONTROLLERS`: barrier, slotine_li, cbf_qp, clamped, paper). Exit codes: 0 success, 2 bad input (a
 :class:`~pinbarrier.errors.PinbarrierError`, message on stderr), 3 the run stopped early (non-finite),
