@@ -27,7 +27,7 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
     # a prismatic joint moves everything after it by up to its travel: part of every distance across it (inf if
     # the joint has no finite range)
     travel = [0.0] + [
-        max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if _prismatic(model, k) else 0.0
+        max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if joint_kind(model, k) == "P" else 0.0
         for k in range(1, model.njoints)
     ]
     corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
@@ -38,7 +38,7 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
             chain.append((k, dist))
             dist += offsets[k] + travel[k]
         for i, d in chain:  # i: an ancestor-or-self joint of the body; d: offsets from i (excl.) to the body (incl.)
-            prismatic = _prismatic(model, i)
+            prismatic = joint_kind(model, i) == "P"
             R[i - 1, body - 1] = 1.0 if prismatic else d + float(np.linalg.norm(model.inertias[body].lever))
             if body - 1 == uncertainty.payload_body:
                 R_pay[i - 1] = 1.0 if prismatic else d + corner
@@ -86,10 +86,6 @@ def moving_joints(model: Any, body: int) -> list[int]:
 def joint_kind(model: Any, k: int) -> str:
     """``"R"`` (revolute, continuous included), ``"P"`` (prismatic) or another letter, for joint ``k`` of the model."""
     return str(model.joints[k].shortname().replace("JointModel", ""))[:1]
-
-
-def _prismatic(model: Any, k: int) -> bool:
-    return joint_kind(model, k) == "P"
 
 
 def _corners(u: Uncertainty) -> list[FloatArray]:
