@@ -17,8 +17,8 @@ from perf import certified_set, make_controller, robot, states
 import pinbarrier as pb
 from pinbarrier.safety.filter import certified_interval, search_box
 from pinbarrier.safety.plant_set import (
+    body_regressor,
     link_terms,
-    mass_regressor,
     model_at_state,
     payload_force,
     state_terms,
@@ -43,28 +43,29 @@ def loop_state(N, raw, sc):
 
 
 @njit
-def loop_mreg(N, Js):
+def loop_breg(N, J):
     s = 0.0
     for _ in range(N):
-        s += mass_regressor(Js)[0, 0, 0]
+        s += body_regressor(J)[0, 0, 0]
     return s
 
 
 @njit
-def loop_link(N, Y0, YM, tb, arm):
+def loop_link(N, Y0, Js, tb, arm):
     s = 0.0
     for _ in range(N):
-        s += link_terms(Y0, YM, tb, arm)[2][0, 0]
+        s += link_terms(Y0, Js, tb, arm)[2][0, 0]
     return s
 
 
 @njit
-def loop_ms(N, Y0, YM, h_link, M_link, Nn, kappa, th, mc):
+def loop_ms(N, Y0, Js, YM_L, h_link, M_link, Nn, kappa, th, mc):
     s = 0.0
     for _ in range(N):
         ms = model_at_state(
             Y0,
-            YM,
+            Js,
+            YM_L,
             h_link,
             M_link,
             Nn,
@@ -127,9 +128,9 @@ for label, (q, dq) in (
     raw = ps.pinocchio_terms(q, dq)
     mc = ps.model_constants
     sc = (*ps.state_constants, mc[1], mc[5], mc[6])  # then the armature, the payload mass and its body
-    YM, h_link, M_link, Nn, kappa, J0, alpha0, spin = state_terms(*raw, *sc)
+    YM_L, h_link, M_link, Nn, kappa, J0, alpha0, spin = state_terms(*raw, *sc)
     Jw = np.ascontiguousarray(raw[2][3:])
-    ms = model_at_state(raw[0], YM, h_link, M_link, Nn, kappa, sf.theta_center, *mc)
+    ms = model_at_state(raw[0], raw[1], YM_L, h_link, M_link, Nn, kappa, sf.theta_center, *mc)
     pf, ok = payload_force(h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin, *mc)
     msp = with_payload_force(ms, pf)
     lim = sf.true_limits(q, dq)
@@ -142,9 +143,9 @@ for label, (q, dq) in (
             k: round(v, 2)
             for k, v in {
                 "state_terms": tm(loop_state, raw, sc),
-                " mass_regressor": tm(loop_mreg, raw[1]),
-                " link_terms": tm(loop_link, raw[0], YM, sc[0], mc[1]),
-                "model_at_state": tm(loop_ms, raw[0], YM, h_link, M_link, Nn, kappa, sf.theta_center, mc),
+                " body_regressor (payload body)": tm(loop_breg, raw[1][mc[6]]),
+                " link_terms": tm(loop_link, raw[0], raw[1], sc[0], mc[1]),
+                "model_at_state": tm(loop_ms, raw[0], raw[1], YM_L, h_link, M_link, Nn, kappa, sf.theta_center, mc),
                 "payload_force": tm(loop_pf, h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin, mc),
                 "search_box": tm(loop_search, msp, pf, lim, dq, a, A, G_q, G_v, sf._eq, sf._ev, sf.H),
                 "certified_interval": tm(loop_ci, msp, pf, lim, dq, m_full, G_q, G_v, sf._eq, sf._ev, sf.H),

@@ -47,6 +47,7 @@ from machine import cpu_name
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
 from pinbarrier.parallel import map_jobs
+from pinbarrier.safety.design import clear_design_cache
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "benchmarks.md"
@@ -236,9 +237,16 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
         "certified, a certified motion": {
             "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
         },
+        # the same, with the design computed in the run: the other rows reuse the design the warm-up computed
+        # (choose_design keeps the last ones in memory, as a campaign that certifies the same arm and set again does)
+        "certified, a certified motion, design not kept": {
+            "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
+        },
     }  # fmt: skip
 
     def run(law: str, kw: dict[str, Any], seconds: float) -> Any:
+        if law.endswith("design not kept"):
+            clear_design_cache()
         kw = {"controller": law, "bounds": bounds, "desired": desired, **kw}
         return pb.track(r, kw.pop("desired"), duration=seconds, **kw)
 
@@ -421,7 +429,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{goal(panda['certified'] / panda['floor'], 6.0, True)}",
         f"- 10 s Panda run, simulated s per wall s ≥ 20: barrier {goal(sim['barrier'], 20.0, False)}; "
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}; certified (issue 10) {goal(sim['certified'], 20.0, False)}, "
-        f"on a certified motion {goal(sim['certified, a certified motion'], 20.0, False)}",
+        f"on a certified motion {goal(sim['certified, a certified motion'], 20.0, False)} "
+        f"({goal(sim['certified, a certified motion, design not kept'], 20.0, False)} with the design computed in "
+        "the run)",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
         f"processes {goal(scale['processes'], 1.8, False)}",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
@@ -447,9 +457,11 @@ a payload of 1 % of the moving mass). Random states inside 80 % of the bounds.
 **Simulation speed**: simulated seconds per wall second, `pb.track` of the Panda (1 kg payload on
 the plant; for the certified law its declared set's payload, 1 % of the moving mass, since the certificate
 refuses a plant outside the set; the motion is too fast to be certified for that set, so the run is made with
-`allow_uncertified=True`, and most samples take the box search's longer uncertified path; the last row is a motion
-the certificate accepts: velocity bounds halved, 80 % of each range at half the speed bound), 10 s at 1 kHz, 2 RK4 substeps, one
-core, everything included (the certificate too); best of {sim_repeats} interleaved runs. "Pinocchio floor": the
+`allow_uncertified=True`, and most samples take the box search's longer uncertified path; the last two rows are a
+motion the certificate accepts: velocity bounds halved, 80 % of each range at half the speed bound), 10 s at 1 kHz, 2 RK4
+substeps, one core, everything included (the certificate too); best of {sim_repeats} interleaved runs. The certified
+rows reuse the design (§8.6) that the warm-up run computed, which `choose_design` keeps in memory as it does when a
+campaign certifies the same arm and set again; the last row computes it in every run. "Pinocchio floor": the
 same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.
 
 {sim_md}

@@ -1044,7 +1044,7 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
     import tempfile
 
     from pinbarrier.campaign.arms import random_arm_urdf
-    from pinbarrier.safety.plant_set import mass_regressor
+    from pinbarrier.safety.plant_set import mass_regressor, model_terms
 
     rng = np.random.default_rng(seed)
     with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
@@ -1063,6 +1063,16 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
         np.testing.assert_allclose(
             np.einsum("kip,p->ik", YM, r.theta) + np.diag(r.model.armature), r.mass_matrix(q), atol=1e-10
         )
+        # body_mass (what model_terms and link_terms sum) is the same contraction in another order, for any
+        # parameters (it is linear in them), and for a plant's gives Pinocchio's mass matrix of that plant
+        theta = rng.standard_normal(r.n_parameters)
+        M, _ = model_terms(Js, np.zeros((r.nv, r.n_parameters)), theta, np.asarray(r.model.armature, dtype=float))
+        ref = np.einsum("kip,p->ik", YM, theta) + np.diag(r.model.armature)
+        np.testing.assert_allclose(M, ref, rtol=0, atol=1e-12 * (1 + np.abs(ref).max()))
+        assert np.array_equal(M, M.T)  # symmetric to the bit: the filter inverts it as it is
+        plant = r.with_parameters(Uncertainty.for_robot(r, scale=(0.8, 1.2)).sample_plant(r, rng))
+        M_p, _ = model_terms(Js, np.zeros((r.nv, r.n_parameters)), plant.theta, np.asarray(r.model.armature, float))
+        np.testing.assert_allclose(M_p, plant.mass_matrix(q), atol=1e-10 * (1 + np.abs(M_p).max()))
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5"])

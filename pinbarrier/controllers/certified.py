@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from ..safety.filter import SafetyFilter
 from ..safety.uncertainty import Uncertainty
 from .barrier import BarrierLaw
@@ -66,7 +64,7 @@ class CertifiedBarrier(BarrierLaw):
         self.drift_proved_samples += step.drift_proved is True
         self.filtered_samples += step.clipped
         self._clipped = step.clipped
-        return step.tau, bool(np.isfinite(step.tau).all())
+        return step.tau, True  # the filter raises NonFiniteError rather than return a non-finite torque
 
     def _learns(self) -> bool:
         # no learning while the layer overrides the nominal command (as while the barrier law scales it)

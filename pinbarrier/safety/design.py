@@ -8,6 +8,9 @@ None of these is a bound the guarantee rests on except :func:`drift_constants`, 
 
 from __future__ import annotations
 
+import hashlib
+import pickle
+from collections import OrderedDict
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -103,6 +106,27 @@ each sample). 0.5 refused fast motions that 0.8 accepts (pybullet's iiwa 42 → 
 random:5 49 → 60) with no uncertified sample in 720 trials on 17 arms (docs/benchmarks.md)."""
 
 
+_DESIGNS: OrderedDict[bytes, Design] = OrderedDict()
+DESIGN_CACHE_SIZE = 16
+"""How many designs :func:`choose_design` keeps in memory (the last ones asked for)."""
+
+
+def _design_key(plant_set: PlantSet, bounds: JointBounds, *rest: float) -> bytes:
+    """Everything a design is computed from: the model (kinematics, inertias, limits, armature), the set, the bounds
+    and the arguments; equal keys give bit-identical designs."""
+    r = plant_set.robot
+    h = hashlib.sha256(pickle.dumps(r.model))
+    h.update(pickle.dumps(plant_set.uncertainty))
+    for x in (r.effort_limit, r.theta, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, rest):
+        h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    return h.digest()
+
+
+def clear_design_cache() -> None:
+    """Forget the designs :func:`choose_design` keeps (e.g. to time a design)."""
+    _DESIGNS.clear()
+
+
 def choose_design(
     plant_set: PlantSet,
     bounds: JointBounds,
@@ -113,7 +137,24 @@ def choose_design(
 ) -> Design:
     r"""Acceleration box :math:`A = \alpha\,a_{ref}` (:math:`a_{ref,j} = \tau_{\max,j}/M_{jj}` at the middle of the
     range) with :math:`\alpha` on a grid maximising the smallest braking margin :math:`(cA_j - \varepsilon_j)/a_{ref,j}`
-    over design states, with the set's centre as model; :math:`b_j = ` ``brake`` × that margin."""
+    over design states, with the set's centre as model; :math:`b_j = ` ``brake`` × that margin.
+
+    A deterministic function of its inputs (fixed seeds), so the last :data:`DESIGN_CACHE_SIZE` designs are kept in
+    memory: a campaign or a sweep that certifies the same arm, set and bounds again reuses it (a copy)."""
+    key = _design_key(plant_set, bounds, control_period, brake, samples, seed)
+    if key not in _DESIGNS:
+        _DESIGNS[key] = _compute_design(plant_set, bounds, control_period, brake, samples, seed)
+        while len(_DESIGNS) > DESIGN_CACHE_SIZE:
+            _DESIGNS.popitem(last=False)
+    _DESIGNS.move_to_end(key)
+    d = _DESIGNS[key]
+    return d._replace(**{name: getattr(d, name).copy() for name in d._fields})
+
+
+def _compute_design(
+    plant_set: PlantSet, bounds: JointBounds, control_period: float, brake: float, samples: int, seed: int
+) -> Design:
+    """:func:`choose_design` without the cache."""
     robot = plant_set.robot
     M0 = robot.mass_matrix(robot.neutral())
     a_ref = np.where(np.isfinite(robot.effort_limit), robot.effort_limit / np.diag(M0), _UNLIMITED_ACCEL)

@@ -39,7 +39,6 @@ from .plant_set import (
     PlantSet,
     StateTerms,
     drift_box,
-    mass_regressor,
     model_at_state,
     model_terms,
     ms_effort_scale,
@@ -247,9 +246,7 @@ class SafetyFilter:
             if tau_n.shape != (n,):
                 raise ShapeError(f"q, dq and tau_nominal must have shape ({n},)")
             if theta_hat is not None:  # the estimate's model: a* = M̂⁻¹(τ − ĥ), else the URDF's (inside the kernel)
-                M_e, h_e = model_terms(
-                    mass_regressor(raw[1]), raw[0], np.ascontiguousarray(theta_hat, dtype=np.float64), ps.armature
-                )
+                M_e, h_e = model_terms(raw[1], raw[0], np.ascontiguousarray(theta_hat, dtype=np.float64), ps.armature)
                 try:
                     a_star, from_tau = np.linalg.solve(M_e, tau_n - h_e), False
                 except np.linalg.LinAlgError:  # an estimate whose mass matrix is singular: fall back to the URDF's
@@ -273,16 +270,16 @@ class SafetyFilter:
         b, e_a, a_max, e_v, e_p = self._box_err
         err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
-        tau, a_cmd, a_nom, rows, iv, model, certified = filter_kernel(
+        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
             theta_e is not self.theta_center, self._eff_tol,
         )  # fmt: skip
-        for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
-            if not np.isfinite(x.sum()) and not np.isfinite(x).all():  # the sum: one cheap test when all is well
-                j = int(np.flatnonzero(~np.isfinite(x))[0])
-                raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
-        if not np.isfinite(tau).all():
+        if not finite:  # the kernel's one flag for q, dq, a* and the torque: the message is found only then
+            for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
+                if not np.isfinite(x).all():
+                    j = int(np.flatnonzero(~np.isfinite(x))[0])
+                    raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
         iv = Interval(*iv)
         box = AccelerationBox(*rows)
@@ -294,7 +291,7 @@ class SafetyFilter:
             proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, ("estimate", "center")[model], certified,
-            bool((a_cmd != a_nom).any()), proved,
+            clipped, proved,
         )  # fmt: skip
         self.last = step
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
@@ -467,13 +464,13 @@ def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterati
 
 
 @jit
-def _candidate(Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, theta_c, armature, s_lo, s_hi, push,  # type: ignore[no-untyped-def]
+def _candidate(Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, theta_c, armature, s_lo, s_hi, push,  # type: ignore[no-untyped-def]
                m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
                max_iterations):  # fmt: skip
     r""":meth:`PlantSet.at` for the model ``theta`` (Lemma 6 too for the set's centre) and its :func:`search_box`:
     the interval and the model's :math:`\hat M, \hat h`."""
     ms = model_at_state(
-        Y0, YM, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma,
+        Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma,
         effort, gravity, d,
     )  # fmt: skip
     if m_pay > 0 and (theta == theta_c).all():  # Lemma 6 takes the torque to be the set centre's
@@ -497,8 +494,9 @@ def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: i
     """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
     state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
     set's centre; the first certified one with the least score), the command and its torque. Returns
-    ``tau, a_cmd, a_nom, rows, interval, model, certified``; ``model`` 0 is the estimate, 1 the centre."""
-    YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
+    ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped``; ``model`` 0 is the estimate, 1 the
+    centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the nominal one."""
+    YM_L, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
         Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L
     )
     Jw = np.ascontiguousarray(J[3:])
@@ -506,13 +504,13 @@ def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: i
     rows = box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable)
     lim = AccelerationBox(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7])
     iv, M_hat, h_hat = _candidate(
-        Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, theta_c, armature, s_lo, s_hi, push, m_pay,
+        Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, theta_c, armature, s_lo, s_hi, push, m_pay,
         L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations,
     )  # fmt: skip
     model = 1
     if use_estimate:
         iv_e, M_e, h_e = _candidate(
-            Y0, YM, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_e, theta_c, armature, s_lo, s_hi, push,
+            Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_e, theta_c, armature, s_lo, s_hi, push,
             m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
             max_iterations,
         )  # fmt: skip
@@ -536,5 +534,6 @@ def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: i
     # clip below changes the torque and the sample is not certified
     certified = certified and (np.abs(tau) <= effort_tol).all()
     tau = np.minimum(np.maximum(tau, -effort), effort)
+    finite = np.isfinite(tau).all() and np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(a_nom).all()
     rows[0], rows[1] = lower, upper
-    return tau, a_cmd, a_nom, rows, iv, model, certified
+    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any())

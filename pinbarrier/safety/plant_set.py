@@ -74,6 +74,39 @@ def payload_monomials(com_lower: ArrayLike, com_upper: ArrayLike) -> tuple[Float
 
 
 @jit
+def matvec(A, x):  # type: ignore[no-untyped-def]
+    """:math:`Ax` as a loop: numpy's ``@`` on a 7×7 array costs 3× more in a compiled kernel (BLAS call, allocation)."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for k in range(A.shape[1]):
+            s += A[i, k] * x[k]
+        out[i] = s
+    return out
+
+
+@jit
+def abs_matvec(A, x):  # type: ignore[no-untyped-def]
+    """:math:`|A|x` without forming :math:`|A|`."""
+    out = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        s = 0.0
+        for k in range(A.shape[1]):
+            s += abs(A[i, k]) * x[k]
+        out[i] = s
+    return out
+
+
+@jit
+def norm3(x):  # type: ignore[no-untyped-def]
+    """Euclidean norm of a short vector, as a loop."""
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * x[i]
+    return np.sqrt(s)
+
+
+@jit
 def box_sum(w, lo, hi):  # type: ignore[no-untyped-def]
     r"""Interval ``(lo, hi)`` of :math:`\sum_l w_l x_l` over the box :math:`x_l \in [lo_l, hi_l]`, the sum over the last
     axis of ``w`` (exact: the sum is affine in each :math:`x_l`)."""
@@ -119,7 +152,8 @@ class StateTerms(NamedTuple):
     """Regressor pieces at one measured state, computed once and shared by every candidate model."""
 
     Y0: FloatArray  # (n, 10 nb): Y(x_m, 0), i.e. the bias h = C(q, dq) dq + g per parameter
-    YM: FloatArray  # (n_k, n_i, 10 nb): column k of M per parameter (no gravity, no velocity)
+    Js: FloatArray  # (nb, 6, n): each body's Jacobian in its own frame (M of any parameters: model_terms)
+    YM_L: FloatArray  # (n_k, n_i, 10): column k of M per parameter of the payload's body (zeros without one)
     h_link: FloatArray  # (n, nb): URDF body l's contribution to h_i
     M_link: FloatArray  # (n_i, n_k, nb): URDF body l's contribution to M_ik
     N: FloatArray  # (n, n): M(q_m)^{-1} of the URDF model (armature included)
@@ -185,7 +219,7 @@ def pc_error(pc, m):  # type: ignore[no-untyped-def]
     """:meth:`Preconditioned.error` (Lemma 3)."""
     if not pc.invertible:
         return np.full(m.shape[0], np.inf)
-    return pc.IK @ (pc.D_M @ m + pc.D_h)
+    return matvec(pc.IK, matvec(pc.D_M, m) + pc.D_h)
 
 
 @jit
@@ -193,16 +227,22 @@ def pc_magnitude(pc, m):  # type: ignore[no-untyped-def]
     """:meth:`Preconditioned.magnitude` (Lemma 5 (i))."""
     if not pc.invertible:
         return np.full(m.shape[0], np.inf)
-    return pc.IK @ (np.abs(pc.RMh) @ m + pc.D_h)
+    return matvec(pc.IK, abs_matvec(pc.RMh, m) + pc.D_h)
 
 
 @jit
 def pc_row(pc, m, a_mag):  # type: ignore[no-untyped-def]
     """Row :math:`j` of Lemma 5: :math:`p_{lo}, p_{hi}, g` and the coupling :math:`o`."""
-    g = np.diag(pc.RMh).copy()
-    P_off = np.maximum(np.abs(pc.P_lo), np.abs(pc.P_hi))
-    o = P_off @ a_mag - np.diag(P_off) * a_mag + np.abs(pc.RMh) @ m - np.abs(g) * m
-    return np.diag(pc.P_lo).copy(), np.diag(pc.P_hi).copy(), g, o
+    n = m.shape[0]
+    p_lo, p_hi, g, o = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for j in range(n):
+        s = 0.0
+        for k in range(n):
+            if k != j:
+                s += max(abs(pc.P_lo[j, k]), abs(pc.P_hi[j, k])) * a_mag[k] + abs(pc.RMh[j, k]) * m[k]
+        o[j] = s
+        p_lo[j], p_hi[j], g[j] = pc.P_lo[j, j], pc.P_hi[j, j], pc.RMh[j, j]
+    return p_lo, p_hi, g, o
 
 
 @jit
@@ -272,17 +312,17 @@ class PayloadForce(NamedTuple):
 @jit
 def pf_error(pf, m):  # type: ignore[no-untyped-def]
     """:meth:`PayloadForce.error` for the box :math:`|a^*| \\le m`: :math:`|u| \\le |α_0 − g| + |J_0|m`."""
-    return pf_bound(pf, m, np.linalg.norm(pf.u0 + pf.absJ0 @ m))
+    return pf_bound(pf, m, norm3(pf.u0 + matvec(pf.absJ0, m)))
 
 
 @jit
 def pf_bound(pf, m, u):  # type: ignore[no-untyped-def]
     """Lemma 6's bound for :math:`|a^*| \\le m` given a bound ``u`` on :math:`|u|`, u = J_0 a* + α_0 − g."""
     h = 0.5 * pf.m_bar
-    du = pf.d * (np.linalg.norm(pf.absJw @ m) + pf.spin)  # >= |Δu|
-    z = pf.rho_h + pf.W @ m + h * pf.jw * pf.d * u  # >= |r_s − (m̄/2) E^T u|
-    x = pf.IR @ z  # >= |M_s^{-1} z|
-    Jx = np.linalg.norm(pf.absJ0 @ x) + pf.d * np.linalg.norm(pf.absJw @ x)  # >= |J_c M_s^{-1}z|
+    du = pf.d * (norm3(matvec(pf.absJw, m)) + pf.spin)  # >= |Δu|
+    z = pf.rho_h + matvec(pf.W, m) + h * pf.jw * pf.d * u  # >= |r_s − (m̄/2) E^T u|
+    x = matvec(pf.IR, z)  # >= |M_s^{-1} z|
+    Jx = norm3(matvec(pf.absJ0, x)) + pf.d * norm3(matvec(pf.absJw, x))  # >= |J_c M_s^{-1}z|
     e1 = np.minimum(acceleration_error(pf.N, z, pf.sigma, pf.upper), x + pf.nu * pf.m_bar * Jx)
     return e1 + pf.nu * (h * u + pf.m_bar * du)
 
@@ -343,7 +383,7 @@ class ModelAtState(NamedTuple):
 @jit
 def ms_effort_scale(ms, A):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.effort_scale` (Proposition 5)."""
-    need = np.abs(ms.M_hat) @ A
+    need = abs_matvec(ms.M_hat, A)
     c = np.inf
     for i in range(A.shape[0]):
         if np.isfinite(ms.effort[i]):
@@ -357,9 +397,9 @@ def ms_effort_scale(ms, A):  # type: ignore[no-untyped-def]
 @jit
 def ms_fits_effort(ms, m):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.fits_effort` (Proposition 5 for the box m)."""
-    need = np.abs(ms.M_hat) @ m + np.abs(ms.h_hat)
+    need = abs_matvec(ms.M_hat, m)
     for i in range(m.shape[0]):
-        if np.isfinite(ms.effort[i]) and not need[i] <= ms.effort[i]:
+        if np.isfinite(ms.effort[i]) and not need[i] + abs(ms.h_hat[i]) <= ms.effort[i]:
             return False
     return True
 
@@ -367,7 +407,7 @@ def ms_fits_effort(ms, m):  # type: ignore[no-untyped-def]
 @jit
 def ms_error(ms, pf, m):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.error`: the least of Lemmas 2, 3 and (``pf``, for the centre model) 6."""
-    eps = np.minimum(acceleration_error(ms.N, ms.rho_h + ms.W @ m, ms.sigma, ms.upper), pc_error(ms.pc, m))
+    eps = np.minimum(acceleration_error(ms.N, ms.rho_h + matvec(ms.W, m), ms.sigma, ms.upper), pc_error(ms.pc, m))
     if pf is not None:
         eps = np.minimum(eps, pf_error(pf, m))
     return eps
@@ -422,13 +462,13 @@ class PlantSet:
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
         raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
-        YM, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
+        YM_L, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
             *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L)
         )
         kin = None
         if self.uncertainty.payload_mass > 0:
             kin = PayloadKinematics(J0, raw[2][3:].copy(), alpha0, spin, self._gravity)
-        return StateTerms(raw[0], YM, h_link, M_link, N, kappa, kin)
+        return StateTerms(raw[0], raw[1], YM_L, h_link, M_link, N, kappa, kin)
 
     def pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
         """What :func:`state_terms` takes from Pinocchio at the measured state: the bias regressor ``Y0`` (one
@@ -441,8 +481,8 @@ class PlantSet:
         Y0 = np.array(Y0, dtype=float).reshape(n, 10 * self.nb)  # (1, 10) comes back 1-D on a one-joint arm
         pin.computeJointJacobians(r.model, r.data, qc)
         Js = np.empty((self.nb, 6, n))
-        for b in range(self.nb):
-            Js[b] = self._jacobian(b + 1, pin.LOCAL)
+        for b in range(self.nb):  # one copy, into Js (a (6, 1) Jacobian comes back 1-D)
+            Js[b] = pin.getJointJacobian(r.model, r.data, b + 1, pin.LOCAL).reshape(6, n)
         if self.uncertainty.payload_mass == 0:
             return (Y0, Js, *self._no_payload)
         jid, frame = self.L + 1, pin.LOCAL_WORLD_ALIGNED
@@ -476,7 +516,15 @@ class PlantSet:
         command's magnitude bound :math:`m` (:class:`ModelAtState`)."""
         theta = np.ascontiguousarray(theta_model, dtype=float)
         ms = model_at_state(
-            terms.Y0, terms.YM, terms.h_link, terms.M_link, terms.N, terms.kappa, theta, *self.model_constants
+            terms.Y0,
+            terms.Js,
+            terms.YM_L,
+            terms.h_link,
+            terms.M_link,
+            terms.N,
+            terms.kappa,
+            theta,
+            *self.model_constants,
         )
         # Lemma 6 takes the torque to be the set centre's; for any other model only Lemmas 2, 3 and 5 hold
         if np.array_equal(theta, self.theta_center):
@@ -492,7 +540,7 @@ class PlantSet:
 
     def model(self, terms: StateTerms, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         r""":math:`(\hat M(q_m), \hat h(x_m))` of the parameters ``theta`` from the shared regressor pieces."""
-        return model_terms(terms.YM, terms.Y0, np.asarray(theta, dtype=float), self.armature)  # type: ignore[no-any-return]
+        return model_terms(terms.Js, terms.Y0, np.asarray(theta, dtype=float), self.armature)  # type: ignore[no-any-return]
 
     def model_error(self, terms: StateTerms, theta_model: ArrayLike, accel_limit: ArrayLike) -> ErrorBound:
         r"""Torque residual and acceleration error bounds for the model ``theta_model`` over the effort-feasible box
@@ -505,84 +553,118 @@ class PlantSet:
 
 # ---------------------------------------------------------------------- compiled per-state math (numba)
 @jit
-def link_terms(Y0, YM, tb, armature):  # type: ignore[no-untyped-def]
-    """Body b's contributions ``h_link[i, b]`` to :math:`h_i` and ``M_link[i, k, b]`` to :math:`M_{ik}` (URDF
-    parameters ``tb``), and :math:`N = M^{-1}` (armature included)."""
-    n, nb = Y0.shape[0], tb.shape[0]
-    h_link, M_link = np.zeros((n, nb)), np.zeros((n, n, nb))
+def body_mass(J, p):  # type: ignore[no-untyped-def]
+    r"""Body :math:`b`'s contribution :math:`M^b_{ik} = J_{b,k}^T I_b J_{b,i}` to the mass matrix, from its Jacobian ``J``
+    in its own frame (rows: linear :math:`v`, angular :math:`\omega`) and its 10 dynamic parameters ``p``
+    (Pinocchio's order, inertia about the body's origin): :math:`v_k\cdot(m v_i - mc\times\omega_i) +
+    \omega_k\cdot(\bar I\omega_i + mc\times v_i)`, the same sum as :math:`Y_M[k, i, 10b:10b+10]\cdot p`
+    (:func:`body_regressor`) taken in another order: a spatial force per column first, n times fewer products."""
+    n = J.shape[1]
+    m, cx, cy, cz = p[0], p[1], p[2], p[3]
+    ixx, ixy, iyy, ixz, iyz, izz = p[4], p[5], p[6], p[7], p[8], p[9]
+    M = np.zeros((n, n))
     for i in range(n):
-        for b in range(nb):
-            h = 0.0
-            for p in range(10):
-                h += Y0[i, 10 * b + p] * tb[b, p]
-            h_link[i, b] = h
-            for k in range(n):
-                s = 0.0
-                for p in range(10):
-                    s += YM[k, i, 10 * b + p] * tb[b, p]
-                M_link[i, k, b] = s
-    M = M_link.sum(axis=2) + np.diag(armature)
-    return h_link, M_link, np.linalg.inv(0.5 * (M + M.T))
+        vx, vy, vz, wx, wy, wz = J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i]
+        if vx == 0.0 and vy == 0.0 and vz == 0.0 and wx == 0.0 and wy == 0.0 and wz == 0.0:
+            continue  # joint i does not move body b
+        # the spatial force I_b (v_i, w_i): linear m v - mc x w, angular I w + mc x v
+        fx = m * vx - (cy * wz - cz * wy)
+        fy = m * vy - (cz * wx - cx * wz)
+        fz = m * vz - (cx * wy - cy * wx)
+        nx = ixx * wx + ixy * wy + ixz * wz + (cy * vz - cz * vy)
+        ny = ixy * wx + iyy * wy + iyz * wz + (cz * vx - cx * vz)
+        nz = ixz * wx + iyz * wy + izz * wz + (cx * vy - cy * vx)
+        for k in range(i, n):
+            x = J[0, k] * fx + J[1, k] * fy + J[2, k] * fz + J[3, k] * nx + J[4, k] * ny + J[5, k] * nz
+            M[i, k] = x
+            M[k, i] = x
+    return M
+
+
+@jit
+def body_regressor(J):  # type: ignore[no-untyped-def]
+    r""":math:`Y_M[k, i, p] = \partial M^b_{ik}/\partial p` of one body from its Jacobian ``J`` in its own frame
+    (rows: linear :math:`v`, angular :math:`\omega`): :math:`M^b_{ik} = J_{b,i}^T I_b J_{b,k}` with the spatial
+    inertia about the body's origin, linear in Pinocchio's dynamic parameters
+    :math:`(m, mc, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`: :math:`m\,v_i\cdot v_k`,
+    :math:`mc\cdot(v_k\times\omega_i + v_i\times\omega_k)`, :math:`\omega_i^T\bar I\omega_k`."""
+    n = J.shape[1]
+    Y = np.zeros((n, n, 10))
+    for i in range(n):
+        vix, viy, viz, wix, wiy, wiz = J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i]
+        if vix == 0.0 and viy == 0.0 and viz == 0.0 and wix == 0.0 and wiy == 0.0 and wiz == 0.0:
+            continue  # joint i does not move the body
+        for k in range(i, n):
+            vkx, vky, vkz, wkx, wky, wkz = J[0, k], J[1, k], J[2, k], J[3, k], J[4, k], J[5, k]
+            y = Y[k, i]
+            y[0] = vix * vkx + viy * vky + viz * vkz
+            y[1] = (vky * wiz - vkz * wiy) + (viy * wkz - viz * wky)
+            y[2] = (vkz * wix - vkx * wiz) + (viz * wkx - vix * wkz)
+            y[3] = (vkx * wiy - vky * wix) + (vix * wky - viy * wkx)
+            y[4] = wix * wkx
+            y[5] = wix * wky + wiy * wkx
+            y[6] = wiy * wky
+            y[7] = wix * wkz + wiz * wkx
+            y[8] = wiy * wkz + wiz * wky
+            y[9] = wiz * wkz
+            if k != i:
+                Y[i, k] = y
+    return Y
 
 
 @jit
 def mass_regressor(Js):  # type: ignore[no-untyped-def]
-    r""":math:`Y_M[k, i, 10b + p] = \partial M_{ik}/\partial\theta_{b,p}` from each body's Jacobian ``Js[b]`` in its own
-    frame (rows: linear :math:`v`, angular :math:`\omega`): :math:`M_{ik} = \sum_b J_{b,i}^T I_b J_{b,k}` with the spatial
-    inertia about the body's origin, linear in Pinocchio's dynamic parameters
-    :math:`(m, mc, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`: :math:`m\,v_i\cdot v_k`,
-    :math:`mc\cdot(v_k\times\omega_i + v_i\times\omega_k)`, :math:`\omega_i^T\bar I\omega_k` (the regressor's
-    ``n`` calls with unit accelerations give the same to round-off)."""
+    r""":math:`Y_M[k, i, 10b + p] = \partial M_{ik}/\partial\theta_{b,p}`, every body's :func:`body_regressor` (the
+    regressor's ``n`` calls with unit accelerations give the same to round-off)."""
     nb, n = Js.shape[0], Js.shape[2]
     YM = np.zeros((n, n, 10 * nb))
     for b in range(nb):
-        J = Js[b]
-        for i in range(n):
-            vix, viy, viz, wix, wiy, wiz = J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i]
-            if vix == 0.0 and viy == 0.0 and viz == 0.0 and wix == 0.0 and wiy == 0.0 and wiz == 0.0:
-                continue  # joint i does not move body b
-            for k in range(i, n):
-                vkx, vky, vkz, wkx, wky, wkz = J[0, k], J[1, k], J[2, k], J[3, k], J[4, k], J[5, k]
-                c = 10 * b
-                y = YM[k, i]
-                y[c] = vix * vkx + viy * vky + viz * vkz
-                y[c + 1] = (vky * wiz - vkz * wiy) + (viy * wkz - viz * wky)
-                y[c + 2] = (vkz * wix - vkx * wiz) + (viz * wkx - vix * wkz)
-                y[c + 3] = (vkx * wiy - vky * wix) + (vix * wky - viy * wkx)
-                y[c + 4] = wix * wkx
-                y[c + 5] = wix * wky + wiy * wkx
-                y[c + 6] = wiy * wky
-                y[c + 7] = wix * wkz + wiz * wkx
-                y[c + 8] = wiy * wkz + wiz * wky
-                y[c + 9] = wiz * wkz
-                if k != i:
-                    YM[i, k, c : c + 10] = y[c : c + 10]
+        YM[:, :, 10 * b : 10 * b + 10] = body_regressor(Js[b])
     return YM
+
+
+@jit
+def link_terms(Y0, Js, tb, armature):  # type: ignore[no-untyped-def]
+    """Body b's contributions ``h_link[i, b]`` to :math:`h_i` and ``M_link[i, k, b]`` to :math:`M_{ik}` (URDF
+    parameters ``tb``), and :math:`N = M^{-1}` (armature included)."""
+    n, nb = Y0.shape[0], tb.shape[0]
+    h_link, M_link = np.zeros((n, nb)), np.empty((n, n, nb))
+    M = np.diag(armature)
+    for b in range(nb):
+        Mb = body_mass(Js[b], tb[b])
+        M_link[:, :, b] = Mb
+        M += Mb
+        for i in range(n):
+            h = 0.0
+            for p in range(10):
+                h += Y0[i, 10 * b + p] * tb[b, p]
+            h_link[i, b] = h
+    return h_link, M_link, np.linalg.inv(M)  # M is symmetric to the bit (body_mass mirrors it)
 
 
 @jit
 def state_terms(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L):  # type: ignore[no-untyped-def]
     r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, J, R, acc_lin,
-    acc_ang, w``) and the set's constants: ``YM`` (:func:`mass_regressor`), ``h_link, M_link, N``
-    (:func:`link_terms`), :math:`\kappa` (Lemma 1) and the payload box centre's ``J0, alpha0, spin``
+    acc_ang, w``) and the set's constants: the payload body's ``YM_L`` (:func:`body_regressor`), ``h_link, M_link,
+    N`` (:func:`link_terms`), :math:`\kappa` (Lemma 1) and the payload box centre's ``J0, alpha0, spin``
     (:func:`point_kinematics`; zeros without a payload)."""
-    YM = mass_regressor(Js)
-    h_link, M_link, N = link_terms(Y0, YM, tb, armature)
+    h_link, M_link, N = link_terms(Y0, Js, tb, armature)
+    n = Y0.shape[0]
     if m_pay == 0:
-        return YM, h_link, M_link, N, 0.0, np.zeros((3, Y0.shape[0])), np.zeros(3), 0.0
+        return np.zeros((n, n, 10)), h_link, M_link, N, 0.0, np.zeros((3, n)), np.zeros(3), 0.0
     kappa = m_pay * max_corner_eigenvalue(Js[L], N, corners)
     J0, alpha0, spin = point_kinematics(J, R, c0, acc_lin, acc_ang, w)
-    return YM, h_link, M_link, N, kappa, J0, alpha0, spin
+    return body_regressor(Js[L]), h_link, M_link, N, kappa, J0, alpha0, spin
 
 
 @jit
-def model_terms(YM, Y0, theta, armature):  # type: ignore[no-untyped-def]
-    r""":math:`\hat M_{ik} = Y_M[k, i]\cdot\theta + \mathrm{armature}_i\delta_{ik}` and :math:`\hat h = Y_0\theta`."""
-    n = Y0.shape[0]
+def model_terms(Js, Y0, theta, armature):  # type: ignore[no-untyped-def]
+    r""":math:`\hat M = \sum_b M^b(\theta_b) + \mathrm{diag}(\mathrm{armature})` (:func:`body_mass`) and
+    :math:`\hat h = Y_0\theta`."""
     M = np.diag(armature)
-    for k in range(n):
-        M[:, k] += YM[k] @ theta
-    return M, Y0 @ theta
+    for b in range(Js.shape[0]):
+        M += body_mass(Js[b], theta[10 * b : 10 * b + 10])
+    return M, matvec(Y0, theta)
 
 
 @jit
@@ -614,22 +696,35 @@ def point_kinematics(J, R, c0, acc_lin, acc_ang, w):  # type: ignore[no-untyped-
 
 @jit
 def max_corner_eigenvalue(J, N, corners):  # type: ignore[no-untyped-def]
-    r""":math:`\max_c \lambda_{\max}(J_c N J_c^T)` over the corners ``c`` of the payload's centre box (Lemma 1)."""
-    best = 0.0
+    r""":math:`\max_c \lambda_{\max}(J_c N J_c^T)` over the corners ``c`` of the payload's centre box (Lemma 1), with
+    :math:`J_c = J_v - [c]_\times J_\omega`: the 6×6 :math:`G = J N J^T` once, then per corner
+    :math:`J_cNJ_c^T = G_{vv} - G_{v\omega}[c]_\times^T - [c]_\times G_{\omega v} + [c]_\times G_{\omega\omega}[c]_\times^T`."""
     n = N.shape[0]
-    S = np.empty((3, 3))
-    for r in range(corners.shape[0]):
-        Jc = _point_jacobian(J, corners[r])
-        JN = np.zeros((3, n))
-        for a in range(3):
+    NJ = np.zeros((n, 6))  # N J^T
+    for i in range(n):
+        for k in range(n):
+            x = N[i, k]
+            for a in range(6):
+                NJ[i, a] += x * J[a, k]
+    G = np.zeros((6, 6))
+    for a in range(6):
+        for b in range(6):
+            x = 0.0
             for i in range(n):
-                for k in range(n):
-                    JN[a, k] += Jc[a, i] * N[i, k]
+                x += J[a, i] * NJ[i, b]
+            G[a, b] = x
+    best = 0.0
+    C, S = np.zeros((3, 3)), np.empty((3, 3))
+    for r in range(corners.shape[0]):
+        cx, cy, cz = corners[r, 0], corners[r, 1], corners[r, 2]
+        C[0, 1], C[0, 2], C[1, 0], C[1, 2], C[2, 0], C[2, 1] = -cz, cy, cz, -cx, -cy, cx
         for a in range(3):
             for b in range(3):
-                x = 0.0
-                for k in range(n):
-                    x += JN[a, k] * Jc[b, k]
+                x = G[a, b]
+                for k in range(3):
+                    x -= G[a, 3 + k] * C[b, k] + C[a, k] * G[3 + k, b]
+                    for m in range(3):
+                        x += C[a, k] * G[3 + k, 3 + m] * C[b, m]
                 S[a, b] = x
         best = max(best, largest_eigenvalue_3(0.5 * (S + S.T)))
     return best
@@ -656,13 +751,13 @@ def largest_eigenvalue_3(S):  # type: ignore[no-untyped-def]
 
 
 @jit
-def torque_box(Y0, YM, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi):  # type: ignore[no-untyped-def]
+def torque_box(Y0, YM_L, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi):  # type: ignore[no-untyped-def]
     r"""Lemma 2's torque residual box :math:`\rho = \rho_h + Wm` over the set for the model :math:`(\hat M, \hat h)`."""
     rho_h = scale_abs_bound(h_hat, h_link, s_lo, s_hi) + push
     W = scale_abs_bound(M_hat - np.diag(armature), M_link, s_lo, s_hi)  # (n_i, n_k)
     if m_pay > 0:
         rho_h = rho_h + m_pay * interval_abs_bound(Y0[:, 10 * L : 10 * L + 10], phi_lo, phi_hi)
-        W = W + m_pay * interval_abs_bound(YM[:, :, 10 * L : 10 * L + 10], phi_lo, phi_hi).T
+        W = W + m_pay * interval_abs_bound(YM_L, phi_lo, phi_hi).T
     return rho_h, W
 
 
@@ -682,18 +777,21 @@ def _rotate(R, contrib):  # type: ignore[no-untyped-def]
 
 @jit
 def preconditioned_terms(
-    YM, Y0, h_link, M_link, theta_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+    YM_L, Y0, h_link, M_link, M_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
 ):  # type: ignore[no-untyped-def]
     r"""The fields of :class:`Preconditioned`, the pieces of Lemmas 3 and 5 (§8.2) at one state for the model
     :math:`(\hat M, \hat h)`: with :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the
     set (exact in the scales, interval-bounded in the payload's centre) and what follows from them."""
-    M_c, _ = model_terms(YM, Y0, theta_c, armature)
-    R = np.linalg.inv(0.5 * (M_c + M_c.T))
+    R = np.linalg.inv(M_c)  # M_c is symmetric to the bit (model_terms)
     n = R.shape[0]
-    YM_L = np.ascontiguousarray(YM[:, :, 10 * L : 10 * L + 10])  # (k, i, 10)
     RW_M = np.zeros((n, n, 10))  # RW_M[j, k] = sum_i R[j, i] YM_L[k, i]
-    for k in range(n):
-        RW_M[:, k] = R @ YM_L[k]
+    if m_pay > 0:
+        for j in range(n):
+            for k in range(n):
+                for i in range(n):
+                    r = R[j, i]
+                    for p in range(10):
+                        RW_M[j, k, p] += r * YM_L[k, i, p]
     P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, RW_M, m_pay, phi_lo, phi_hi)
     RD = R * armature  # R @ diag(armature)
     P_lo, P_hi = P_lo + RD, P_hi + RD
@@ -711,14 +809,15 @@ def preconditioned_terms(
 
 
 @jit
-def payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d):  # type: ignore[no-untyped-def]
-    """``nu, IR, rho_h, W, ok`` of :class:`PayloadForce` (see :meth:`PlantSet.payload_force`)."""
+def payload_force_terms(h_link, M_link, N, armature, J0, Jw, s_lo, s_hi, push, d):  # type: ignore[no-untyped-def]
+    """``nu, IR, rho_h, W, ok`` of :class:`PayloadForce` (see :meth:`PlantSet.payload_force`); ``N`` is
+    :math:`M^{-1}` of the URDF links, :math:`M_{sc}^{-1}` itself when the scales' centre is 1."""
     s_c = 0.5 * (s_lo + s_hi)
     n = h_link.shape[0]
     M_sc = s_c * M_link.sum(axis=2)
-    R = np.linalg.inv(M_sc + np.diag(armature))
-    empty = np.zeros((n, n, 10))
-    P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, empty, 0.0, np.zeros(10), np.zeros(10))
+    R = N if s_c == 1.0 else np.linalg.inv(M_sc + np.diag(armature))
+    unused = np.zeros((1, 1, 1))  # no payload term in P^s
+    P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, unused, 0.0, unused[0, 0], unused[0, 0])
     RA = R * armature - np.eye(n)  # R @ diag(armature) - I
     K = np.maximum(np.abs(P_hi + RA), np.abs(P_lo + RA))
     IK, ok = neumann_inverse(K)  # >= |(P^s)^{-1}| entrywise (Neumann series)
@@ -729,13 +828,14 @@ def payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d): 
 
 
 @jit
-def model_at_state(Y0, YM, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo,  # type: ignore[no-untyped-def]
-                   phi_hi, sigma, effort, gravity, d):  # fmt: skip
+def model_at_state(Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
+                   phi_lo, phi_hi, sigma, effort, gravity, d):  # fmt: skip
     """:meth:`PlantSet.at` without Lemma 6 (``pf`` None): the :class:`ModelAtState` of the model ``theta``."""
-    M_hat, h_hat = model_terms(YM, Y0, theta, armature)
-    rho_h, W = torque_box(Y0, YM, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi)
+    M_hat, h_hat = model_terms(Js, Y0, theta, armature)
+    M_c = M_hat if (theta == theta_c).all() else model_terms(Js, Y0, theta_c, armature)[0]
+    rho_h, W = torque_box(Y0, YM_L, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi)
     t = preconditioned_terms(
-        YM, Y0, h_link, M_link, theta_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+        YM_L, Y0, h_link, M_link, M_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
     )
     pc = Preconditioned(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9])
     return ModelAtState(M_hat, h_hat, rho_h, W, N, sigma, max(s_hi, 1.0) + kappa, effort, pc, None)
@@ -745,7 +845,7 @@ def model_at_state(Y0, YM, h_link, M_link, N, kappa, theta, theta_c, armature, s
 def payload_force(h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
                   phi_lo, phi_hi, sigma, effort, gravity, d):  # fmt: skip
     """:meth:`PlantSet.payload_force`: the :class:`PayloadForce` at one state and whether Lemma 6 applies there."""
-    nu, IR, rho_h, W, ok = payload_force_terms(h_link, M_link, armature, J0, Jw, s_lo, s_hi, push, d)
+    nu, IR, rho_h, W, ok = payload_force_terms(h_link, M_link, N, armature, J0, Jw, s_lo, s_hi, push, d)
     a_g = alpha0 - gravity
     pf = PayloadForce(
         N, sigma, max(s_hi, 1.0) + kappa, rho_h, W, nu, IR, J0, a_g, np.abs(J0), np.abs(a_g), np.abs(Jw),
@@ -809,12 +909,17 @@ def acceleration_error(N, rho, sigma, upper):  # type: ignore[no-untyped-def]
       :math:`\gamma = (\sigma + \bar s)/2`, :math:`\delta = (\bar s - \sigma)/(\bar s + \sigma)` (expansion about
       :math:`\gamma M`).
     """
-    Nr = np.abs(N) @ rho
-    cs = np.sqrt(np.diag(N) * (rho @ Nr))
+    Nr = abs_matvec(N, rho)
+    rNr = 0.0
+    for k in range(rho.shape[0]):
+        rNr += rho[k] * Nr[k]
     gamma = 0.5 * (sigma + upper)
     delta = (upper - sigma) / (upper + sigma)
-    around = (Nr + delta / (1.0 - delta) * cs) / gamma
-    return np.minimum(cs / sigma, around)
+    out = np.empty(rho.shape[0])
+    for j in range(rho.shape[0]):
+        cs = np.sqrt(N[j, j] * rNr)
+        out[j] = min(cs / sigma, (Nr[j] + delta / (1.0 - delta) * cs) / gamma)
+    return out
 
 
 @jit
@@ -830,7 +935,7 @@ def drift_bound(G_q, G_v, dq, a_box, eps_model, eps_q, eps_v, T, beta=0.5):  # t
     a_bar = (1.0 + beta) * (a_box + eps_model)
     dQ = eps_q + (np.abs(dq) + eps_v) * T + 0.5 * a_bar * T**2
     dV = eps_v + a_bar * T
-    eta = G_q @ dQ + G_v @ dV
+    eta = matvec(G_q, dQ) + matvec(G_v, dV)
     return eta, eta < beta * (a_box + eps_model)
 
 
