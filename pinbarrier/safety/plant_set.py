@@ -639,7 +639,7 @@ def link_terms(Y0, Js, tb, armature):  # type: ignore[no-untyped-def]
             for p in range(10):
                 h += Y0[i, 10 * b + p] * tb[b, p]
             h_link[i, b] = h
-    return h_link, M_link, np.linalg.inv(M)  # M is symmetric to the bit (body_mass mirrors it)
+    return h_link, M_link, spd_inverse(M)  # M is symmetric to the bit (body_mass mirrors it)
 
 
 @jit
@@ -782,7 +782,7 @@ def preconditioned_terms(
     r"""The fields of :class:`Preconditioned`, the pieces of Lemmas 3 and 5 (§8.2) at one state for the model
     :math:`(\hat M, \hat h)`: with :math:`R = M_c(q_m)^{-1}`, the intervals of :math:`RM_p` and :math:`R h_p` over the
     set (exact in the scales, interval-bounded in the payload's centre) and what follows from them."""
-    R = np.linalg.inv(M_c)  # M_c is symmetric to the bit (model_terms)
+    R = spd_inverse(M_c)  # M_c is symmetric to the bit (model_terms)
     n = R.shape[0]
     RW_M = np.zeros((n, n, 10))  # RW_M[j, k] = sum_i R[j, i] YM_L[k, i]
     if m_pay > 0:
@@ -815,7 +815,7 @@ def payload_force_terms(h_link, M_link, N, armature, J0, Jw, s_lo, s_hi, push, d
     s_c = 0.5 * (s_lo + s_hi)
     n = h_link.shape[0]
     M_sc = s_c * M_link.sum(axis=2)
-    R = N if s_c == 1.0 else np.linalg.inv(M_sc + np.diag(armature))
+    R = N if s_c == 1.0 else spd_inverse(M_sc + np.diag(armature))
     unused = np.zeros((1, 1, 1))  # no payload term in P^s
     P_lo, P_hi = plant_interval(_rotate(R, M_link), s_lo, s_hi, unused, 0.0, unused[0, 0], unused[0, 0])
     RA = R * armature - np.eye(n)  # R @ diag(armature) - I
@@ -861,6 +861,43 @@ def with_payload_force(ms, pf):  # type: ignore[no-untyped-def]
 
 
 @jit
+def spd_inverse(M):  # type: ignore[no-untyped-def]
+    """Inverse of a symmetric positive definite matrix by its Cholesky factor, symmetric to the bit (a mass matrix at
+    n = 7: a third of LAPACK's call in a compiled kernel); LAPACK's LU if round-off leaves a pivot <= 0."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return np.ascontiguousarray(np.linalg.inv(M))
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            x = M[i, j]
+            for k in range(j):
+                x -= L[i, k] * L[j, k]
+            L[i, j] = x / L[j, j]
+    Li = np.zeros((n, n))  # L^{-1}, lower triangular
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            x = 0.0
+            for k in range(j, i):
+                x -= L[i, k] * Li[k, j]
+            Li[i, j] = x / L[i, i]
+    out = np.empty((n, n))  # M^{-1} = L^{-T} L^{-1}
+    for i in range(n):
+        for k in range(i, n):
+            x = 0.0
+            for m in range(k, n):
+                x += Li[m, i] * Li[m, k]
+            out[i, k] = x
+            out[k, i] = x
+    return out
+
+
+@jit
 def neumann_inverse(K):  # type: ignore[no-untyped-def]
     r""":math:`(I - K)^{-1} = \sum_i K^i \ge 0` for :math:`K \ge 0` with spectral radius below 1, and whether that
     holds (False also when K is not finite or round-off leaves a negative entry).
@@ -868,21 +905,27 @@ def neumann_inverse(K):  # type: ignore[no-untyped-def]
     :math:`\rho(K) < 1` is tested without eigenvalues: :math:`I - K` is a Z-matrix, and a Z-matrix is a
     nonsingular M-matrix (here: :math:`\rho(K) < 1`) iff all its leading principal minors are positive
     (Berman and Plemmons, *Nonnegative Matrices in the Mathematical Sciences*, Thm. 6.2.3), i.e. iff Gaussian
-    elimination without pivoting meets only positive pivots. Either norm bound below 1 settles it at once."""
+    elimination without pivoting meets only positive pivots. Gauss–Jordan elimination without pivoting meets the same
+    pivots and gives the inverse in the same pass (stable for an M-matrix: no pivoting is needed)."""
     n = K.shape[0]
-    if not np.isfinite(K).all():
-        return np.zeros((n, n)), False
     A = np.eye(n) - K
-    if not min(K.sum(axis=1).max(), K.sum(axis=0).max()) < 1.0:
-        U = A.copy()
-        for k in range(n):
-            if not U[k, k] > 0.0:
-                return np.zeros((n, n)), False
-            for i in range(k + 1, n):
-                f = U[i, k] / U[k, k]
-                for c in range(k, n):
-                    U[i, c] -= f * U[k, c]
-    IK = np.ascontiguousarray(np.linalg.inv(A))
+    IK = np.eye(n)
+    for k in range(n):
+        p = A[k, k]
+        if not (p > 0.0 and np.isfinite(p)):
+            return np.zeros((n, n)), False
+        for c in range(n):
+            A[k, c] /= p
+            IK[k, c] /= p
+        for i in range(n):
+            if i != k:
+                f = A[i, k]
+                if f != 0.0:
+                    for c in range(n):
+                        A[i, c] -= f * A[k, c]
+                        IK[i, c] -= f * IK[k, c]
+    if not np.isfinite(IK).all():
+        return np.zeros((n, n)), False
     return IK, not (IK < -1e-12).any()
 
 
