@@ -423,6 +423,65 @@ def margins(names: list[str]) -> None:
                           f"smallest margin {m.min():.3g} rad/s² ({r.joint_names[int(m.argmin())]})", flush=True)  # fmt: skip
 
 
+def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200, seed: int = 0) -> dict[str, Any]:
+    """What no sound bound can beat: at each design state, the least braking box of the design's check
+    (:func:`~pinbarrier.safety.design.least_braking_box_k`, m <- max(m, need(m)) from 0) with the acceleration error
+    *sampled* instead of bounded: for each of ``plants`` plants of the set (half at corners), the error of the set's
+    centre model is exact over the box (|E| m + |c| + |M_p^-1| e, E = M_p^-1(M_c - M_p), c = M_p^-1(h_c - h_p)), and
+    the worst over the plants is taken; drift and sensor errors are left out. Sampling and the omissions make this
+    box smaller than any sound bound's, so a state where it leaves the effort box (Proposition 5) cannot be certified
+    by any bound. Links ±w, a payload of ``frac`` of the moving mass, no push, the campaign's bounds."""
+    from pinbarrier.safety.design import design_states
+
+    r = load(name)
+    u = declared(r, w, frac, 0.0)
+    bounds = campaign_bounds(r)
+    sf = SafetyFilter(r, bounds, u, T)
+    ps, rng = sf.plant_set, np.random.default_rng(seed)
+    thetas = [u.sample_plant(r, rng, corner=k % 2 == 0) for k in range(plants)]
+    q_s, v_s = design_states(bounds, 24, 0)
+    effort = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
+    worst_share, fits = 0.0, 0
+    for q, v in zip(q_s, v_s, strict=True):
+        terms = ps.terms(q, v)
+        M_c, h_c = ps.model(terms, ps.theta_center)
+        Es, cs = [], []
+        for th in thetas:  # each plant's M_p, h_p from the shared regressor pieces (exact, no Pinocchio call)
+            M_p, h_p = ps.model(terms, th)
+            N_p = np.linalg.inv(M_p)
+            Es.append(np.abs(N_p @ (M_c - M_p)))
+            cs.append(np.abs(N_p @ (h_c - h_p)))
+        E, c = np.array(Es), np.array(cs)
+        m, ok = np.zeros(r.nv), True
+        for _ in range(200):
+            need = (E @ m + c).max(axis=0)
+            new = np.maximum(m, need)
+            if not (np.abs(M_c) @ new + np.abs(h_c) <= effort).all():
+                ok = False
+                break
+            if np.allclose(new, m, rtol=1e-6, atol=1e-9):
+                break
+            m = new
+        if ok:
+            fits += 1
+            worst_share = max(worst_share, float(np.max((np.abs(M_c) @ m + np.abs(h_c)) / effort)))
+    return {"arm": name, "payload": frac, "links": w, "states": len(q_s), "fits": fits,
+            "worst_effort_share": worst_share, "margin": float(sf.design.margin.min())}  # fmt: skip
+
+
+def sampled_table(names: list[str], fractions: list[float]) -> str:
+    """:func:`sampled_least_box` for each arm and payload, as a markdown table."""
+    rows = ["| arm | payload (of moving mass) | design states whose sampled least box fits the effort | largest effort "
+            "share of those boxes (Proposition 5) | the certificate's smallest braking margin [rad/s²] |", "|---|---|---|---|---|"]  # fmt: skip
+    for name in names:
+        for frac in fractions:
+            x = sampled_least_box(name, frac)
+            share = f"{x['worst_effort_share']:.2f}" if x["fits"] else "–"
+            rows.append(f"| {name} | {frac:.0%} | {x['fits']} of {x['states']} | {share} | {x['margin']:.3g} |")
+            print(rows[-1], flush=True)
+    return "\n".join(rows)
+
+
 def bounds_demo() -> None:
     """Lemma 2 alone against Lemma 3 on the 2-link arm at q = 0, against the worst of sampled corner plants."""
     import itertools
@@ -503,7 +562,14 @@ def main() -> None:
     ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
     ap.add_argument("--timing", action="store_true", help="only time the certificate and the filter step")
+    ap.add_argument(
+        "--sampled", nargs="*", type=float, metavar="FRACTION",
+        help="only print the least braking box with sampled errors (default payloads 0.05 0.1 of the moving mass)",
+    )  # fmt: skip
     args = ap.parse_args()
+    if args.sampled is not None:
+        print(sampled_table(args.arms, args.sampled or [0.05, 0.1]))
+        return
     if args.timing:
         timing([a for a in args.arms if a in ARMS])
         return
