@@ -47,7 +47,6 @@ from machine import cpu_name
 import pinbarrier as pb
 from pinbarrier.controllers import make_controller
 from pinbarrier.parallel import map_jobs
-from pinbarrier.safety.design import clear_design_cache
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "benchmarks.md"
@@ -246,7 +245,9 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
 
     def run(law: str, kw: dict[str, Any], seconds: float) -> Any:
         if law.endswith("design not kept"):
-            clear_design_cache()
+            from pinbarrier.safety.design import clear_design_cache  # here: filter_step.py imports this file
+
+            clear_design_cache()  # beside checkouts older than the design cache
         kw = {"controller": law, "bounds": bounds, "desired": desired, **kw}
         return pb.track(r, kw.pop("desired"), duration=seconds, **kw)
 

@@ -1109,3 +1109,33 @@ def test_brake_fraction_is_validated() -> None:
     for bad in (0.0, -0.1, 1.5, float("nan")):
         with pytest.raises(PinbarrierError, match="brake must be in"):
             SafetyFilter(r, bounds, u, T, brake=bad)
+
+
+def test_designs_kept_in_memory_are_copies_of_the_same_design() -> None:
+    """choose_design keeps the last designs: asked again for the same arm, set and bounds it returns a copy equal to
+    the one it computed (mutating it changes nothing kept), and another set, bound or armature is another design."""
+    from pinbarrier.safety.design import _DESIGNS, choose_design, clear_design_cache
+
+    r = robot("two_link")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    u = Uncertainty.for_robot(r, payload_mass=0.05 * moving_mass(r))
+    clear_design_cache()
+    first = choose_design(PlantSet(r, u), b, 1e-3)
+    assert len(_DESIGNS) == 1
+    first.accel_limit[:] = -1.0  # the caller's copy only
+    again = choose_design(PlantSet(r, u), b, 1e-3)
+    assert len(_DESIGNS) == 1 and (again.accel_limit > 0).all()
+    clear_design_cache()
+    fresh = choose_design(PlantSet(r, u), b, 1e-3)
+    for name in fresh._fields:
+        assert np.array_equal(getattr(fresh, name), getattr(again, name)), name
+    narrow = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    others = [
+        (PlantSet(r, Uncertainty.for_robot(r, payload_mass=0.02 * moving_mass(r))), b),
+        (PlantSet(r, u), narrow),
+        (PlantSet(r.with_armature(0.01), u), b),
+    ]
+    for ps, bounds in others:
+        choose_design(ps, bounds, 1e-3)
+    assert len(_DESIGNS) == 4
+    clear_design_cache()

@@ -19,7 +19,8 @@ and ``pf_*``.
 Every bound is one numba-compiled function over float arrays (:func:`pinbarrier.kernels.jit`): the
 NamedTuple methods below call it, and so do the filter's search (:mod:`.filter`) and the design
 (:mod:`.design`), so each is written once. Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`: one regressor call and
-the bodies' Jacobians, from which :func:`mass_regressor` builds the mass matrix's regressor) stay in Python.
+the bodies' Jacobians, from which :func:`body_mass` sums the mass matrix and :func:`body_regressor` gives the
+payload body's share of its regressor) stay in Python.
 """
 
 from __future__ import annotations
