@@ -423,14 +423,18 @@ def margins(names: list[str]) -> None:
                           f"smallest margin {m.min():.3g} rad/s² ({r.joint_names[int(m.argmin())]})", flush=True)  # fmt: skip
 
 
+FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)  # --sampled: the sampled errors times each factor, a bound that loose
+
+
 def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200, seed: int = 0) -> dict[str, Any]:
     """What no sound bound can beat: at each design state, the least braking box of the design's check
     (:func:`~pinbarrier.safety.design.least_braking_box_k`, m <- max(m, need(m)) from 0) with the acceleration error
     *sampled* instead of bounded: for each of ``plants`` plants of the set (half at corners), the error of the set's
-    centre model is exact over the box (|E| m + |c| + |M_p^-1| e, E = M_p^-1(M_c - M_p), c = M_p^-1(h_c - h_p)), and
-    the worst over the plants is taken; drift and sensor errors are left out. Sampling and the omissions make this
-    box smaller than any sound bound's, so a state where it leaves the effort box (Proposition 5) cannot be certified
-    by any bound. Links ±w, a payload of ``frac`` of the moving mass, no push, the campaign's bounds."""
+    centre model is exact over the box (|E| m + |c|, E = M_p^-1(M_c - M_p), c = M_p^-1(h_c - h_p)), and the worst
+    over the plants is taken; drift and sensor errors are left out. Sampling and the omissions make this box smaller
+    than any sound bound's, so a state where it leaves the effort box (Proposition 5) cannot be certified by any
+    bound. The same with the sampled error times each of :data:`FACTORS` says how close to it a bound must be. Links
+    ±w, a payload of ``frac`` of the moving mass, no push, the campaign's bounds."""
     from pinbarrier.safety.design import design_states
 
     r = load(name)
@@ -441,7 +445,8 @@ def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200
     thetas = [u.sample_plant(r, rng, corner=k % 2 == 0) for k in range(plants)]
     q_s, v_s = design_states(bounds, 24, 0)
     effort = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
-    worst_share, fits = 0.0, 0
+    fits = dict.fromkeys(FACTORS, 0)
+    worst_share = 0.0
     for q, v in zip(q_s, v_s, strict=True):
         terms = ps.terms(q, v)
         M_c, h_c = ps.model(terms, ps.theta_center)
@@ -452,19 +457,20 @@ def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200
             Es.append(np.abs(N_p @ (M_c - M_p)))
             cs.append(np.abs(N_p @ (h_c - h_p)))
         E, c = np.array(Es), np.array(cs)
-        m, ok = np.zeros(r.nv), True
-        for _ in range(200):
-            need = (E @ m + c).max(axis=0)
-            new = np.maximum(m, need)
-            if not (np.abs(M_c) @ new + np.abs(h_c) <= effort).all():
-                ok = False
-                break
-            if np.allclose(new, m, rtol=1e-6, atol=1e-9):
-                break
-            m = new
-        if ok:
-            fits += 1
-            worst_share = max(worst_share, float(np.max((np.abs(M_c) @ m + np.abs(h_c)) / effort)))
+        for k in FACTORS:
+            m, ok = np.zeros(r.nv), True
+            for _ in range(300):
+                new = np.maximum(m, k * (E @ m + c).max(axis=0))
+                if not (np.abs(M_c) @ new + np.abs(h_c) <= effort).all():
+                    ok = False
+                    break
+                if np.allclose(new, m, rtol=1e-6, atol=1e-9):
+                    break
+                m = new
+            if ok:
+                fits[k] += 1
+                if k == 1.0:
+                    worst_share = max(worst_share, float(np.max((np.abs(M_c) @ m + np.abs(h_c)) / effort)))
     return {"arm": name, "payload": frac, "links": w, "states": len(q_s), "fits": fits,
             "worst_effort_share": worst_share, "margin": float(sf.design.margin.min())}  # fmt: skip
 
@@ -472,12 +478,16 @@ def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200
 def sampled_table(names: list[str], fractions: list[float]) -> str:
     """:func:`sampled_least_box` for each arm and payload, as a markdown table."""
     rows = ["| arm | payload (of moving mass) | design states whose sampled least box fits the effort | largest effort "
-            "share of those boxes (Proposition 5) | the certificate's smallest braking margin [rad/s²] |", "|---|---|---|---|---|"]  # fmt: skip
+            "share of those boxes (Proposition 5) | largest factor on the sampled errors that still fits at every "
+            "state | the certificate's smallest braking margin [rad/s²] |", "|---|---|---|---|---|---|"]  # fmt: skip
     for name in names:
         for frac in fractions:
             x = sampled_least_box(name, frac)
-            share = f"{x['worst_effort_share']:.2f}" if x["fits"] else "–"
-            rows.append(f"| {name} | {frac:.0%} | {x['fits']} of {x['states']} | {share} | {x['margin']:.3g} |")
+            n, fits = x["states"], x["fits"]
+            share = f"{x['worst_effort_share']:.2f}" if fits[1.0] else "–"
+            factor = max((k for k in FACTORS if fits[k] == n), default=None)
+            rows.append(f"| {name} | {frac:.0%} | {fits[1.0]} of {n} | {share} | "
+                        f"{'none' if factor is None else f'{factor:g}'} | {x['margin']:.3g} |")  # fmt: skip
             print(rows[-1], flush=True)
     return "\n".join(rows)
 
