@@ -127,9 +127,8 @@ for label, (q, dq) in (
     dq = np.ascontiguousarray(dq, float)
     raw = ps.pinocchio_terms(q, dq)
     mc = ps.model_constants
-    sc = (*ps.state_constants, mc[1], mc[5], mc[6])  # then the armature, the payload mass and its body
-    YM_L, h_link, M_link, Nn, kappa, J0, alpha0, spin = state_terms(*raw, *sc)
-    Jw = np.ascontiguousarray(raw[2][3:])
+    sc = (*ps.state_constants, mc[1], mc[5], mc[6], mc[11])  # then the armature, the payload mass, its body, g
+    YM_L, h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin = state_terms(*raw, *sc)
     ms = model_at_state(raw[0], raw[1], YM_L, h_link, M_link, Nn, kappa, sf.theta_center, *mc)
     pf, ok = payload_force(h_link, M_link, Nn, kappa, J0, Jw, alpha0, spin, *mc)
     msp = with_payload_force(ms, pf)

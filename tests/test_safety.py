@@ -1139,3 +1139,31 @@ def test_designs_kept_in_memory_are_copies_of_the_same_design() -> None:
         choose_design(ps, bounds, 1e-3)
     assert len(_DESIGNS) == 4
     clear_design_cache()
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "kinova", "two_link"])
+def test_payload_motion_is_pinocchios(name: str) -> None:
+    """The payload body's world-aligned Jacobian, classical acceleration at zero joint acceleration and angular
+    velocity are taken from the regressor's own pass (no forwardKinematics): they must be Pinocchio's, on random
+    states (kinova: continuous joints)."""
+    from pinbarrier.safety.plant_set import payload_motion
+
+    r = robot(name)
+    u = Uncertainty.for_robot(r, payload_mass=0.05 * moving_mass(r))
+    ps = PlantSet(r, u)
+    rng = np.random.default_rng(7)
+    jid, frame = ps.L + 1, pin.LOCAL_WORLD_ALIGNED
+    for _ in range(10):
+        q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
+        dq = rng.uniform(-2.0, 2.0, r.nv)
+        _, Js, R, a_gf, v = ps.pinocchio_terms(q, dq)
+        J, acc_lin, acc_ang, w = payload_motion(Js[ps.L], R, a_gf, v, ps._gravity)
+        m, d = r.model, r.model.createData()
+        pin.forwardKinematics(m, d, r.configuration(q), dq, np.zeros(r.nv))
+        pin.computeJointJacobians(m, d, r.configuration(q))
+        acc = pin.getClassicalAcceleration(m, d, jid, frame)
+        np.testing.assert_allclose(R, d.oMi[jid].rotation, atol=1e-12)
+        np.testing.assert_allclose(J, pin.getJointJacobian(m, d, jid, frame).reshape(6, r.nv), atol=1e-12)
+        np.testing.assert_allclose(acc_lin, acc.linear, atol=1e-10)
+        np.testing.assert_allclose(acc_ang, acc.angular, atol=1e-10)
+        np.testing.assert_allclose(w, pin.getVelocity(m, d, jid, frame).angular, atol=1e-12)

@@ -486,7 +486,7 @@ def _candidate(Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, the
 
 
 @jit
-def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: ignore[no-untyped-def]
+def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untyped-def]
                   theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
@@ -496,10 +496,9 @@ def filter_kernel(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0,  # type: i
     set's centre; the first certified one with the least score), the command and its torque. Returns
     ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped``; ``model`` 0 is the estimate, 1 the
     centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the nominal one."""
-    YM_L, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
-        Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L
+    YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
+        Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity
     )
-    Jw = np.ascontiguousarray(J[3:])
     a_nom = N @ (tau_n - h_link.sum(axis=1)) if from_tau else a_in  # the URDF model's a* of the nominal torque
     rows = box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable)
     lim = AccelerationBox(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7])

@@ -449,8 +449,7 @@ class PlantSet:
         self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload
         self._delta = float(np.linalg.norm(0.5 * (hi - lo)))  # max |c - c0| over the box
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
-        n = robot.nv
-        self._no_payload = (np.zeros((6, n)), np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        self._no_payload = (np.eye(3), np.zeros(6), np.zeros(6))
         # state_terms' arguments after Pinocchio's and before the model constants' armature, payload mass and body
         self.state_constants = (np.ascontiguousarray(self.theta_blocks, dtype=float), self._corners, self._c0)
         # model_at_state's and payload_force's arguments after the state's (fixed for the set)
@@ -463,19 +462,19 @@ class PlantSet:
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
         """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
         raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
-        YM_L, h_link, M_link, N, kappa, J0, alpha0, spin = state_terms(
-            *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L)
+        YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
+            *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L), self._gravity
         )
         kin = None
         if self.uncertainty.payload_mass > 0:
-            kin = PayloadKinematics(J0, raw[2][3:].copy(), alpha0, spin, self._gravity)
+            kin = PayloadKinematics(J0, Jw, alpha0, spin, self._gravity)
         return StateTerms(raw[0], raw[1], YM_L, h_link, M_link, N, kappa, kin)
 
     def pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
         """What :func:`state_terms` takes from Pinocchio at the measured state: the bias regressor ``Y0`` (one
         regressor call), every body's Jacobian in its own frame ``Js`` (the mass matrix's regressor, built from them,
-        costs a fifth of ``n`` regressor calls) and, with a payload, its body's world-aligned Jacobian, rotation,
-        classical acceleration at zero joint acceleration and angular velocity (placeholders without one)."""
+        costs a fifth of ``n`` regressor calls) and, with a payload, its body's rotation and the regressor pass's
+        spatial velocity and acceleration of that body (:func:`payload_motion`; placeholders without one)."""
         r, n = self.robot, self.robot.nv
         qc = r.configuration(q)
         Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, dq, self._zero)
@@ -486,12 +485,10 @@ class PlantSet:
             Js[b] = pin.getJointJacobian(r.model, r.data, b + 1, pin.LOCAL).reshape(6, n)
         if self.uncertainty.payload_mass == 0:
             return (Y0, Js, *self._no_payload)
-        jid, frame = self.L + 1, pin.LOCAL_WORLD_ALIGNED
-        pin.forwardKinematics(r.model, r.data, qc, dq, self._zero)
-        J = self._jacobian(jid, frame)
-        acc = pin.getClassicalAcceleration(r.model, r.data, jid, frame)
-        w = pin.getVelocity(r.model, r.data, jid, frame).angular
-        return Y0, Js, J, r.data.oMi[jid].rotation.copy(), acc.linear.copy(), acc.angular.copy(), w.copy()
+        # the regressor's pass at (q, dq, 0) left each body's velocity v and a_gf = a - X g (it starts from -g);
+        # computeJointJacobians set oMi: no forwardKinematics pass is needed for the payload's body
+        jid, d = self.L + 1, r.data
+        return Y0, Js, d.oMi[jid].rotation.copy(), d.a_gf[jid].vector.copy(), d.v[jid].vector.copy()
 
     def payload_force(self, terms: StateTerms) -> PayloadForce | None:
         r"""Lemma 6's pieces at one state (:class:`PayloadForce`), or None without a payload or where
@@ -533,11 +530,6 @@ class PlantSet:
             if pf is not None:
                 return ms._replace(pf=pf)
         return ms  # type: ignore[no-any-return]
-
-    def _jacobian(self, jid: int, frame: pin.ReferenceFrame) -> FloatArray:
-        """Joint ``jid``'s (6, n) Jacobian after ``computeJointJacobians`` (a (6, 1) one comes back 1-D)."""
-        r = self.robot
-        return np.array(pin.getJointJacobian(r.model, r.data, jid, frame), dtype=float).reshape(6, r.nv)
 
     def model(self, terms: StateTerms, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         r""":math:`(\hat M(q_m), \hat h(x_m))` of the parameters ``theta`` from the shared regressor pieces."""
@@ -644,18 +636,36 @@ def link_terms(Y0, Js, tb, armature):  # type: ignore[no-untyped-def]
 
 
 @jit
-def state_terms(Y0, Js, J, R, acc_lin, acc_ang, w, tb, corners, c0, armature, m_pay, L):  # type: ignore[no-untyped-def]
-    r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, J, R, acc_lin,
-    acc_ang, w``) and the set's constants: the payload body's ``YM_L`` (:func:`body_regressor`), ``h_link, M_link,
-    N`` (:func:`link_terms`), :math:`\kappa` (Lemma 1) and the payload box centre's ``J0, alpha0, spin``
-    (:func:`point_kinematics`; zeros without a payload)."""
+def payload_motion(J_L, R, a_gf, v, gravity):  # type: ignore[no-untyped-def]
+    r"""The payload body's world-aligned Jacobian, classical acceleration at zero joint acceleration and angular
+    velocity, from its Jacobian ``J_L`` in its own frame, its rotation ``R`` and the spatial velocity ``v`` and
+    ``a_gf`` that the regressor's pass at :math:`(q, \dot q, 0)` left in its frame: that pass starts from
+    :math:`-g`, so :math:`a = a_{gf} + X g` and the classical linear acceleration is
+    :math:`R(a_{gf,v} + \omega\times v) + g` (``test_payload_motion_is_pinocchios``)."""
+    n = J_L.shape[1]
+    J = np.empty((6, n))
+    for k in range(n):
+        for a in range(3):
+            J[a, k] = R[a, 0] * J_L[0, k] + R[a, 1] * J_L[1, k] + R[a, 2] * J_L[2, k]
+            J[3 + a, k] = R[a, 0] * J_L[3, k] + R[a, 1] * J_L[4, k] + R[a, 2] * J_L[5, k]
+    lin = a_gf[:3] + _cross(v[3:], v[:3])
+    return J, matvec(R, lin) + gravity, matvec(R, a_gf[3:].copy()), matvec(R, v[3:].copy())
+
+
+@jit
+def state_terms(Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity):  # type: ignore[no-untyped-def]
+    r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, R, a_gf, v``) and the
+    set's constants: the payload body's ``YM_L`` (:func:`body_regressor`), ``h_link, M_link, N``
+    (:func:`link_terms`), :math:`\kappa` (Lemma 1), and the payload box centre's ``J0``, the body's angular Jacobian
+    ``Jw`` and ``alpha0, spin`` (:func:`payload_motion`, :func:`point_kinematics`; zeros without a payload)."""
     h_link, M_link, N = link_terms(Y0, Js, tb, armature)
     n = Y0.shape[0]
     if m_pay == 0:
-        return np.zeros((n, n, 10)), h_link, M_link, N, 0.0, np.zeros((3, n)), np.zeros(3), 0.0
+        return np.zeros((n, n, 10)), h_link, M_link, N, 0.0, np.zeros((3, n)), np.zeros((3, n)), np.zeros(3), 0.0
     kappa = m_pay * max_corner_eigenvalue(Js[L], N, corners)
+    J, acc_lin, acc_ang, w = payload_motion(Js[L], R, a_gf, v, gravity)
     J0, alpha0, spin = point_kinematics(J, R, c0, acc_lin, acc_ang, w)
-    return body_regressor(Js[L]), h_link, M_link, N, kappa, J0, alpha0, spin
+    return body_regressor(Js[L]), h_link, M_link, N, kappa, J0, np.ascontiguousarray(J[3:]), alpha0, spin
 
 
 @jit
