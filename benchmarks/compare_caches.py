@@ -34,7 +34,7 @@ def main() -> None:
             return sum(1 for c in cert if c[i] and (c[i][f] if f != "finite" else not c[i][f]))
 
         unc = [sum(1 for c in cert if c[i] and c[i]["uncertified"] > 0) for i in (0, 1)]
-        ratios = [c[1]["rms"] / c[0]["rms"] for c in cert if c[0] and c[1] and c[0]["rms"] > 0]
+        ratios = [c[1]["rms"] / c[0]["rms"] for c in cert if c[0] and c[1] and c[0].get("rms", 0) > 0 and "rms" in c[1]]
         print(f"| {arm} | {plant} | {len(pairs)} | {sum(a for a, _ in acc)} / {sum(b for _, b in acc)} "
               f"| {sum(a != b for a, b in acc)} | {count(0, 'crossed')} / {count(1, 'crossed')} "
               f"| {count(0, 'finite')} / {count(1, 'finite')} | {unc[0]} / {unc[1]} "
