@@ -426,62 +426,16 @@ def margins(names: list[str]) -> None:
 FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)  # --sampled: the sampled errors times each factor, a bound that loose
 
 
-def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200, seed: int = 0) -> dict[str, Any]:
-    r"""What no sound bound can beat: at each design state, the least braking box of the design's check (every joint
-    able to brake both ways at once inside one box m; :func:`~pinbarrier.safety.design.least_braking_box_k`) with the
-    acceleration error *sampled* instead of bounded. For ``plants`` plants of the set (half at corners), the true
-    acceleration under the set's centre model is :math:`a = (I + E)a^* + c`, :math:`E = M_p^{-1}(M_c - M_p)`,
-    :math:`c = M_p^{-1}(h_c - h_p)`; joint j brakes both ways for every command of the box iff
-    :math:`(1 + E_{jj})m_j > \sum_{k \ne j}|E_{jk}|m_k + |c_j|` (the row form of Lemma 5, exact here), so the need is
-    :math:`\max_p (\sum_{k \ne j}|E_{jk}|m_k + |c_j|)/(1 + E_{jj})` (infinite if :math:`1 + E_{jj} \le 0`) and the least
-    box the iteration m <- max(m, need(m)) from 0. Drift and sensor errors are left out. A sound bound's need is at
-    least this one at every m, so its least box is at least this box (both iterations are monotone), and any box the
-    check accepts is at least it: where this box leaves the effort box (Proposition 5), no bound passes the check.
-    The coupling and bias times each of :data:`FACTORS` says how close to the sampled errors a bound must be.
-    Links ±w, a payload of ``frac`` of the moving mass, no push, the campaign's bounds."""
-    from pinbarrier.safety.design import design_states
+def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200) -> dict[str, Any]:
+    """:func:`pinbarrier.safety.sampled.sampled_braking` for one arm: links ±w, a payload of ``frac`` of the moving
+    mass, no push, the campaign's bounds, each of :data:`FACTORS` on the sampled errors."""
+    from pinbarrier.safety.sampled import sampled_braking
 
     r = load(name)
-    u = declared(r, w, frac, 0.0)
-    bounds = campaign_bounds(r)
-    sf = SafetyFilter(r, bounds, u, T)
-    ps, rng = sf.plant_set, np.random.default_rng(seed)
-    thetas = [u.sample_plant(r, rng, corner=k % 2 == 0) for k in range(plants)]
-    q_s, v_s = design_states(bounds, 24, 0)
-    effort = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
-    fits, leaves = dict.fromkeys(FACTORS, 0), 0
-    worst_share = 0.0
-    for q, v in zip(q_s, v_s, strict=True):
-        terms = ps.terms(q, v)
-        M_c, h_c = ps.model(terms, ps.theta_center)
-        Es, cs = [], []
-        for th in thetas:  # each plant's M_p, h_p from the shared regressor pieces (exact, no Pinocchio call)
-            M_p, h_p = ps.model(terms, th)
-            N_p = np.linalg.inv(M_p)
-            Es.append(N_p @ (M_c - M_p))
-            cs.append(np.abs(N_p @ (h_c - h_p)))
-        E, c = np.array(Es), np.array(cs)
-        own = 1.0 + np.diagonal(E, axis1=1, axis2=2)  # (plants, n): how much a joint's own command still acts
-        off = np.abs(E) * (1.0 - np.eye(r.nv))
-        for k in FACTORS:
-            m, outcome = np.zeros(r.nv), "unsettled"  # after the iterations: neither settled nor out of the effort
-            for _ in range(3000):
-                need = np.where(own > 0, k * (off @ m + c) / np.where(own > 0, own, 1.0), np.inf).max(axis=0)
-                new = np.maximum(m, need)
-                if not (np.abs(M_c) @ new + np.abs(h_c) <= effort).all():
-                    outcome = "leaves"
-                    break
-                if np.allclose(new, m, rtol=1e-6, atol=1e-9):
-                    outcome = "fits"
-                    break
-                m = new
-            if outcome == "fits":
-                fits[k] += 1
-                if k == 1.0:
-                    worst_share = max(worst_share, float(np.max((np.abs(M_c) @ m + np.abs(h_c)) / effort)))
-            leaves += k == 1.0 and outcome == "leaves"
-    return {"arm": name, "payload": frac, "links": w, "states": len(q_s), "fits": fits, "leaves": leaves,
-            "worst_effort_share": worst_share, "margin": float(sf.design.margin.min())}  # fmt: skip
+    sf = SafetyFilter(r, campaign_bounds(r), declared(r, w, frac, 0.0), T)
+    out = sampled_braking(sf.plant_set, sf.bounds, plants, FACTORS)
+    return {"arm": name, "payload": frac, "links": w, "states": out[0].states, "fits": {x.factor: x.fits for x in out},
+            "leaves": out[0].leaves, "worst_effort_share": out[0].effort_share, "margin": float(sf.design.margin.min())}  # fmt: skip
 
 
 def sampled_table(names: list[str], fractions: list[float]) -> str:

@@ -1167,3 +1167,53 @@ def test_payload_motion_is_pinocchios(name: str) -> None:
         np.testing.assert_allclose(acc_lin, acc.linear, atol=1e-10)
         np.testing.assert_allclose(acc_ang, acc.angular, atol=1e-10)
         np.testing.assert_allclose(w, pin.getVelocity(m, d, jid, frame).angular, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("name", "frac", "scale"),
+    [("two_link", 0.1, 0.1), ("ur5", 0.05, 0.05), ("double_pendulum", 0.2, 0.02), ("panda", 0.02, 0.02)],
+)
+def test_a_passed_braking_check_has_a_sampled_braking_box(name: str, frac: float, scale: float) -> None:
+    """Where the design's braking check passes, some box within the effort limits meets the bounds' braking need,
+    and a sound bound's need is at least the sampled plants' exact one: so the least braking box with sampled errors
+    (sampled_braking) must settle inside the effort limits at every design state. A bound below a sampled plant's
+    error would show here."""
+    from pinbarrier.safety.sampled import sampled_braking
+
+    r = robot(name)
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    bounds = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    bounds = pb.JointBounds(
+        np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi),
+        np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi),
+        np.where(np.isfinite(bounds.dq_lower), bounds.dq_lower, -1.0),
+        np.where(np.isfinite(bounds.dq_upper), bounds.dq_upper, 1.0),
+        b.joint_names,
+    )
+    u = Uncertainty.for_robot(
+        r, scale=(1 - scale, 1 + scale), payload_mass=frac * moving_mass(r), com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3, pickup=True,
+    )  # fmt: skip
+    sf = SafetyFilter(r, bounds, u, 1e-3)
+    assert (sf.design.margin > 0).all(), sf.design.margin  # the sets of the campaign's table: the check passes
+    (x,) = sampled_braking(sf.plant_set, bounds, plants=100)
+    assert x.leaves == 0 and x.fits == x.states, x
+
+
+def test_certificate_tells_the_braking_checks_causes_apart() -> None:
+    """A failed braking check comes with its cause: on UR10 at 10 % payload even the sampled plants' exact errors
+    leave no braking box within the effort limits (no bound can pass), on UR5 at 10 % they do (the bounds'
+    conservatism fails it)."""
+    for name, verdict in (("ur10", "no bound can pass the braking check"), ("ur5", "the bounds' conservatism")):
+        r = robot(name)
+        b = pb.JointBounds.from_robot(r, margin=0.05)
+        b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+        u = Uncertainty.for_robot(
+            r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3,
+            com_upper=(0.02,) * 3, pickup=True, q_error=1e-4, dq_error=1e-3,
+        )  # fmt: skip
+        desired = pb.SumOfSines.within(b, 0.3, 0.3)
+        q0, dq0, _ = desired(0.0)
+        cert = certify(r, b, u, desired, q0, dq0, 1e-3)
+        assert not cert.ok and any(f.check == "braking" for f in cert.findings)
+        assert any(verdict in note for note in cert.notes), cert.notes

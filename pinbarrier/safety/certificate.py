@@ -252,6 +252,7 @@ def certify(
                      "Assumption A2")  # fmt: skip
     ok = not findings
     if not ok and remedies and any(f.check == "braking" for f in findings):
+        notes.append(_braking_cause(sf))
         notes.extend(_remedies(robot, bounds, u, control_period))
     if not ok and remedies and u.variable_timing and all(f.check in ("braking", "start", "path") for f in findings):
         # the declared timing may be what leaves too little braking (a longer horizon, a larger drift): the largest
@@ -289,6 +290,27 @@ def require_certificate(
             "reduce the uncertainty or the speed as the remedies say, or opt out explicitly (allow_uncertified=True)"
         )
     return cert
+
+
+def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
+    """Which of the braking check's two causes failed it: the bounds' conservatism, or the check itself on this arm
+    (:func:`~.sampled.sampled_braking`: the least braking box with sampled plants' exact errors)."""
+    from .sampled import sampled_braking
+
+    (x,) = sampled_braking(sf.plant_set, sf.bounds, plants)
+    if x.leaves:
+        return (
+            f"no bound can pass the braking check for this set: with the errors of {plants} sampled plants computed "
+            f"exactly (not bounded), no braking box within the effort limits exists at {x.leaves} of {x.states} "
+            f"design states (the first is state {x.state}, where joint {sf.robot.joint_names[x.joint]!r} runs out of "
+            "effort); declare a smaller payload or scale range, lower velocity bounds, or the real arm's rotor "
+            "inertia (armature)"
+        )
+    return (
+        f"with the errors of {plants} sampled plants computed exactly (not bounded), a braking box exists at every "
+        f"design state (using up to {x.effort_share:.0%} of an effort limit): the bounds' conservatism fails this set, "
+        "not the arm"
+    )
 
 
 def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> list[str]:
