@@ -75,25 +75,14 @@ def payload_monomials(com_lower: ArrayLike, com_upper: ArrayLike) -> tuple[Float
 
 
 @jit
-def matvec(A, x):  # type: ignore[no-untyped-def]
-    """:math:`Ax` as a loop: numpy's ``@`` on a 7×7 array costs 3× more in a compiled kernel (BLAS call, allocation)."""
+def matvec(A, x, absolute=False):  # type: ignore[no-untyped-def]
+    """:math:`Ax`, or :math:`|A|x` without forming :math:`|A|`, as a loop: numpy's ``@`` on a 7×7 array costs 3× more
+    in a compiled kernel (BLAS call, allocation)."""
     out = np.empty(A.shape[0])
     for i in range(A.shape[0]):
         s = 0.0
         for k in range(A.shape[1]):
-            s += A[i, k] * x[k]
-        out[i] = s
-    return out
-
-
-@jit
-def abs_matvec(A, x):  # type: ignore[no-untyped-def]
-    """:math:`|A|x` without forming :math:`|A|`."""
-    out = np.empty(A.shape[0])
-    for i in range(A.shape[0]):
-        s = 0.0
-        for k in range(A.shape[1]):
-            s += abs(A[i, k]) * x[k]
+            s += (abs(A[i, k]) if absolute else A[i, k]) * x[k]
         out[i] = s
     return out
 
@@ -228,7 +217,7 @@ def pc_magnitude(pc, m):  # type: ignore[no-untyped-def]
     """:meth:`Preconditioned.magnitude` (Lemma 5 (i))."""
     if not pc.invertible:
         return np.full(m.shape[0], np.inf)
-    return matvec(pc.IK, abs_matvec(pc.RMh, m) + pc.D_h)
+    return matvec(pc.IK, matvec(pc.RMh, m, True) + pc.D_h)
 
 
 @jit
@@ -384,7 +373,7 @@ class ModelAtState(NamedTuple):
 @jit
 def ms_effort_scale(ms, A):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.effort_scale` (Proposition 5)."""
-    need = abs_matvec(ms.M_hat, A)
+    need = matvec(ms.M_hat, A, True)
     c = np.inf
     for i in range(A.shape[0]):
         if np.isfinite(ms.effort[i]):
@@ -398,7 +387,7 @@ def ms_effort_scale(ms, A):  # type: ignore[no-untyped-def]
 @jit
 def ms_fits_effort(ms, m):  # type: ignore[no-untyped-def]
     """:meth:`ModelAtState.fits_effort` (Proposition 5 for the box m)."""
-    need = abs_matvec(ms.M_hat, m)
+    need = matvec(ms.M_hat, m, True)
     for i in range(m.shape[0]):
         if np.isfinite(ms.effort[i]) and not need[i] + abs(ms.h_hat[i]) <= ms.effort[i]:
             return False
@@ -963,7 +952,7 @@ def acceleration_error(N, rho, sigma, upper):  # type: ignore[no-untyped-def]
       :math:`\gamma = (\sigma + \bar s)/2`, :math:`\delta = (\bar s - \sigma)/(\bar s + \sigma)` (expansion about
       :math:`\gamma M`).
     """
-    Nr = abs_matvec(N, rho)
+    Nr = matvec(N, rho, True)
     rNr = 0.0
     for k in range(rho.shape[0]):
         rNr += rho[k] * Nr[k]
