@@ -7,6 +7,7 @@ from .certificate import Certificate, Finding, certify, holding_bound, require_c
 from .design import Design, choose_design
 from .filter import FilterStep, SafetyFilter
 from .plant_set import PlantSet
+from .sampled import SampledBraking, sampled_braking
 from .uncertainty import Uncertainty, moving_mass
 from .viability import AccelerationBox, acceleration_box
 
@@ -18,6 +19,7 @@ __all__ = [
     "Finding",
     "PlantSet",
     "SafetyFilter",
+    "SampledBraking",
     "Uncertainty",
     "acceleration_box",
     "certify",
@@ -25,4 +27,5 @@ __all__ = [
     "holding_bound",
     "moving_mass",
     "require_certificate",
+    "sampled_braking",
 ]
