@@ -449,7 +449,7 @@ class PlantSet:
         )  # fmt: skip
 
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
-        """:class:`StateTerms` at the measured state (``n + 1`` regressor calls)."""
+        """:class:`StateTerms` at the measured state (one regressor call and the bodies' Jacobians: :meth:`pinocchio_terms`)."""
         raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
         YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
             *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L), self._gravity
@@ -461,8 +461,8 @@ class PlantSet:
 
     def pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
         """What :func:`state_terms` takes from Pinocchio at the measured state: the bias regressor ``Y0`` (one
-        regressor call), every body's Jacobian in its own frame ``Js`` (the mass matrix's regressor, built from them,
-        costs a fifth of ``n`` regressor calls) and, with a payload, its body's rotation and the regressor pass's
+        regressor call), every body's Jacobian in its own frame ``Js`` (from which :func:`body_mass` sums the mass
+        matrix) and, with a payload, its body's rotation and the regressor pass's
         spatial velocity and acceleration of that body (:func:`payload_motion`; placeholders without one)."""
         r, n = self.robot, self.robot.nv
         qc = r.configuration(q)
