@@ -1038,13 +1038,14 @@ def test_holding_bound_uses_each_axis_angle_to_gravity(seed: int, tilted: bool) 
 @settings(max_examples=25, deadline=None)
 @given(seed=seeds)
 def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
-    """The filter builds the mass matrix's regressor from each body's Jacobian (one Pinocchio pass instead of n
-    regressor calls): it must equal the regressor with unit accelerations, no velocity and no gravity, on example arms
-    (kinova's continuous joints too) and on generated arms with revolute, prismatic and continuous joints."""
+    """The filter builds each body's share of the mass matrix's regressor from its Jacobian (body_regressor; one
+    Pinocchio pass instead of n regressor calls): stacked over the bodies it must equal the regressor with unit
+    accelerations, no velocity and no gravity, on example arms (kinova's continuous joints too) and on generated arms
+    with revolute, prismatic and continuous joints."""
     import tempfile
 
     from pinbarrier.campaign.arms import random_arm_urdf
-    from pinbarrier.safety.plant_set import mass_regressor, model_terms
+    from pinbarrier.safety.plant_set import body_regressor, model_terms
 
     rng = np.random.default_rng(seed)
     with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
@@ -1054,7 +1055,7 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
         ps = PlantSet(r, Uncertainty.for_robot(r, payload_mass=0.0))
         q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
         Js = ps.pinocchio_terms(q, rng.standard_normal(r.nv))[1]
-        YM = mass_regressor(Js)
+        YM = np.concatenate([body_regressor(J) for J in Js], axis=2)  # (n_k, n_i, 10 nb)
         qc, eye = r.configuration(q), np.eye(r.nv)
         for k in range(r.nv):
             Y = pin.computeJointTorqueRegressor(r._model_nog, r._data_nog, qc, np.zeros(r.nv), eye[k])

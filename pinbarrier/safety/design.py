@@ -112,12 +112,13 @@ DESIGN_CACHE_SIZE = 16
 
 
 def _design_key(plant_set: PlantSet, bounds: JointBounds, *rest: float) -> bytes:
-    """Everything a design is computed from: the model (kinematics, inertias, limits, armature), the set, the bounds
-    and the arguments; equal keys give bit-identical designs."""
+    """Everything a design is computed from: the model (kinematics, inertias and so the parameters, limits,
+    armature), the robot's effort limits, the set, the bounds and the arguments; equal keys give bit-identical
+    designs."""
     r = plant_set.robot
     h = hashlib.sha256(pickle.dumps(r.model))
     h.update(pickle.dumps(plant_set.uncertainty))
-    for x in (r.effort_limit, r.theta, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, rest):
+    for x in (r.effort_limit, bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper, rest):
         h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
     return h.digest()
 

@@ -596,17 +596,6 @@ def body_regressor(J):  # type: ignore[no-untyped-def]
 
 
 @jit
-def mass_regressor(Js):  # type: ignore[no-untyped-def]
-    r""":math:`Y_M[k, i, 10b + p] = \partial M_{ik}/\partial\theta_{b,p}`, every body's :func:`body_regressor` (the
-    regressor's ``n`` calls with unit accelerations give the same to round-off)."""
-    nb, n = Js.shape[0], Js.shape[2]
-    YM = np.zeros((n, n, 10 * nb))
-    for b in range(nb):
-        YM[:, :, 10 * b : 10 * b + 10] = body_regressor(Js[b])
-    return YM
-
-
-@jit
 def link_terms(Y0, Js, tb, armature):  # type: ignore[no-untyped-def]
     """Body b's contributions ``h_link[i, b]`` to :math:`h_i` and ``M_link[i, k, b]`` to :math:`M_{ik}` (URDF
     parameters ``tb``), and :math:`N = M^{-1}` (armature included)."""
