@@ -41,7 +41,7 @@ import numpy as np
 
 import pinbarrier as pb
 from pinbarrier.campaign.arms import random_arm_urdf
-from pinbarrier.safety import SafetyFilter, Uncertainty, certify, holding_bound, moving_mass
+from pinbarrier.safety import SafetyFilter, Uncertainty, certify, holding_bound, holding_need, moving_mass
 from pinbarrier.safety.loop import run_loop
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -455,6 +455,36 @@ def sampled_table(names: list[str], fractions: list[float]) -> str:
     return "\n".join(rows)
 
 
+def holding_table(names: list[str], w: float = 0.02, effort_fraction: float = 0.9) -> str:
+    """What gravity allows each arm (links ±``w``, the campaign's bounds and centre box), from both sides: the payload
+    Proposition 6 passes (the certificate's check 2) and the payload above which a plant that
+    :func:`pinbarrier.safety.holding_need` found cannot hold itself within ``effort_fraction`` of its effort limits
+    (the search's need is exact: no bound can pass above it); and at 10 % payload, Proposition 6's bound over that
+    need on the joint it loads most."""
+    from pinbarrier.safety.holding import payload_held
+
+    rows = ["| arm | payload Proposition 6 passes (of moving mass) | no holding bound passes above (search) | at 10 %: "
+            "most loaded joint, bound / need found [N·m] | search time [s] |", "|---|---|---|---|---|"]  # fmt: skip
+    for name in names:
+        r, b = load(name), campaign_bounds(load(name))
+        mass = moving_mass(r)
+        room = effort_fraction * r.effort_limit
+        t0 = time.perf_counter()
+        hn = holding_need(r, declared(r, w, 0.5, 0.0), b)  # a heavy payload, so that the search looks where it weighs
+        dt = time.perf_counter() - t0
+        if hn is None:
+            rows.append(f"| {name} | {holding_payload(name, w, effort_fraction):.1%} | – (not revolute) | – | – |")
+            continue
+        cap = payload_held(hn, room) / mass
+        u10 = declared(r, w, 0.1, 0.0)
+        bound, need = holding_bound(r, u10), holding_need(r, u10, b).need
+        j = int(np.argmax(bound))
+        rows.append(f"| {name} | {holding_payload(name, w, effort_fraction):.1%} | {cap:.1%} | "
+                    f"{r.joint_names[j]}: {bound[j]:.4g} / {need[j]:.4g} = {bound[j] / max(need[j], 1e-12):.2f} | {dt:.2f} |")  # fmt: skip
+        print(rows[-1], flush=True)
+    return "\n".join(rows)
+
+
 def bounds_demo() -> None:
     """Lemma 2 alone against Lemma 3 on the 2-link arm at q = 0, against the worst of sampled corner plants."""
     import itertools
@@ -535,6 +565,7 @@ def main() -> None:
     ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
     ap.add_argument("--timing", action="store_true", help="only time the certificate and the filter step")
+    ap.add_argument("--holding", action="store_true", help="only print what gravity allows each arm, from both sides")
     ap.add_argument(
         "--sampled", nargs="*", type=float, metavar="FRACTION",
         help="only print the least braking box with sampled errors (default payloads 0.05 0.1 of the moving mass)",
@@ -542,6 +573,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.sampled is not None:
         print(sampled_table(args.arms, args.sampled or [0.05, 0.1]))
+        return
+    if args.holding:
+        print(holding_table(args.arms))
         return
     if args.timing:
         timing([a for a in args.arms if a in ARMS])

@@ -3,9 +3,10 @@ bounds at every instant for every plant of the set, and a certificate before the
 
 from __future__ import annotations
 
-from .certificate import Certificate, Finding, certify, holding_bound, require_certificate
+from .certificate import Certificate, Finding, certify, require_certificate
 from .design import Design, choose_design
 from .filter import FilterStep, SafetyFilter
+from .holding import HoldingNeed, holding_bound, holding_need
 from .plant_set import PlantSet
 from .sampled import SampledBraking, sampled_braking
 from .uncertainty import Uncertainty, moving_mass
@@ -17,6 +18,7 @@ __all__ = [
     "Design",
     "FilterStep",
     "Finding",
+    "HoldingNeed",
     "PlantSet",
     "SafetyFilter",
     "SampledBraking",
@@ -25,6 +27,7 @@ __all__ = [
     "certify",
     "choose_design",
     "holding_bound",
+    "holding_need",
     "moving_mass",
     "require_certificate",
     "sampled_braking",

@@ -35,7 +35,7 @@ from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
 from .design import Design
 from .filter import SafetyFilter
-from .levers import gravity_factors, lever_arms
+from .holding import holding_need, lever_bound, payload_held
 from .uncertainty import Uncertainty
 from .viability import viable
 
@@ -43,7 +43,6 @@ if TYPE_CHECKING:
     from ..robot import Robot
 
 FloatArray = NDArray[np.float64]
-G0 = 9.81
 
 
 class Finding(NamedTuple):
@@ -87,26 +86,12 @@ class Certificate(NamedTuple):
         return "\n".join(lines)
 
 
-def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
-    r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (check 2)."""
-    links, per_kg = _holding_terms(robot, uncertainty)
-    return links + uncertainty.payload_mass * per_kg
-
-
 def _round_down(x: float, digits: int = 3) -> float:
     """``x`` rounded down to ``digits`` significant digits (a remedy's limit must pass once printed)."""
     if not (np.isfinite(x) and x > 0):
         return x
     e = 10.0 ** (np.floor(np.log10(x)) - digits + 1)
     return float(np.floor(x / e) * e)
-
-
-def _holding_terms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
-    """Proposition 6's bound as (the links' share at the upper scale, the payload's share per kg)."""
-    R, R_pay = lever_arms(robot, uncertainty)
-    s = G0 * gravity_factors(robot)
-    masses = np.array([robot.model.inertias[i].mass for i in range(1, robot.model.njoints)])
-    return s * (R @ (uncertainty.scale[1] * masses)), s * R_pay
 
 
 def certify(
@@ -141,17 +126,20 @@ def certify(
                         f"{which} bound {value:.4g} is wider than the URDF's {limit:.4g}",
                         "narrow it to the URDF limit, or pass allow_wider_bounds=True (--allow-wider-bounds)")
             )  # fmt: skip
-    try:
-        from .design import state_box
-
-        state_box(bounds)
-    except BoundsError as exc:
+    unbounded = [
+        j for j in range(robot.nv) if not (np.isfinite(bounds.dq_lower[j]) and np.isfinite(bounds.dq_upper[j]))
+    ]
+    for j in unbounded:  # every such joint named at once, before anything is computed
         findings.append(
-            Finding("bounds", "-", None, float("inf"), 0.0, str(exc), "give every joint a finite velocity bound")
-        )
+            Finding("bounds", names[j], None, float("inf"), 0.0,
+                    "has no finite velocity bound; the safety layer needs one",
+                    f"give it one: velocity = ... under [joints.{names[j]}] in the config (--config), or "
+                    "<limit velocity> in the URDF, or finite dq_lower and dq_upper in the JointBounds you pass")
+        )  # fmt: skip
+    if unbounded:
         return Certificate(False, tuple(findings), (), np.zeros(robot.nv), None, None, time.perf_counter() - t_start)
     # 2. holding
-    links, per_kg = _holding_terms(robot, u)
+    links, per_kg = lever_bound(robot, u)
     gbar = links + u.payload_mass * per_kg
     eff = robot.effort_limit
     rooms = (1.0 - effort_margin) * eff
@@ -171,6 +159,10 @@ def certify(
                         f"the heaviest plant may need {gbar[j]:.4g} N·m to hold itself against gravity (lever-arm bound), "
                         f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}", fix)
             )  # fmt: skip
+    if remedies and any(f.check == "holding" for f in findings):
+        note = _holding_cause(robot, bounds, u, rooms, gbar)
+        if note:
+            notes.append(note)
     # 3. braking (design)
     sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)
     d = sf.design
@@ -290,6 +282,36 @@ def require_certificate(
             "reduce the uncertainty or the speed as the remedies say, or opt out explicitly (allow_uncertified=True)"
         )
     return cert
+
+
+def _holding_cause(
+    robot: Robot, bounds: JointBounds, u: Uncertainty, rooms: FloatArray, gbar: FloatArray
+) -> str | None:
+    """Which cause failed the holding check (:func:`~.holding.holding_need`, a search whose needs are exact): a
+    plant of the set that needs more than the room (no bound can pass), or only Proposition 6's conservatism."""
+    hn = holding_need(robot, u, bounds)
+    if hn is None:
+        return None
+    names = robot.joint_names
+    failed = [j for j in range(robot.nv) if gbar[j] > rooms[j]]
+    over = [j for j in failed if hn.need[j] > rooms[j]]
+    if over:
+        j = over[0]
+        cap = payload_held(hn, rooms)
+        cap_txt = (
+            f"; no declared payload above {cap:.3g} kg can pass" if np.isfinite(cap) and cap < u.payload_mass else ""
+        )
+        return (
+            f"no bound can pass the holding check for this set: a plant of the set needs {hn.need[j]:.4g} N·m at joint "
+            f"{names[j]!r} to hold itself at q = {np.array2string(hn.q[j], precision=3, separator=', ')} (computed "
+            f"exactly there), more than its room {rooms[j]:.4g} N·m{cap_txt}"
+        )
+    found = ", ".join(f"{names[j]!r} {hn.need[j]:.4g} of {rooms[j]:.4g} N·m (bound {gbar[j]:.4g})" for j in failed)
+    return (
+        f"the largest holding torque a search found for a plant of the set is within the room on every refused joint "
+        f"({found}): Proposition 6's lever-arm bound may be what refuses this set, not the arm (a search, not a bound: "
+        "it may have missed a configuration that needs more)"
+    )
 
 
 def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:

@@ -51,16 +51,28 @@ def gravity_factors(robot: Robot) -> FloatArray:
     the value at the neutral configuration where that angle cannot change (every revolute joint that moves the axis
     turns about an axis parallel to gravity, which keeps it; e.g. a base's vertical yaw joint, then 0), else 1
     (Proposition 6)."""
+    return _axes_to_gravity(robot)[0]
+
+
+def vertical_joints(robot: Robot) -> set[int]:
+    """The revolute joints (Pinocchio indices) whose axis is parallel to gravity at every configuration: those
+    that only joints of this set turn (from the base down; e.g. a base's yaw joint). Turning about one of them
+    keeps gravity, so no gravity torque depends on its angle."""
+    return _axes_to_gravity(robot)[1] - {0}
+
+
+def _axes_to_gravity(robot: Robot) -> tuple[FloatArray, set[int]]:
+    """:func:`gravity_factors` and :func:`vertical_joints` (with the universe, 0), from one pass."""
     model = robot.model
     g = np.asarray(model.gravity.linear, dtype=float)
+    vertical = {0}  # joints whose axis is parallel to gravity at every configuration (0: the universe)
     if not np.linalg.norm(g) > 0:
-        return np.zeros(robot.nv)
+        return np.zeros(robot.nv), vertical
     g_hat = g / np.linalg.norm(g)
     data = model.createData()
     pin.computeJointJacobians(model, data, robot.configuration(robot.neutral()))
     J = np.asarray(data.J, dtype=float).reshape(6, robot.nv)  # world frame: linear rows 0-2, angular 3-5
     s = np.ones(robot.nv)
-    vertical = {0}  # joints whose axis is parallel to gravity at every configuration (0: the universe)
     for k in range(1, model.njoints):
         v = model.joints[k].idx_v
         kind = joint_kind(model, k)
@@ -71,7 +83,7 @@ def gravity_factors(robot: Robot) -> FloatArray:
             s[v] = float(np.linalg.norm(np.cross(g_hat, z))) if revolute else abs(float(g_hat @ z))
             if revolute and s[v] < 1e-12:
                 vertical.add(k)
-    return s
+    return s, vertical
 
 
 def moving_joints(model: Any, body: int) -> list[int]:

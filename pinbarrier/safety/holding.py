@@ -1,0 +1,174 @@
+r"""Holding against gravity (certificate check 2, ``docs/theory.md`` §8.6): how much torque the heaviest plant of
+the set needs to hold itself, from above and from below.
+
+* :func:`lever_bound` — Proposition 6: :math:`\bar g_i \ge |g_{p,i}(q)|` for every plant and every
+  configuration, from lever arms (triangle inequality). Any arm, instant; the check uses it. It lines every link
+  up at once, which the joints' ranges may forbid, so it can refuse a set that holds.
+* :func:`holding_need` — a search, not a bound: configurations in the bounds where some plant of the set needs
+  the most torque, that need computed *exactly* there (each link at the end of its scale range that adds to the
+  torque's side, the payload full or absent at the corner of its box that adds most). A need above a joint's room
+  proves the check cannot pass for this set, whatever the bound; a need below it after the lever bound refused
+  says the bound's conservatism refused it. The certificate reports which (``Certificate.notes``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .levers import gravity_factors, joint_kind, lever_arms, moving_joints, vertical_joints
+
+if TYPE_CHECKING:
+    from ..bounds import JointBounds
+    from ..robot import Robot
+    from .uncertainty import Uncertainty
+
+FloatArray = NDArray[np.float64]
+
+G0 = 9.81
+"""Gravity's magnitude in Proposition 6 (m/s²)."""
+
+
+def lever_bound(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, FloatArray]:
+    r"""Proposition 6 as (the links' share at the upper scale, the payload's share per kg):
+    :math:`\bar g_i = g_0s_i(\sum_{l\succeq i}s_{hi}m_lr_{il} + m_{\max}r_{i,pay})`, every configuration."""
+    R, R_pay = lever_arms(robot, uncertainty)
+    s = G0 * gravity_factors(robot)
+    masses = np.array([robot.model.inertias[i].mass for i in range(1, robot.model.njoints)])
+    return s * (R @ (uncertainty.scale[1] * masses)), s * R_pay
+
+
+ASCENT_STEPS = 40
+"""Gradient steps of :func:`holding_need`'s ascent per joint."""
+
+
+def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
+    r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (Proposition 6, check 2)."""
+    links, per_kg = lever_bound(robot, uncertainty)
+    return links + uncertainty.payload_mass * per_kg
+
+
+class HoldingNeed(NamedTuple):
+    r"""What :func:`holding_need` found, per joint :math:`i`: at ``q[i]`` a plant of the set needs
+    ``need[i]`` :math:`= \max_p|g_{p,i}(q)|` (N·m, exact there); with the payload at its largest, ``links[i]`` of it
+    is the links' and ``per_kg[i]`` the payload's per kg (``links + m per_kg`` is that plant's need with ``m`` kg);
+    ``theta[i]`` is that plant's parameters (:meth:`Uncertainty.plant_theta`)."""
+
+    need: FloatArray
+    q: FloatArray
+    links: FloatArray
+    per_kg: FloatArray
+    theta: FloatArray
+
+
+class _Points:
+    r"""Every body's centre of mass and the payload box's corners, and which joint moves which: the gravity torque
+    of each point, :math:`\gamma_{ip}(q) = -m_p\,g\cdot(z_i \times (p - o_i))` (they sum to Pinocchio's
+    :math:`g(q)`), and its gradient. Revolute joints only."""
+
+    def __init__(self, robot: Robot, uncertainty: Uncertainty) -> None:
+        model, n = robot.model, robot.nv
+        self.robot, self.n, self.data = robot, n, model.createData()
+        self.g = np.asarray(model.gravity.linear, dtype=float)
+        lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
+        corners = np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
+        # points: the n bodies' centres of mass (mass m_l), then the payload box's 8 corners (1 kg) on its body
+        self.body = np.concatenate([np.arange(n), np.full(8, uncertainty.payload_body)])
+        self.local = np.vstack([[model.inertias[b + 1].lever for b in range(n)], corners])
+        self.mass = np.concatenate([[model.inertias[b + 1].mass for b in range(n)], np.ones(8)])
+        chain = [set(moving_joints(model, b + 1)) for b in range(n)]  # Pinocchio joint indices
+        anc = np.array([[(k + 1) in chain[i] for k in range(n)] for i in range(n)])  # anc[i, k]: k ⪯ i
+        moves = np.array([[(i + 1) in chain[b] for b in self.body] for i in range(n)])  # moves[i, p]
+        vert = vertical_joints(robot)
+        vertical = np.array([(k + 1) in vert for k in range(n)])
+        self.on = moves & ~vertical[:, None]  # a vertical joint carries no gravity torque
+        # gradient masks (i, p, k): k ⪯ i turns everything joint i carries; i ≺ k turns the point about o_k
+        self.m1 = self.on[:, :, None] & anc[:, None, :]
+        self.m2 = self.on[:, :, None] & ~anc[:, None, :] & moves.T[None, :, :]
+
+    def terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r""":math:`\gamma_{ip}` at ``q`` (n × points) and :math:`\partial_k\gamma_{ip}` (n × points × n)."""
+        r, d, m, g = self.robot, self.data, self.mass, self.g
+        pin.computeJointJacobians(r.model, d, r.configuration(q))
+        Z = np.array(d.J, dtype=float).reshape(6, self.n)[3:].T  # (n, 3): joint axes in the world
+        origins = np.array([d.oMi[k + 1].translation for k in range(self.n)])
+        Rb = np.array([d.oMi[k + 1].rotation for k in range(self.n)])
+        pts = origins[self.body] + np.einsum("pab,pb->pa", Rb[self.body], self.local)
+        w = np.cross(Z[:, None, :], pts[None, :, :] - origins[:, None, :])  # z_i × (p - o_i)
+        gamma = np.where(self.on, -m * np.einsum("a,ipa->ip", g, w), 0.0)
+        # k ⪯ i: w turns rigidly about z_k, g·(z_k × w) = (g × z_k)·w; i ≺ k: p turns about o_k, z_i stays
+        d1 = -m[:, None] * np.einsum("ka,ipa->ipk", np.cross(g, Z), w)
+        d2 = m[:, None] * np.einsum("ia,kpa->ipk", np.cross(Z, g), w)
+        return gamma, np.where(self.m1, d1, 0.0) + np.where(self.m2, d2, 0.0)
+
+
+def _plant_need(gamma: FloatArray, grad: FloatArray, n: int, s_lo: float, s_hi: float, m: float):  # type: ignore[no-untyped-def]
+    r"""Per joint, at one configuration: the exact :math:`\max_p|g_{p,i}|`, its gradient along the maximising plant
+    (each link's scale end and the payload's corner kept as they are at the point), that plant's links' share and
+    payload per kg, its scales (n × bodies) and its payload's corner (-1: no payload)."""
+    gl, gp = gamma[:, :n], gamma[:, n:]
+    rows = np.arange(gamma.shape[0])
+    out = []
+    for sign in (1.0, -1.0):
+        s = np.where(sign * gl >= 0, s_hi, s_lo)  # each link at the scale end that adds to this side
+        links = sign * (s * gl).sum(axis=1)
+        c = np.argmax(sign * gp, axis=1)  # the payload's worst corner, carried only if it adds
+        pay = np.maximum(0.0, sign * gp[rows, c])
+        dl = sign * np.einsum("ip,ipk->ik", s, grad[:, :n])
+        dp = np.where((pay > 0)[:, None], sign * grad[rows, n + c], 0.0)
+        out.append((links + m * pay, dl + m * dp, links, pay, s, np.where(pay > 0, c, -1)))
+    up = out[0][0] >= out[1][0]
+    return tuple(np.where(up.reshape((-1,) + (1,) * (a.ndim - 1)), a, b) for a, b in zip(out[0], out[1], strict=True))
+
+
+def holding_need(
+    robot: Robot, uncertainty: Uncertainty, bounds: JointBounds, samples: int = 128, seed: int = 0
+) -> HoldingNeed | None:
+    """Per joint, the largest need found (:class:`HoldingNeed`): ``samples`` random configurations in the bounds'
+    position box (±π where a joint has no range), then projected gradient ascent from the best of them for each
+    joint. A search (it may miss the maximum); each need it reports is exact. None if a joint is not revolute."""
+    model = robot.model
+    if model.njoints - 1 != robot.nv or any(joint_kind(model, k) != "R" for k in range(1, model.njoints)):
+        return None
+    from .design import state_box
+
+    pts = _Points(robot, uncertainty)
+    n = robot.nv
+    ql, qu, _, _ = state_box(bounds)
+    s_lo, s_hi, m = float(uncertainty.scale[0]), float(uncertainty.scale[1]), float(uncertainty.payload_mass)
+    rng = np.random.default_rng(seed)
+    Q = ql + (qu - ql) * rng.random((samples, n))
+    needs = np.array([_plant_need(*pts.terms(q), n, s_lo, s_hi, m)[0] for q in Q])
+    best = HoldingNeed(np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n), np.zeros((n, robot.n_parameters)))
+    for i in range(n):
+        q = Q[int(np.argmax(needs[:, i]))].copy()
+        f, df, links, pay, sc, c = (x[i] for x in _plant_need(*pts.terms(q), n, s_lo, s_hi, m))
+        step = 0.25 * float(np.max(qu - ql))
+        for _ in range(ASCENT_STEPS):  # along the gradient, the step halved when it does not gain
+            if step < 1e-4:
+                break
+            norm = float(np.linalg.norm(df))
+            if not norm > 0:
+                break
+            q2 = np.clip(q + step * df / norm, ql, qu)
+            f2, df2, links2, pay2, sc2, c2 = (x[i] for x in _plant_need(*pts.terms(q2), n, s_lo, s_hi, m))
+            if f2 > f:
+                q, f, df, links, pay, sc, c = q2, f2, df2, links2, pay2, sc2, c2
+            else:
+                step *= 0.5
+        best.need[i], best.q[i], best.links[i], best.per_kg[i] = f, q, links, pay
+        com = pts.local[n + c] if c >= 0 else np.zeros(3)
+        best.theta[i] = uncertainty.plant_theta(robot, sc, m if c >= 0 else 0.0, com)
+    return best
+
+
+def payload_held(hn: HoldingNeed, room: ArrayLike) -> float:
+    """The largest payload (kg) that the plants :func:`holding_need` found can hold within ``room`` at the
+    configurations it found: a declared payload above it cannot pass the holding check (inf if none constrains)."""
+    room = np.asarray(room, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = np.where(hn.per_kg > 0, (room - hn.links) / hn.per_kg, np.inf)
+    return float(max(0.0, m.min(initial=np.inf)))
