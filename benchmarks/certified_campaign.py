@@ -41,7 +41,7 @@ import numpy as np
 
 import pinbarrier as pb
 from pinbarrier.campaign.arms import random_arm_urdf
-from pinbarrier.safety import SafetyFilter, Uncertainty, certify, holding_bound, holding_need, moving_mass
+from pinbarrier.safety import SafetyFilter, Uncertainty, certify, holding_need, moving_mass
 from pinbarrier.safety.loop import run_loop
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,16 +165,12 @@ def draw_trial(name: str, bounds: pb.JointBounds, index: int, seed: int):  # typ
 
 def holding_payload(name: str, w: float, effort_fraction: float = 0.9) -> float:
     """The largest payload (fraction of the moving mass) whose heaviest plant of the scale range ±``w`` still holds
-    itself everywhere within ``effort_fraction`` of the effort limits, by Proposition 6 (check 2 of the
+    itself everywhere within ``effort_fraction`` of the effort limits, by Propositions 6–7 (check 2 of the
     certificate): what gravity alone allows, beside what the certificate passes."""
+    from pinbarrier.safety.holding import largest_payload
+
     r = load(name)
-    mass = moving_mass(r)
-    g_arm = holding_bound(r, declared(r, w, 0.0, 0.0))
-    g_per_kg = holding_bound(r, declared(r, w, 1.0 / mass, 0.0)) - g_arm  # Proposition 6 is affine in the payload
-    room = effort_fraction * r.effort_limit - g_arm
-    with np.errstate(divide="ignore", invalid="ignore"):
-        m = np.where(g_per_kg > 0, room / g_per_kg, np.where(room >= 0, np.inf, -np.inf))
-    return float(max(np.min(m), 0.0) / mass)
+    return largest_payload(r, declared(r, w, 0.0, 0.0), effort_fraction * r.effort_limit) / moving_mass(r)
 
 
 @functools.cache
@@ -461,10 +457,11 @@ def holding_table(names: list[str], w: float = 0.02, effort_fraction: float = 0.
     :func:`pinbarrier.safety.holding_need` found cannot hold itself within ``effort_fraction`` of its effort limits
     (the search's need is exact: no bound can pass above it); and at 10 % payload, Proposition 6's bound over that
     need on the joint it loads most."""
-    from pinbarrier.safety.holding import payload_held
+    from pinbarrier.safety.holding import lever_bound, payload_held, subtree_bound
 
-    rows = ["| arm | payload Proposition 6 passes (of moving mass) | no holding bound passes above (search) | at 10 %: "
-            "most loaded joint, bound / need found [N·m] | search time [s] |", "|---|---|---|---|---|"]  # fmt: skip
+    rows = ["| arm | payload Propositions 6–7 pass (of moving mass) | no holding bound passes above (search) | at 10 %: "
+            "most loaded joint, Proposition 6 / need found | Proposition 7 / need found | search time [s] |",
+            "|---|---|---|---|---|---|"]  # fmt: skip
     for name in names:
         r, b = load(name), campaign_bounds(load(name))
         mass = moving_mass(r)
@@ -473,14 +470,16 @@ def holding_table(names: list[str], w: float = 0.02, effort_fraction: float = 0.
         hn = holding_need(r, declared(r, w, 0.5, 0.0), b)  # a heavy payload, so that the search looks where it weighs
         dt = time.perf_counter() - t0
         if hn is None:
-            rows.append(f"| {name} | {holding_payload(name, w, effort_fraction):.1%} | – (not revolute) | – | – |")
+            rows.append(f"| {name} | {holding_payload(name, w, effort_fraction):.1%} | – (not revolute) | – | – | – |")
             continue
         cap = payload_held(hn, room) / mass
         u10 = declared(r, w, 0.1, 0.0)
-        bound, need = holding_bound(r, u10), holding_need(r, u10, b).need
-        j = int(np.argmax(bound))
+        links, per_kg = lever_bound(r, u10)
+        p6, p7, need = links + u10.payload_mass * per_kg, subtree_bound(r, u10), holding_need(r, u10, b).need
+        j = int(np.argmax(p6))
         rows.append(f"| {name} | {holding_payload(name, w, effort_fraction):.1%} | {cap:.1%} | "
-                    f"{r.joint_names[j]}: {bound[j]:.4g} / {need[j]:.4g} = {bound[j] / max(need[j], 1e-12):.2f} | {dt:.2f} |")  # fmt: skip
+                    f"{r.joint_names[j]}: {p6[j]:.4g} / {need[j]:.4g} = {p6[j] / max(need[j], 1e-12):.3f} | "
+                    f"{p7[j]:.4g} / {need[j]:.4g} = {p7[j] / max(need[j], 1e-12):.3f} | {dt:.2f} |")  # fmt: skip
         print(rows[-1], flush=True)
     return "\n".join(rows)
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 import pinbarrier as pb
 from pinbarrier.campaign.arms import random_arm_urdf
 from pinbarrier.safety import Uncertainty, certify, holding_bound, holding_need, moving_mass
-from pinbarrier.safety.holding import _Points, payload_held
+from pinbarrier.safety.holding import _Points, largest_payload, payload_held, subtree_bound
 
 PYBULLET_DATA = Path(__file__).resolve().parents[1] / ".cache" / "pybullet_data"
 ARMS = ("two_link", "panda", "ur5", "ur10", "xarm7", "z1", "kinova", "so101", "talos_left_arm")
@@ -105,11 +105,11 @@ def test_payload_held_caps_the_payload_that_can_pass() -> None:
         assert bool(hn.links[j] + m * hn.per_kg[j] > room[j]) is over
 
 
-@pytest.mark.parametrize(("fraction", "cause"), [(0.1, "lever-arm bound may be what refuses"),
+@pytest.mark.parametrize(("fraction", "cause"), [(0.1, "may be what refuses this set"),
                                                  (0.3, "no bound can pass the holding check")])  # fmt: skip
 def test_certificate_tells_the_holding_checks_causes_apart(fraction: float, cause: str) -> None:
-    """On the Panda at 10 % payload Proposition 6 refuses joint 2 (86.9 N·m against a room of 78.3) while a plant
-    that needs the most found needs 72.7: the note says the bound refused it. At 30 % a plant needs more than the
+    """On the Panda at 10 % payload the bounds refuse joint 2 (Proposition 7: 83.4 N·m against a room of 78.3) while
+    the plant that needs the most found needs 72.7: the note says the bounds refused it. At 30 % a plant needs more than the
     room: the note says no bound can pass, and names the configuration."""
     r = load_robot("panda")
     b = pb.JointBounds.from_robot(r, margin=0.05)
@@ -135,3 +135,45 @@ def test_certificate_names_every_joint_without_a_velocity_bound() -> None:
     assert [f.joint for f in missing] == [r.joint_names[1], r.joint_names[4]]
     assert all(f"[joints.{f.joint}]" in f.remedy for f in missing)
     assert {f.check for f in cert.findings} == {"bounds"}  # (an infinite bound is also wider than the URDF's)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dof=st.integers(2, 7), fraction=st.sampled_from((0.0, 0.1, 0.5)))
+def test_subtree_bound_holds_for_every_plant_and_configuration(seed: int, dof: int, fraction: float) -> None:
+    """Proposition 7 on generated chains (random axes and offsets, continuous joints too): no corner plant of the set
+    (scales at their ends, the payload 0 or full at a corner of its box) exceeds it at any of 40 random
+    configurations over the whole circle, the ranges ignored as the proposition does."""
+    r = _generated(seed, dof)
+    rng = np.random.default_rng(seed)
+    u = Uncertainty.for_robot(r, scale=(0.8, 1.2), payload_mass=fraction * moving_mass(r))
+    bound = subtree_bound(r, u)
+    assert bound is not None
+    for _ in range(40):
+        p = r.with_parameters(u.sample_plant(r, rng, corner=True))
+        assert (np.abs(p.gravity(rng.uniform(-np.pi, np.pi, r.nv))) <= bound + 1e-9).all()
+
+
+@pytest.mark.parametrize("name", ["two_link", "ur3", "ur5", "ur10", "kinova", "z1", "so101", "double_pendulum"])
+def test_subtree_bound_is_within_one_percent_of_a_need_found(name: str) -> None:
+    """Measured tightness, kept: on these arms Proposition 7 is within 1 % of what a plant of the set needs at a
+    configuration the search found (so within 1 % of the true maximum), on the joint it loads most (at 10 %
+    payload, links ±2 %). Proposition 6 is 1–11 % above on the same joints."""
+    r = _robot(name)
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r))
+    bound = subtree_bound(r, u)
+    j = int(np.argmax(bound))
+    assert bound[j] <= 1.01 * holding_need(r, u, b, samples=256).need[j]
+
+
+def test_largest_payload_is_the_edge_of_the_holding_check() -> None:
+    """The payload ``largest_payload`` names passes the holding check (both bounds) and 1 % more does not."""
+    r = load_robot("panda")
+    u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=1.0)
+    room = 0.9 * r.effort_limit
+    m = largest_payload(r, u, room)
+    assert 0.05 * moving_mass(r) < m < 0.1 * moving_mass(r)  # Proposition 6 alone: 4.8 %
+    from dataclasses import replace
+
+    assert (holding_bound(r, replace(u, payload_mass=m)) <= room).all()
+    assert not (holding_bound(r, replace(u, payload_mass=1.01 * m)) <= room).all()

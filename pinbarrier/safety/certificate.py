@@ -6,10 +6,10 @@ bound, why it matters and what would pass. Checks, and what each one is:
 
 1. **bounds** — every bound inside the URDF limits (unless ``allow_wider_bounds``), velocity bounds finite.
 2. **holding** (a *bound*, not a sample): the heaviest plant holds itself against gravity everywhere:
-   :math:`\bar g_i = g_0\big(\sum_{l \succeq i} s_{hi}\,m_l\,r_{il} + m_{\max}\,r_{i,pay}\big) \le (1 - \mu)\,\tau_{\max,i}`,
-   :math:`r_{il}` = the sum of the joint offsets from joint :math:`i` to body :math:`l` plus
-   :math:`|c_l|` (triangle inequality: it bounds the distance of the centre of mass from the axis at every
-   :math:`q`); for a prismatic joint :math:`r = 1`.
+   :math:`\bar g_i \le (1 - \mu)\,\tau_{\max,i}` with :math:`\bar g_i` the smaller of Proposition 6 (lever arms
+   by the triangle inequality, any arm) and Proposition 7 (the carried first moment's distance from the axis, built
+   from the leaves, revolute arms): :mod:`.holding`. On failure a search tells whether a plant of the set needs more
+   (no bound can pass) or the bounds are what refuse it.
 3. **braking** (design sample): the braking margin :math:`\min(c A_j - \varepsilon_j) > 0` on every joint over the
    design states (:func:`~pinbarrier.safety.design.choose_design`), so that :math:`b_j > 0` exists.
 4. **start**: the true start (within the sensor errors of ``q0, dq0``) is inside the bounds and viable for
@@ -35,7 +35,7 @@ from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
 from .design import Design
 from .filter import SafetyFilter
-from .holding import holding_need, lever_bound, payload_held
+from .holding import holding_bound, holding_need, largest_payload, payload_held
 from .uncertainty import Uncertainty
 from .viability import viable
 
@@ -86,14 +86,6 @@ class Certificate(NamedTuple):
         return "\n".join(lines)
 
 
-def _round_down(x: float, digits: int = 3) -> float:
-    """``x`` rounded down to ``digits`` significant digits (a remedy's limit must pass once printed)."""
-    if not (np.isfinite(x) and x > 0):
-        return x
-    e = 10.0 ** (np.floor(np.log10(x)) - digits + 1)
-    return float(np.floor(x / e) * e)
-
-
 def certify(
     robot: Robot,
     bounds: JointBounds | None,
@@ -139,13 +131,11 @@ def certify(
     if unbounded:
         return Certificate(False, tuple(findings), (), np.zeros(robot.nv), None, None, time.perf_counter() - t_start)
     # 2. holding
-    links, per_kg = lever_bound(robot, u)
-    gbar = links + u.payload_mass * per_kg
+    gbar = holding_bound(robot, u)
+    links = holding_bound(robot, replace(u, payload_mass=0.0))
     eff = robot.effort_limit
     rooms = (1.0 - effort_margin) * eff
-    with np.errstate(divide="ignore", invalid="ignore"):  # the payload every joint holds (a joint it does not load:
-        # inf), rounded down so that the number printed passes too
-        m_ok = _round_down(max(0.0, float(np.min(np.where(per_kg > 0, (rooms - links) / per_kg, np.inf)))))
+    m_ok = largest_payload(robot, u, rooms) if (gbar > rooms).any() else u.payload_mass  # rounded down: it passes
     for j in range(robot.nv):
         room = rooms[j]
         if gbar[j] > room:
@@ -156,7 +146,7 @@ def certify(
             )
             findings.append(
                 Finding("holding", names[j], None, float(gbar[j]), float(room),
-                        f"the heaviest plant may need {gbar[j]:.4g} N·m to hold itself against gravity (lever-arm bound), "
+                        f"the heaviest plant may need {gbar[j]:.4g} N·m to hold itself against gravity (Propositions 6–7), "
                         f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}", fix)
             )  # fmt: skip
     if remedies and any(f.check == "holding" for f in findings):

@@ -50,9 +50,14 @@ def state_box(bounds: JointBounds) -> tuple[FloatArray, FloatArray, FloatArray, 
             f"joint {bounds.joint_names[j]!r} has no finite velocity bound; the safety layer needs one: "
             "set it in the URDF or in the bounds"
         )
+    return (*position_box(bounds), np.asarray(bounds.dq_lower), np.asarray(bounds.dq_upper))
+
+
+def position_box(bounds: JointBounds) -> tuple[FloatArray, FloatArray]:
+    """The position bounds, ±π for a joint without a range (a revolute joint's every angle)."""
     ql = np.where(np.isfinite(bounds.q_lower), bounds.q_lower, -np.pi)
     qu = np.where(np.isfinite(bounds.q_upper), bounds.q_upper, np.pi)
-    return ql, qu, np.asarray(bounds.dq_lower), np.asarray(bounds.dq_upper)
+    return ql, qu
 
 
 def design_states(bounds: JointBounds, n: int, seed: int = 0) -> tuple[FloatArray, FloatArray]:

@@ -45,10 +45,116 @@ ASCENT_STEPS = 40
 """Gradient steps of :func:`holding_need`'s ascent per joint."""
 
 
+def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
+    r"""Proposition 7: :math:`\bar g_i = g_0s_i\rho_i \ge |g_{p,i}(q)|` for every plant and every configuration,
+    :math:`\rho_i` a bound on the distance from joint :math:`i`'s axis of the first moment :math:`S_i` of everything
+    the joint carries, built from the leaves: each joint's set of :math:`S` (in its own frame) is bounded by a ball
+    (:math:`|S| \le B`) and a cylinder about its axis (radius :math:`\rho`, axial range :math:`[\zeta_{lo},
+    \zeta_{hi}]`); the parent's follows from the child's through the joint's placement, whatever the child's angle,
+    keeping the tighter of the two (``docs/theory.md`` §8.6). None if a joint is not revolute."""
+    model = robot.model
+    nj = model.njoints
+    if nj - 1 != robot.nv or any(joint_kind(model, k) != "R" for k in range(1, nj)):
+        return None
+    data = model.createData()
+    pin.computeJointJacobians(model, data, robot.configuration(robot.neutral()))
+    axis = {}
+    for k in range(1, nj):  # a revolute joint's axis in its own frame (constant)
+        a = np.asarray(pin.getJointJacobian(model, data, k, pin.LOCAL)).reshape(6, -1)[3:, model.joints[k].idx_v]
+        axis[k] = a / np.linalg.norm(a)
+    children: dict[int, list[int]] = {k: [] for k in range(nj)}
+    for k in range(1, nj):
+        children[model.parents[k]].append(k)
+    s_lo, s_hi = float(uncertainty.scale[0]), float(uncertainty.scale[1])
+    m_max, L = float(uncertainty.payload_mass), uncertainty.payload_body + 1
+    lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
+    corners = [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
+    M_lo: dict[int, float] = {}
+    M_hi: dict[int, float] = {}
+    sets: dict[int, tuple[float, float, float, float]] = {}  # (zeta_lo, zeta_hi, rho, B) of S_k in frame k
+    for k in range(nj - 1, 0, -1):  # Pinocchio numbers a child after its parent
+        z, m_k, c_k = axis[k], model.inertias[k].mass, np.asarray(model.inertias[k].lever)
+        own = [s * m_k * c_k for s in (s_lo, s_hi)]  # the body's own moment, each end of its scale
+        if k == L:  # and the payload: absent, or full at a corner of its box
+            own = [o + m * c for o in own for m in (0.0, m_max) for c in corners]
+        offsets, ball, cyl = [], 0.0, 0.0
+        for ch in children[k]:
+            pl = model.jointPlacements[ch]
+            t, u = np.asarray(pl.translation), np.asarray(pl.rotation) @ axis[ch]
+            zl, zh, rho, B = sets[ch]
+            offsets.append(([M * t for M in (M_lo[ch], M_hi[ch])], u, (zl, zh)))
+            ball += B
+            cyl += rho
+        slack = sum(
+            sets[ch][2] * float(np.linalg.norm(np.cross(u, z)))
+            for ch, (_, u, _) in zip(children[k], offsets, strict=True)
+        )
+
+        # ball: each child's S anywhere within |S| <= B; cylinder: its axial part along u ranges over
+        # [zeta_lo, zeta_hi] (a rotation about the child's axis keeps it), its radial part has norm <= rho
+        rb, nb, zlb, zhb = _extremes(z, [own] + [Mt for Mt, _, _ in offsets])
+        rc, nc, zlc, zhc = _extremes(z, [own] + [[x + u * tau for x in Mt for tau in zeta] for Mt, u, zeta in offsets])
+        sets[k] = (max(zlb - ball, zlc - slack), min(zhb + ball, zhc + slack), min(rb + ball, rc + cyl),
+                   min(nb + ball, nc + cyl))  # fmt: skip
+        M_lo[k] = s_lo * m_k + sum(M_lo[ch] for ch in children[k])
+        M_hi[k] = s_hi * m_k + (m_max if k == L else 0.0) + sum(M_hi[ch] for ch in children[k])
+    g0 = float(np.linalg.norm(model.gravity.linear))
+    return g0 * gravity_factors(robot) * np.array([sets[k][2] for k in range(1, nj)])
+
+
+def _extremes(z: FloatArray, choices: list[list[FloatArray]]) -> tuple[float, float, float, float]:
+    """Over the sums of one vector from each list (the vertices of a convex set): the largest distance from the
+    axis ``z``, the largest norm and the range along ``z`` (each attained at a vertex: convex, or linear)."""
+    import itertools
+
+    r_max = n_max = 0.0
+    a_lo, a_hi = np.inf, -np.inf
+    for combo in itertools.product(*choices):
+        x = np.sum(combo, axis=0)
+        xa = float(x @ z)
+        r_max = max(r_max, float(np.linalg.norm(x - xa * z)))
+        n_max = max(n_max, float(np.linalg.norm(x)))
+        a_lo, a_hi = min(a_lo, xa), max(a_hi, xa)
+    return r_max, n_max, a_lo, a_hi
+
+
 def holding_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray:
-    r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (Proposition 6, check 2)."""
+    r""":math:`\bar g_i \ge |g_{p,i}(q)|` for every plant of the set and every :math:`q` (check 2): the smaller of
+    Proposition 6 (:func:`lever_bound`) and Proposition 7 (:func:`subtree_bound`, revolute arms) per joint."""
     links, per_kg = lever_bound(robot, uncertainty)
-    return links + uncertainty.payload_mass * per_kg
+    bound = links + uncertainty.payload_mass * per_kg
+    sub = subtree_bound(robot, uncertainty)
+    return bound if sub is None else np.minimum(bound, sub)
+
+
+def largest_payload(robot: Robot, uncertainty: Uncertainty, room: ArrayLike, digits: int = 3) -> float:
+    """The largest payload mass (kg) with which :func:`holding_bound` stays within ``room`` on every joint, rounded
+    down to ``digits`` significant digits (both bounds grow with the payload, so bisection finds it); inf if the
+    payload loads no joint, 0 if the links alone exceed the room."""
+    from dataclasses import replace
+
+    room = np.asarray(room, dtype=float)
+
+    def fits(m: float) -> bool:
+        return bool((holding_bound(robot, replace(uncertainty, payload_mass=m)) <= room).all())
+
+    if not fits(0.0):
+        return 0.0
+    links, per_kg = lever_bound(robot, uncertainty)
+    with np.errstate(divide="ignore", invalid="ignore"):  # Proposition 6 alone passes up to this (affine)
+        m_lo = float(max(0.0, np.min(np.where(per_kg > 0, (room - links) / per_kg, np.inf))))
+    if not np.isfinite(m_lo):
+        return float("inf")
+    m_hi = max(2.0 * m_lo, 1e-3)
+    while fits(m_hi):
+        m_lo, m_hi = m_hi, 2.0 * m_hi
+        if m_hi > 1e6:
+            return float("inf")
+    for _ in range(40):
+        mid = 0.5 * (m_lo + m_hi)
+        m_lo, m_hi = (mid, m_hi) if fits(mid) else (m_lo, mid)
+    e = 10.0 ** (np.floor(np.log10(m_lo)) - digits + 1) if m_lo > 0 else 1.0
+    return float(np.floor(m_lo / e) * e)
 
 
 class HoldingNeed(NamedTuple):
@@ -133,11 +239,11 @@ def holding_need(
     model = robot.model
     if model.njoints - 1 != robot.nv or any(joint_kind(model, k) != "R" for k in range(1, model.njoints)):
         return None
-    from .design import state_box
+    from .design import position_box
 
     pts = _Points(robot, uncertainty)
     n = robot.nv
-    ql, qu, _, _ = state_box(bounds)
+    ql, qu = position_box(bounds)
     s_lo, s_hi, m = float(uncertainty.scale[0]), float(uncertainty.scale[1]), float(uncertainty.payload_mass)
     rng = np.random.default_rng(seed)
     Q = ql + (qu - ql) * rng.random((samples, n))
