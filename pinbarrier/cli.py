@@ -294,6 +294,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _note_first_compile(args: argparse.Namespace) -> None:
+    """Say so before a command's first use of compiled kernels on this machine and version (a minute or more of
+    silence otherwise)."""
+    from . import kernels
+
+    module = {"check": "filter", "track": "kernels", "demo": "kernels", "ros": "kernels", "ros-sim": "kernels"}
+    name = getattr(args, "command", None)
+    if kernels.COMPILED and name in module and not kernels.compiled_before(module[name]):
+        print("pinbarrier: note: compiling the kernels of this version once (about a minute on 2 cores, more for "
+              "the certified layer); later runs load them from the cache", file=sys.stderr)  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinbarrier`` console script; returns the exit code."""
     import warnings
@@ -306,6 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("always", PinbarrierWarning)
         warnings.showwarning = lambda message, *_: print(f"pinbarrier: note: {message}", file=sys.stderr)
         try:
+            _note_first_compile(args)
             return int(args.func(args))
         except NotCertifiedError as exc:  # track with an [uncertainty] the certificate refuses
             print(f"pinbarrier: not certified: {exc}", file=sys.stderr)

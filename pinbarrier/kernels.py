@@ -43,7 +43,40 @@ def _cache_dir() -> str | None:
         if b"jit" in text or b"vectorize" in text:
             digest.update(path.relative_to(root).as_posix().encode() + b"\0" + text)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return str(base / "pinbarrier" / "numba" / digest.hexdigest()[:16])
+    folder = base / "pinbarrier" / "numba" / digest.hexdigest()[:16]
+    _prune(folder)
+    return str(folder)
+
+
+KEEP_CACHES = 8
+"""How many versions' kernel folders :func:`_cache_dir` keeps (each some 30 MB): the most recently used."""
+
+
+def _prune(folder: Any, keep: int = KEEP_CACHES, idle_days: float = 7.0) -> None:
+    """Mark ``folder`` used now, and remove the other versions' folders beyond the ``keep`` most recently used that
+    no process has used for ``idle_days`` (another installed version may still be running with its own)."""
+    import shutil
+    import time
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        folder.touch()
+        others = sorted((p for p in folder.parent.iterdir() if p.is_dir() and p != folder),
+                        key=lambda p: p.stat().st_mtime, reverse=True)  # fmt: skip
+        for old in others[max(0, keep - 1) :]:
+            if time.time() - old.stat().st_mtime > idle_days * 86400:
+                shutil.rmtree(old, ignore_errors=True)
+    except OSError:  # a read-only or shared home: the cache still works, only nothing is cleaned
+        pass
+
+
+def compiled_before(module: str) -> bool:
+    """Whether the kernel cache holds compiled code of the module ``module`` (e.g. ``"filter"``) for this version:
+    if not, its first use compiles it (a minute or more on a small machine)."""
+    from pathlib import Path
+
+    folder = _folder if _folder is not None else _numba_config.CACHE_DIR  # type: ignore[attr-defined]
+    return bool(folder) and any(Path(folder).rglob(f"{module}.*.nbi"))
 
 
 try:

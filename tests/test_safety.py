@@ -598,6 +598,28 @@ def test_check_cli_exit_status(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check", "two_link", "--scale", "1.2", "0.8"]) == 2  # bad input
 
 
+def test_check_cli_json_is_the_certificate(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--json``: one JSON document on stdout with the same verdict and exit status as the text, every finding
+    with its joint and numbers (an infinite bound as a string, JSON having none), and the per-joint arrays named."""
+    import json
+
+    from pinbarrier.cli import main
+
+    ok = main(["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert ok == 0 and doc["certified"] is True and doc["findings"] == []
+    assert set(doc["holding_bound"]) == {"joint1", "joint2"} and all(
+        b > 0 for b in doc["braking_deceleration"].values()
+    )
+    bad = main(["check", "two_link", "--payload", "500", "--duration", "0.2", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert bad == 4 and doc["certified"] is False
+    holding = [f for f in doc["findings"] if f["check"] == "holding"]
+    assert holding and all(f["joint"] in ("joint1", "joint2") and f["value"] > f["bound"] for f in holding)
+    assert any("no bound can pass the holding check" in n for n in doc["notes"])
+    assert json.loads(json.dumps(doc, allow_nan=False)) == doc  # strict JSON: no NaN or inf left
+
+
 def test_check_cli_takes_the_rotor_inertia(capsys: pytest.CaptureFixture[str]) -> None:
     """``--armature``: one number for every joint or one per joint, printed, and in the certificate's model (the
     design's braking deceleration changes); a negative or miscounted one is refused naming the joint."""
@@ -1218,3 +1240,25 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         cert = certify(r, b, u, desired, q0, dq0, 1e-3)
         assert not cert.ok and any(f.check == "braking" for f in cert.findings)
         assert any(verdict in note for note in cert.notes), cert.notes
+
+
+def test_a_one_joint_arm_needs_no_kernels_of_its_own() -> None:
+    """A one-joint arm passes the compiled filter the same argument types as any other (every per-joint array a
+    writeable copy): no new compilation, which took 15 s on the first one-joint arm a user certified."""
+    import tempfile
+
+    from pinbarrier.campaign.arms import random_arm_urdf
+    from pinbarrier.safety.filter import filter_kernel
+
+    def step(r: pb.Robot) -> None:
+        b = pb.JointBounds.from_robot(r, margin=0.05)
+        sf = SafetyFilter(r, b, Uncertainty.for_robot(r, scale=(0.95, 1.05)), 1e-3)
+        q = 0.5 * (b.q_lower + b.q_upper)
+        sf.step(q, np.zeros(r.nv), np.zeros(r.nv), None)
+
+    step(pb.Robot.load("two_link"))
+    before = set(filter_kernel.signatures)
+    with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+        f.write(random_arm_urdf(np.random.default_rng(3), 1, kinds=("revolute",)))
+    step(pb.Robot.from_urdf(f.name))
+    assert set(filter_kernel.signatures) == before

@@ -24,9 +24,9 @@ loop visits (recursive feasibility); checks 3 and 5 sample it, and the filter ch
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,6 +67,29 @@ class Certificate(NamedTuple):
     design: Design | None
     safety_filter: SafetyFilter | None
     elapsed: float  # s
+
+    def as_dict(self, joint_names: Sequence[str] | None = None) -> dict[str, Any]:
+        """The certificate as plain JSON-ready data: verdict, every finding (numbers, message, remedy), the notes,
+        the holding bound and the design's braking deceleration per joint (named if ``joint_names`` is given)."""
+
+        def num(x: float | None) -> float | str | None:  # JSON has no inf or NaN: they become strings
+            return x if x is None or np.isfinite(x) else str(x)
+
+        def per_joint(values: ArrayLike) -> list[Any] | dict[str, Any]:
+            v = [num(float(x)) for x in np.asarray(values, dtype=float)]
+            return v if joint_names is None else dict(zip(joint_names, v, strict=True))
+
+        return {
+            "certified": bool(self.ok),
+            "findings": [
+                {**f._asdict(), "time": num(f.time), "value": num(f.value), "bound": num(f.bound)}
+                for f in self.findings
+            ],
+            "notes": list(self.notes),
+            "holding_bound": per_joint(self.holding),
+            "braking_deceleration": None if self.design is None else per_joint(self.design.brake),
+            "elapsed_s": self.elapsed,
+        }
 
     def format(self, per_check: int = 2) -> str:
         """The verdict, then per check (in the order found) its first ``per_check`` findings in full and the

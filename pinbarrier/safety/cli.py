@@ -44,6 +44,7 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--fraction", type=float, default=None, help="sine amplitude, fraction of each half-range")
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
     p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
+    p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
     p.set_defaults(func=cmd_check)
     return p
 
@@ -122,6 +123,13 @@ def cmd_check(args: argparse.Namespace) -> int:
         allow_wider_bounds=args.allow_wider_bounds,
         check_drift=args.check_drift,
     )
+    if args.json:  # one JSON document on stdout, for scripts (the exit status as without it)
+        import json
+
+        doc = {"robot": robot.name, "joints": list(robot.joint_names), "control_period": period,
+               "duration": duration, "uncertainty": u.as_dict(), **cert.as_dict(robot.joint_names)}  # fmt: skip
+        print(json.dumps(doc, indent=2))
+        return 0 if cert.ok else EXIT_NOT_CERTIFIED
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
     armature = np.asarray(robot.model.armature, dtype=float)
     if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)

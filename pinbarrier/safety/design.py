@@ -221,9 +221,7 @@ def _sensor_errors(plant_set: PlantSet, dq: FloatArray) -> tuple[FloatArray, Flo
     """The declared sensor errors, one per joint (contiguous, as the compiled functions take them)."""
     u = plant_set.uncertainty
     f = np.float64
-    e_q, e_v = (
-        np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), dq.shape)) for x in (u.q_error, u.dq_error)
-    )
+    e_q, e_v = (np.array(np.broadcast_to(np.asarray(x, dtype=f), dq.shape)) for x in (u.q_error, u.dq_error))
     return e_q, e_v
 
 
@@ -248,7 +246,7 @@ def _margin(plant_set: PlantSet, ms, A, G_q, G_v, dq, T, window, least) -> Float
     :func:`least_braking_box_k` for the same drift constants."""
     f = np.float64
     dq = np.asarray(dq, dtype=f)
-    window = np.ascontiguousarray(np.broadcast_to(np.asarray(window, dtype=f), dq.shape))
+    window = np.array(np.broadcast_to(np.asarray(window, dtype=f), dq.shape))
     args = (*_sensor_errors(plant_set, dq), float(T), window, *least)
     return margin_room(ms, ms.pf, np.asarray(A, dtype=f), G_q, G_v, dq, *args)  # type: ignore[no-any-return]
 
@@ -258,7 +256,7 @@ def least_braking_box(ms, G_q, G_v, dq, eps_q, eps_v, T, iterations: int = 60): 
     (additive bound or Lemma 5's row bound), by the monotone iteration :math:`m \leftarrow` need(:math:`m`) from 0;
     None if it leaves the effort box or does not settle (:func:`least_braking_box_k`)."""
     f = np.float64
-    a = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), np.shape(dq))) for x in (dq, eps_q, eps_v))
+    a = (np.array(np.broadcast_to(np.asarray(x, dtype=f), np.shape(dq))) for x in (dq, eps_q, eps_v))
     m, found = least_braking_box_k(ms, ms.pf, np.asarray(G_q, f), np.asarray(G_v, f), *a, float(T), int(iterations))
     return m if found else None
 

@@ -141,9 +141,10 @@ class SafetyFilter:
         self.last: FilterStep | None = None
         n = robot.nv
         f = np.float64
-        # the per-joint arrays of true_limits, as the compiled box takes them
+        # the per-joint arrays of true_limits, as the compiled box takes them (copies: a broadcast view is read-only,
+        # and on a one-joint arm ascontiguousarray would pass it on, a type the kernels would compile again for)
         self._box_args = tuple(
-            np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
+            np.array(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
             for x in (bounds.q_lower, bounds.q_upper, bounds.dq_lower, bounds.dq_upper)
         )
         # the next sample's worst sensor corner must be inside again (§8.5): the end velocity is kept this far inside,
@@ -151,7 +152,7 @@ class SafetyFilter:
         self.velocity_pad = 2.0 * uncertainty.dq_error
         every_instant = self.velocity_pad if uncertainty.variable_timing else 0.0
         self._box_err = tuple(
-            np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
+            np.array(np.broadcast_to(np.asarray(x, dtype=f), (n,)))
             for x in (self.b, 0.0, np.inf, self.velocity_pad, every_instant)
         )
         self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
