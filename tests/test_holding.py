@@ -177,3 +177,20 @@ def test_largest_payload_is_the_edge_of_the_holding_check() -> None:
 
     assert (holding_bound(r, replace(u, payload_mass=m)) <= room).all()
     assert not (holding_bound(r, replace(u, payload_mass=1.01 * m)) <= room).all()
+
+
+def test_extremes_of_many_parts_stay_bounds() -> None:
+    """With more vertex sums than it enumerates, the extremes are each part's added: still bounds of every sum
+    (checked on random sums), and the axial range exact (it is linear)."""
+    from pinbarrier.safety.holding import MAX_VERTICES, _extremes
+
+    rng = np.random.default_rng(0)
+    z = np.array([0.0, 0.0, 1.0])
+    parts = [list(rng.standard_normal((4, 3))) for _ in range(8)]  # 4**8 > MAX_VERTICES
+    assert 4**8 > MAX_VERTICES
+    r_max, n_max, a_lo, a_hi = _extremes(z, parts)
+    for _ in range(500):
+        x = sum(p[rng.integers(4)] for p in parts)
+        assert np.linalg.norm(x[:2]) <= r_max + 1e-12 and np.linalg.norm(x) <= n_max + 1e-12
+        assert a_lo - 1e-12 <= x[2] <= a_hi + 1e-12
+    assert a_hi == pytest.approx(sum(max(v[2] for v in p) for p in parts))

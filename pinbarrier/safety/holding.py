@@ -102,11 +102,20 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
     return g0 * gravity_factors(robot) * np.array([sets[k][2] for k in range(1, nj)])
 
 
+MAX_VERTICES = 4096
+"""Above this many vertex sums (a joint with many children), :func:`_extremes` adds each part's extremes instead."""
+
+
 def _extremes(z: FloatArray, choices: list[list[FloatArray]]) -> tuple[float, float, float, float]:
     """Over the sums of one vector from each list (the vertices of a convex set): the largest distance from the
     axis ``z``, the largest norm and the range along ``z`` (each attained at a vertex: convex, or linear)."""
     import itertools
 
+    if np.prod([len(c) for c in choices]) > MAX_VERTICES:  # many children (a hand, a tree): each part's own
+        # extremes, summed (the triangle inequality; the axial range is linear, so its ends still add exactly)
+        parts = [_extremes(z, [c]) for c in choices]
+        return (sum(p[0] for p in parts), sum(p[1] for p in parts), sum(p[2] for p in parts),
+                sum(p[3] for p in parts))  # fmt: skip
     r_max = n_max = 0.0
     a_lo, a_hi = np.inf, -np.inf
     for combo in itertools.product(*choices):
