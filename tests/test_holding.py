@@ -135,6 +135,7 @@ def test_certificate_names_every_joint_without_a_velocity_bound() -> None:
     assert [f.joint for f in missing] == [r.joint_names[1], r.joint_names[4]]
     assert all(f"[joints.{f.joint}]" in f.remedy for f in missing)
     assert {f.check for f in cert.findings} == {"bounds"}  # (an infinite bound is also wider than the URDF's)
+    assert np.isnan(cert.holding).all()  # not computed, and not shown as zeros
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -63,7 +63,7 @@ class Certificate(NamedTuple):
     ok: bool
     findings: tuple[Finding, ...]
     notes: tuple[str, ...]
-    holding: FloatArray  # \bar g_i, the gravity bound per joint (N·m)
+    holding: FloatArray  # \bar g_i, the gravity bound per joint (N·m); NaN if the bounds check stopped the checks
     design: Design | None
     safety_filter: SafetyFilter | None
     elapsed: float  # s
@@ -152,7 +152,8 @@ def certify(
                     "<limit velocity> in the URDF, or finite dq_lower and dq_upper in the JointBounds you pass")
         )  # fmt: skip
     if unbounded:
-        return Certificate(False, tuple(findings), (), np.zeros(robot.nv), None, None, time.perf_counter() - t_start)
+        nothing = np.full(robot.nv, np.nan)  # not computed: the checks stop at the bounds
+        return Certificate(False, tuple(findings), (), nothing, None, None, time.perf_counter() - t_start)
     # 2. holding
     gbar = holding_bound(robot, u)
     links = holding_bound(robot, replace(u, payload_mass=0.0))

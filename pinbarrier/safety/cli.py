@@ -135,10 +135,11 @@ def cmd_check(args: argparse.Namespace) -> int:
     if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)
         names = zip(robot.joint_names, armature, strict=True)
         print("rotor inertia (kg m², known): " + ", ".join(f"{n} {a:.3g}" for n, a in names))
-    print(
-        "holding bound (N·m): "
-        + ", ".join(f"{n} {g:.3g}" for n, g in zip(robot.joint_names, cert.holding, strict=True))
-    )
+    if np.isfinite(cert.holding).all():  # (not computed when the bounds check stopped the checks)
+        print(
+            "holding bound (N·m): "
+            + ", ".join(f"{n} {g:.3g}" for n, g in zip(robot.joint_names, cert.holding, strict=True))
+        )
     if cert.design is not None:
         print("braking deceleration b (rad/s²): " + ", ".join(f"{b:.3g}" for b in cert.design.brake))
     print(cert.format())
