@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from .levers import joint_kind, lever_arms, moving_joints
+from .levers import lever_arms, moving_joints, revolute_chain
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -51,11 +51,6 @@ class DriftConstants(NamedTuple):
     deviation: tuple[tuple[pin.Model, pin.Data, pin.Model, pin.Data], ...]
     gamma: tuple[FloatArray, ...]  # christoffel(M[k]): Γ and its first two derivatives, built once
     pay_gamma: tuple[FloatArray, ...]  # christoffel(pay_M[k]), k = 1, 2
-
-
-def revolute_chain(robot: Robot) -> bool:
-    """Whether every joint is revolute (continuous included): where Lemma 8 is derived."""
-    return all(joint_kind(robot.model, k) == "R" for k in range(1, robot.model.njoints))
 
 
 def _ancestry(robot: Robot) -> NDArray[np.bool_]:

@@ -1,14 +1,20 @@
 r"""Holding against gravity (certificate check 2, ``docs/theory.md`` §8.6): how much torque the heaviest plant of
 the set needs to hold itself, from above and from below.
 
-* :func:`lever_bound` — Proposition 6: :math:`\bar g_i \ge |g_{p,i}(q)|` for every plant and every
-  configuration, from lever arms (triangle inequality). Any arm, instant; the check uses it. It lines every link
-  up at once, which the joints' ranges may forbid, so it can refuse a set that holds.
+* :func:`holding_bound` — what the check uses: per joint the smaller of two bounds of
+  :math:`|g_{p,i}(q)|` that hold for every plant and every configuration.
+  * :func:`lever_bound` — Proposition 6, from lever arms (triangle inequality). Any arm. It lines every link up at
+    once.
+  * :func:`subtree_bound` — Proposition 7, from the leaves: the first moment of what each joint carries, its
+    distance from the axis bounded by a ball and a cylinder per joint. Revolute arms; within 1 % of the need found
+    on most arms of the campaign.
+  :func:`largest_payload` is the payload at the check's edge.
 * :func:`holding_need` — a search, not a bound: configurations in the bounds where some plant of the set needs
   the most torque, that need computed *exactly* there (each link at the end of its scale range that adds to the
   torque's side, the payload full or absent at the corner of its box that adds most). A need above a joint's room
-  proves the check cannot pass for this set, whatever the bound; a need below it after the lever bound refused
-  says the bound's conservatism refused it. The certificate reports which (``Certificate.notes``).
+  proves the check cannot pass for this set, whatever the bound; a need below it after the bounds refused says
+  their conservatism refused it. The certificate reports which (``Certificate.notes``); :func:`payload_held` is the
+  payload above which the plants found fail.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .levers import gravity_factors, joint_kind, lever_arms, moving_joints, vertical_joints
+from .levers import gravity_factors, lever_arms, moving_joints, revolute_chain, vertical_joints
 
 if TYPE_CHECKING:
     from ..bounds import JointBounds
@@ -41,10 +47,6 @@ def lever_bound(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Flo
     return s * (R @ (uncertainty.scale[1] * masses)), s * R_pay
 
 
-ASCENT_STEPS = 40
-"""Gradient steps of :func:`holding_need`'s ascent per joint."""
-
-
 def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
     r"""Proposition 7: :math:`\bar g_i = g_0s_i\rho_i \ge |g_{p,i}(q)|` for every plant and every configuration,
     :math:`\rho_i` a bound on the distance from joint :math:`i`'s axis of the first moment :math:`S_i` of everything
@@ -52,10 +54,10 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
     (:math:`|S| \le B`) and a cylinder about its axis (radius :math:`\rho`, axial range :math:`[\zeta_{lo},
     \zeta_{hi}]`); the parent's follows from the child's through the joint's placement, whatever the child's angle,
     keeping the tighter of the two (``docs/theory.md`` §8.6). None if a joint is not revolute."""
+    if not revolute_chain(robot):
+        return None
     model = robot.model
     nj = model.njoints
-    if nj - 1 != robot.nv or any(joint_kind(model, k) != "R" for k in range(1, nj)):
-        return None
     data = model.createData()
     pin.computeJointJacobians(model, data, robot.configuration(robot.neutral()))
     axis = {}
@@ -166,6 +168,10 @@ def largest_payload(robot: Robot, uncertainty: Uncertainty, room: ArrayLike, dig
     return float(np.floor(m_lo / e) * e)
 
 
+ASCENT_STEPS = 40
+"""Gradient steps of :func:`holding_need`'s ascent per joint."""
+
+
 class HoldingNeed(NamedTuple):
     r"""What :func:`holding_need` found, per joint :math:`i`: at ``q[i]`` a plant of the set needs
     ``need[i]`` :math:`= \max_p|g_{p,i}(q)|` (N·m, exact there); with the payload at its largest, ``links[i]`` of it
@@ -245,8 +251,7 @@ def holding_need(
     """Per joint, the largest need found (:class:`HoldingNeed`): ``samples`` random configurations in the bounds'
     position box (±π where a joint has no range), then projected gradient ascent from the best of them for each
     joint. A search (it may miss the maximum); each need it reports is exact. None if a joint is not revolute."""
-    model = robot.model
-    if model.njoints - 1 != robot.nv or any(joint_kind(model, k) != "R" for k in range(1, model.njoints)):
+    if not revolute_chain(robot):
         return None
     from .design import position_box
 

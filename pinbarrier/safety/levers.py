@@ -86,6 +86,11 @@ def _axes_to_gravity(robot: Robot) -> tuple[FloatArray, set[int]]:
     return s, vertical
 
 
+def revolute_chain(robot: Robot) -> bool:
+    """Whether every joint is revolute (continuous included): where Lemma 8 and Proposition 7 are derived."""
+    return all(joint_kind(robot.model, k) == "R" for k in range(1, robot.model.njoints))
+
+
 def moving_joints(model: Any, body: int) -> list[int]:
     """The joints that move ``body`` (a Pinocchio joint index): its own, then its ancestors up to the root."""
     chain = []
