@@ -105,14 +105,19 @@ def test_payload_held_caps_the_payload_that_can_pass() -> None:
         assert bool(hn.links[j] + m * hn.per_kg[j] > room[j]) is over
 
 
-@pytest.mark.parametrize(("fraction", "cause"), [(0.1, "may be what refuses this set"),
-                                                 (0.3, "no bound can pass the holding check")])  # fmt: skip
-def test_certificate_tells_the_holding_checks_causes_apart(fraction: float, cause: str) -> None:
-    """On the Panda at 10 % payload the bounds refuse joint 2 (Proposition 7: 83.4 N·m against a room of 78.3) while
-    the plant that needs the most found needs 72.7: the note says the bounds refused it. At 30 % a plant needs more than the
-    room: the note says no bound can pass, and names the configuration."""
+@pytest.mark.parametrize(("shoulder", "fraction", "cause"), [(0.3, 0.15, "may be what refuses this set"),
+                                                             (None, 0.3, "no bound can pass the holding check")])  # fmt: skip
+def test_certificate_tells_the_holding_checks_causes_apart(shoulder: float | None, fraction: float, cause: str) -> None:
+    """The Panda with joint 2 kept within ±0.3 rad of upright, at 15 % payload: the bounds (which hold at every
+    configuration, the ranges ignored) refuse joint 2, while what a plant of the set needs inside these bounds is
+    far within the room: the note says the bounds refused it. At 30 % over the whole range a plant needs more than
+    the room: the note says no bound can pass, and names the configuration."""
     r = load_robot("panda")
     b = pb.JointBounds.from_robot(r, margin=0.05)
+    if shoulder is not None:
+        lo, hi = b.q_lower.copy(), b.q_upper.copy()
+        lo[1], hi[1] = -shoulder, shoulder
+        b = pb.JointBounds(lo, hi, b.dq_lower, b.dq_upper, r.joint_names)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=fraction * moving_mass(r))
     q0 = 0.5 * (b.q_lower + b.q_upper)
     cert = certify(r, b, u, lambda t: (q0, np.zeros(r.nv), np.zeros(r.nv)), q0, np.zeros(r.nv), 1e-3, duration=0.1)
@@ -143,7 +148,8 @@ def test_certificate_names_every_joint_without_a_velocity_bound() -> None:
 def test_subtree_bound_holds_for_every_plant_and_configuration(seed: int, dof: int, fraction: float) -> None:
     """Proposition 7 on generated chains (random axes and offsets, continuous joints too): no corner plant of the set
     (scales at their ends, the payload 0 or full at a corner of its box) exceeds it at any of 40 random
-    configurations over the whole circle, the ranges ignored as the proposition does."""
+    configurations over the whole circle, the ranges ignored as the proposition does; nor does the largest need
+    that :func:`holding_need`'s ascent finds over the circle, each exact for a plant of the set."""
     r = _generated(seed, dof)
     rng = np.random.default_rng(seed)
     u = Uncertainty.for_robot(r, scale=(0.8, 1.2), payload_mass=fraction * moving_mass(r))
@@ -152,19 +158,25 @@ def test_subtree_bound_holds_for_every_plant_and_configuration(seed: int, dof: i
     for _ in range(40):
         p = r.with_parameters(u.sample_plant(r, rng, corner=True))
         assert (np.abs(p.gravity(rng.uniform(-np.pi, np.pi, r.nv))) <= bound + 1e-9).all()
+    # where the search pushes each joint's need up, over the whole circle (the sharpest place for a bound to fail)
+    circle = pb.JointBounds(-np.pi * np.ones(r.nv), np.pi * np.ones(r.nv), -np.ones(r.nv), np.ones(r.nv))
+    hn = holding_need(r, u, circle, samples=64)
+    assert (hn.need <= bound * (1 + 1e-9) + 1e-9).all(), (hn.need, bound)
 
 
-@pytest.mark.parametrize("name", ["two_link", "ur3", "ur5", "ur10", "kinova", "z1", "so101", "double_pendulum"])
-def test_subtree_bound_is_within_one_percent_of_a_need_found(name: str) -> None:
-    """Measured tightness, kept: on these arms Proposition 7 is within 1 % of what a plant of the set needs at a
-    configuration the search found (so within 1 % of the true maximum), on the joint it loads most (at 10 %
-    payload, links ±2 %). Proposition 6 is 1–11 % above on the same joints."""
+@pytest.mark.parametrize(
+    "name", ["two_link", "panda", "ur3", "ur5", "ur10", "kinova", "xarm7", "z1", "so101", "double_pendulum"]
+)
+def test_subtree_bound_is_within_two_percent_of_a_need_found(name: str) -> None:
+    """Measured tightness, kept: on these arms Proposition 7 is within 2 % of what a plant of the set needs at a
+    configuration the search found (so within 2 % of the true maximum), on the joint it loads most (at 10 %
+    payload, links ±2 %). Proposition 6 is 1–20 % above on the same joints."""
     r = _robot(name)
     b = pb.JointBounds.from_robot(r, margin=0.05)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r))
     bound = subtree_bound(r, u)
     j = int(np.argmax(bound))
-    assert bound[j] <= 1.01 * holding_need(r, u, b, samples=256).need[j]
+    assert bound[j] <= 1.02 * holding_need(r, u, b, samples=256).need[j]
 
 
 def test_largest_payload_is_the_edge_of_the_holding_check() -> None:
@@ -173,7 +185,7 @@ def test_largest_payload_is_the_edge_of_the_holding_check() -> None:
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=1.0)
     room = 0.9 * r.effort_limit
     m = largest_payload(r, u, room)
-    assert 0.05 * moving_mass(r) < m < 0.1 * moving_mass(r)  # Proposition 6 alone: 4.8 %
+    assert 0.1 * moving_mass(r) < m < 0.15 * moving_mass(r)  # Proposition 6 alone: 4.8 %
     from dataclasses import replace
 
     assert (holding_bound(r, replace(u, payload_mass=m)) <= room).all()

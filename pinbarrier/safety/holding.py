@@ -6,8 +6,8 @@ the set needs to hold itself, from above and from below.
   * :func:`lever_bound` — Proposition 6, from lever arms (triangle inequality). Any arm. It lines every link up at
     once.
   * :func:`subtree_bound` — Proposition 7, from the leaves: the first moment of what each joint carries, its
-    distance from the axis bounded by a ball and a cylinder per joint. Revolute arms; within 1 % of the need found
-    on most arms of the campaign.
+    distance from the axis bounded by a ball, a cylinder and (chains) a profile of its axial and radial parts per
+    joint. Revolute arms; within 1.7 % of the need found on 15 of the campaign's 17 arms.
   :func:`largest_payload` is the payload at the check's edge.
 * :func:`holding_need` — a search, not a bound: configurations in the bounds where some plant of the set needs
   the most torque, that need computed *exactly* there (each link at the end of its scale range that adds to the
@@ -51,9 +51,10 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
     r"""Proposition 7: :math:`\bar g_i = g_0s_i\rho_i \ge |g_{p,i}(q)|` for every plant and every configuration,
     :math:`\rho_i` a bound on the distance from joint :math:`i`'s axis of the first moment :math:`S_i` of everything
     the joint carries, built from the leaves: each joint's set of :math:`S` (in its own frame) is bounded by a ball
-    (:math:`|S| \le B`) and a cylinder about its axis (radius :math:`\rho`, axial range :math:`[\zeta_{lo},
-    \zeta_{hi}]`); the parent's follows from the child's through the joint's placement, whatever the child's angle,
-    keeping the tighter of the two (``docs/theory.md`` §8.6). None if a joint is not revolute."""
+    (:math:`|S| \le B`), a cylinder about its axis (radius :math:`\rho`, axial range :math:`[\zeta_{lo},
+    \zeta_{hi}]`) and, on a chain, a profile (:func:`_profile`); the parent's follow from the child's through the
+    joint's placement, whatever the child's angle, keeping the tightest (``docs/theory.md`` §8.6). None if a joint
+    is not revolute."""
     if not revolute_chain(robot):
         return None
     model = robot.model
@@ -74,6 +75,8 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
     M_lo: dict[int, float] = {}
     M_hi: dict[int, float] = {}
     sets: dict[int, tuple[float, float, float, float]] = {}  # (zeta_lo, zeta_hi, rho, B) of S_k in frame k
+    chain = all(len(children[k]) <= 1 for k in range(1, nj))
+    profiles: dict[int, FloatArray] = {}  # chains: the upper hull of (axial, radial) of S_k (Proposition 7, profile)
     for k in range(nj - 1, 0, -1):  # Pinocchio numbers a child after its parent
         z, m_k, c_k = axis[k], model.inertias[k].mass, np.asarray(model.inertias[k].lever)
         own = [s * m_k * c_k for s in (s_lo, s_hi)]  # the body's own moment, each end of its scale
@@ -98,10 +101,87 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
         rc, nc, zlc, zhc = _extremes(z, [own] + [[x + u * tau for x in Mt for tau in zeta] for Mt, u, zeta in offsets])
         sets[k] = (max(zlb - ball, zlc - slack), min(zhb + ball, zhc + slack), min(rb + ball, rc + cyl),
                    min(nb + ball, nc + cyl))  # fmt: skip
+        if chain:
+            ch_data = None
+            if children[k]:
+                ch = children[k][0]
+                ch_data = (profiles[ch], offsets[0][0], offsets[0][1])
+            profiles[k] = _profile(z, own, ch_data)
+            sets[k] = (*sets[k][:2], min(sets[k][2], float(profiles[k][:, 1].max())), sets[k][3])
         M_lo[k] = s_lo * m_k + sum(M_lo[ch] for ch in children[k])
         M_hi[k] = s_hi * m_k + (m_max if k == L else 0.0) + sum(M_hi[ch] for ch in children[k])
     g0 = float(np.linalg.norm(model.gravity.linear))
     return g0 * gravity_factors(robot) * np.array([sets[k][2] for k in range(1, nj)])
+
+
+PROFILE_ANGLES = 256
+"""Angles at which :func:`_profile` turns a child's radial part (the rest of the circle is covered by padding)."""
+PROFILE_BINS = 512
+"""Axial bins to which :func:`_profile` reduces its points before the hull (each bin by a box that covers it)."""
+
+
+def _profile(
+    z: FloatArray, own: list[FloatArray], child: tuple[FloatArray, list[FloatArray], FloatArray] | None
+) -> FloatArray:
+    r"""The upper hull of the points :math:`(S\cdot z, |P_\perp S|)` that covers every first moment :math:`S` of a
+    joint (Proposition 7, profile form): ``own`` the vertices of everything but the child's turned moment, ``child``
+    the child's hull, its offset vertices :math:`M_{ch}t_{ch}` and axis :math:`u` in this frame. The child's radial
+    part turns through the whole circle: sampled at :data:`PROFILE_ANGLES` angles, each image padded by
+    :math:`\rho\,\Delta\varphi/2` both ways along the axis and outward (the image moves at most :math:`\rho` per
+    radian)."""
+    base = np.array(own, dtype=float)
+    if child is None:
+        X = base
+        pts = np.column_stack([X @ z, np.linalg.norm(X - np.outer(X @ z, z), axis=1)])
+    else:
+        hull, offsets, u = child
+        base = (base[:, None, :] + np.array(offsets)[None, :, :]).reshape(-1, 3)
+        e1 = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(u, e1)
+        phi = 2.0 * np.pi * np.arange(PROFILE_ANGLES) / PROFILE_ANGLES
+        E = np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2)  # unit vectors perpendicular to u
+        tau, rho = hull[:, 0], hull[:, 1]
+        # (hull vertex, base vertex, angle, 3): base + u tau + rho e
+        X = base[None, :, None, :] + (u * tau[:, None])[:, None, None, :] + rho[:, None, None, None] * E[None, None]
+        ax = X @ z
+        rad = np.linalg.norm(X - ax[..., None] * z, axis=-1)
+        pad = np.broadcast_to((rho * np.pi / PROFILE_ANGLES)[:, None, None], ax.shape)
+        pts = np.concatenate(
+            [np.column_stack([(ax - pad).ravel(), (rad + pad).ravel()]),
+             np.column_stack([(ax + pad).ravel(), (rad + pad).ravel()])]
+        )  # fmt: skip
+    return _upper_hull(pts)
+
+
+def _upper_hull(pts: FloatArray) -> FloatArray:
+    """Vertices, by increasing axial coordinate, of the upper hull of ``pts`` (n, 2): every point lies under the
+    polyline between the first and the last axial value. The points are first reduced to :data:`PROFILE_BINS` axial
+    bins, each replaced by its two upper corners (a box over its points: a cover, not an approximation)."""
+    lo, hi = float(pts[:, 0].min()), float(pts[:, 0].max())
+    if hi - lo > 0 and len(pts) > 2 * PROFILE_BINS:
+        width = (hi - lo) / PROFILE_BINS
+        idx = np.minimum(((pts[:, 0] - lo) / width).astype(np.int64), PROFILE_BINS - 1)
+        top = np.full(PROFILE_BINS, -np.inf)
+        np.maximum.at(top, idx, pts[:, 1])
+        used = np.flatnonzero(np.isfinite(top))
+        left = lo + used * width
+        pts = np.concatenate([np.column_stack([left, top[used]]), np.column_stack([left + width, top[used]])])
+    order = np.lexsort((-pts[:, 1], pts[:, 0]))  # by axial value, the highest first among equal ones
+    chain: list[tuple[float, float]] = []
+    last = None
+    for x, y in pts[order]:
+        if last is not None and x == last:  # a lower point at the same axial value: under the one kept
+            continue
+        last = x
+        while len(chain) >= 2:
+            (x0, y0), (x1, y1) = chain[-2], chain[-1]
+            if (x1 - x0) * (y - y0) - (y1 - y0) * (x - x0) >= 0:  # chain[-1] is not above the segment: drop it
+                chain.pop()
+            else:
+                break
+        chain.append((float(x), float(y)))
+    return np.array(chain)
 
 
 MAX_VERTICES = 4096
@@ -161,7 +241,7 @@ def largest_payload(robot: Robot, uncertainty: Uncertainty, room: ArrayLike, dig
         m_lo, m_hi = m_hi, 2.0 * m_hi
         if m_hi > 1e6:
             return float("inf")
-    for _ in range(40):
+    for _ in range(14):  # 2^-14 of the bracket, below the digits kept
         mid = 0.5 * (m_lo + m_hi)
         m_lo, m_hi = (mid, m_hi) if fits(mid) else (m_lo, mid)
     e = 10.0 ** (np.floor(np.log10(m_lo)) - digits + 1) if m_lo > 0 else 1.0
