@@ -156,10 +156,11 @@ def certify(
         return Certificate(False, tuple(findings), (), nothing, None, None, time.perf_counter() - t_start)
     # 2. holding
     gbar = holding_bound(robot, u)
-    links = holding_bound(robot, replace(u, payload_mass=0.0))
     eff = robot.effort_limit
     rooms = (1.0 - effort_margin) * eff
-    m_ok = largest_payload(robot, u, rooms) if (gbar > rooms).any() else u.payload_mass  # rounded down: it passes
+    refused = bool((gbar > rooms).any())  # the remedy's numbers only then (each bound takes up to 0.1 s)
+    links = holding_bound(robot, replace(u, payload_mass=0.0)) if refused else gbar
+    m_ok = largest_payload(robot, u, rooms) if refused else u.payload_mass  # rounded down: it passes
     for j in range(robot.nv):
         room = rooms[j]
         if gbar[j] > room:
