@@ -1262,3 +1262,33 @@ def test_a_one_joint_arm_needs_no_kernels_of_its_own() -> None:
         f.write(random_arm_urdf(np.random.default_rng(3), 1, kinds=("revolute",)))
     step(pb.Robot.from_urdf(f.name))
     assert set(filter_kernel.signatures) == before
+
+
+_NO_EFFORT = """<robot name="no_effort"><link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.2 0 0"/><mass value="0.5"/><inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.005"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="0" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.4 0 0"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="0" velocity="2"/></joint>
+</robot>"""
+
+
+def test_certificate_says_when_a_joint_has_no_effort_limit(tmp_path: Path) -> None:
+    """A URDF whose effort limits are 0 (read as none): the certificate says that the design's acceleration scale there is a choice and
+    that no torque is bounded, and a braking finding on such a joint does not speak of an effort."""
+    import warnings
+
+    urdf = tmp_path / "no_effort.urdf"
+    urdf.write_text(_NO_EFFORT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pb.PinbarrierWarning)  # "effort 0 read as no limit"
+        r = pb.Robot.from_urdf(urdf)
+    assert not np.isfinite(r.effort_limit).any()
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    q0 = 0.5 * (b.q_lower + b.q_upper)
+    for payload, braking in ((0.0, False), (5.0, True)):
+        u = Uncertainty.for_robot(r, scale=(0.5, 1.5), payload_mass=payload)
+        cert = certify(r, b, u, lambda t: (q0, 0 * q0, 0 * q0), q0, 0 * q0, 1e-3, duration=0.1)
+        assert any("no effort limit" in n and "'j1', 'j2'" in n for n in cert.notes), cert.notes
+        findings = [f for f in cert.findings if f.check == "braking"]
+        assert bool(findings) is braking
+        assert all("no effort limit" in f.message and "effort-feasible" not in f.message for f in findings)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
-from .design import Design
+from .design import UNLIMITED_ACCEL, Design
 from .filter import SafetyFilter
 from .holding import holding_bound, holding_need, largest_payload, payload_held
 from .uncertainty import Uncertainty
@@ -181,14 +181,26 @@ def certify(
     # 3. braking (design)
     sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)
     d = sf.design
+    unlimited = [names[j] for j in range(robot.nv) if not np.isfinite(eff[j])]
     for j in range(robot.nv):
         if not d.margin[j] > 0:
+            box = (
+                (f"the design's acceleration box (no effort limit: its scale is a choice, {UNLIMITED_ACCEL:g} rad/s²)")
+                if not np.isfinite(eff[j])
+                else "the effort-feasible acceleration"
+            )
             findings.append(
                 Finding("braking", names[j], None, float(d.margin[j]), 0.0,
-                        f"over the design states the acceleration error bound exceeds the effort-feasible acceleration by "
+                        f"over the design states the acceleration error bound exceeds {box} by "
                         f"{-d.margin[j]:.4g} rad/s² (no braking deceleration b > 0 is left)",
                         "see the remedies below (smaller payload, narrower scale range, lower velocity bounds, smaller push)")
             )  # fmt: skip
+    if unlimited:  # Proposition 5 cannot bound their torque, and the box the design searches has no actuator behind it
+        notes.append(
+            f"{', '.join(map(repr, unlimited))} {'has' if len(unlimited) == 1 else 'have'} no effort limit (the URDF's "
+            f"<limit effort> is missing or 0): the design takes an acceleration scale of {UNLIMITED_ACCEL:g} rad/s² "
+            "there, and no torque is bounded; give the actuators' effort limits for a certificate about the real arm"
+        )
     # 4. start
     q0, dq0 = np.asarray(q0, dtype=float), np.asarray(dq0, dtype=float)
     eq, ev = u.q_error, u.dq_error
@@ -343,10 +355,12 @@ def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
             "effort); declare a smaller payload or scale range, lower velocity bounds, or the real arm's rotor "
             "inertia (armature)"
         )
+    share = (  # (a share of an effort limit means nothing on an arm that declares none)
+        f" (using up to {x.effort_share:.0%} of an effort limit)" if np.isfinite(sf.robot.effort_limit).any() else ""
+    )
     return (
         f"with the errors of {plants} sampled plants computed exactly (not bounded), a braking box exists at every "
-        f"design state (using up to {x.effort_share:.0%} of an effort limit): the bounds' conservatism fails this set, "
-        "not the arm"
+        f"design state{share}: the bounds' conservatism fails this set, not the arm"
     )
 
 

@@ -28,7 +28,8 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 DRIFT_SAFETY_FACTOR = 2.0
-_UNLIMITED_ACCEL = 50.0  # rad/s²: acceleration box of a joint without an effort limit
+UNLIMITED_ACCEL = 50.0
+"""Acceleration scale (rad/s²) of the design box for a joint without an effort limit: a choice, not an actuator's."""
 
 
 class Design(NamedTuple):
@@ -163,7 +164,7 @@ def _compute_design(
     """:func:`choose_design` without the cache."""
     robot = plant_set.robot
     M0 = robot.mass_matrix(robot.neutral())
-    a_ref = np.where(np.isfinite(robot.effort_limit), robot.effort_limit / np.diag(M0), _UNLIMITED_ACCEL)
+    a_ref = np.where(np.isfinite(robot.effort_limit), robot.effort_limit / np.diag(M0), UNLIMITED_ACCEL)
     q_s, v_s = design_states(bounds, samples, seed)
     theta_c = plant_set.theta_center
     # the bounds at each design state do not depend on the box: built once
