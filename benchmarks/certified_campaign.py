@@ -53,11 +53,12 @@ ARM_NAMES = (
     "pb:kuka_iiwa/model.urdf", "pb:xarm/xarm6_robot.urdf", "pb:franka_panda/panda.urdf",
     "random:4", "random:5", "random:6",
 )  # fmt: skip
-# Arms with rotor inertia (``--arms panda+rotor ur5+rotor``; not in the default campaign): the URDFs declare none,
-# and 0.1 kg m² on every joint is what MuJoCo Menagerie's models of these arms declare
-# (franka_emika_panda/panda.xml and universal_robots_ur5e/ur5e.xml, the UR5e standing in for the UR5: a modelling
-# value, not a manufacturer's). Their trials are drawn as their base arm's.
-ROTOR = {"panda+rotor": ("panda", 0.1), "ur5+rotor": ("ur5", 0.1)}
+# Arms with rotor inertia (``--arms panda+rotor ur5+rotor ur10+rotor``; not in the default campaign): the URDFs
+# declare none, and 0.1 kg m² on every joint is what MuJoCo Menagerie's models of these arms declare
+# (franka_emika_panda/panda.xml, universal_robots_ur5e/ur5e.xml and universal_robots_ur10e/ur10e.xml, the e-series
+# standing in for the UR5 and UR10: a modelling value, not a manufacturer's). Their trials are drawn as their base
+# arm's.
+ROTOR = {"panda+rotor": ("panda", 0.1), "ur5+rotor": ("ur5", 0.1), "ur10+rotor": ("ur10", 0.1)}
 # kept for --timing: (scale half-width, velocity fraction)
 ARMS = {"two_link": (0.1, 0.5), "panda": (0.02, 0.5), "ur5": (0.02, 0.5), "ur3": (0.05, 0.5), "ur10": (0.05, 0.5)}
 PAYLOADS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.0)  # fractions of the moving mass, largest first
