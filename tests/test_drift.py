@@ -13,7 +13,8 @@ import pinbarrier as pb
 from pinbarrier.campaign.arms import random_arm_urdf
 from pinbarrier.errors import ConfigError
 from pinbarrier.safety import SafetyFilter, Uncertainty, moving_mass
-from pinbarrier.safety.drift import derivative_bounds, proved_drift, revolute_chain
+from pinbarrier.safety.drift import derivative_bounds, proved_drift
+from pinbarrier.safety.levers import revolute_chain
 from pinbarrier.safety.loop import run_loop
 from pinbarrier.safety.plant_set import drift_box
 

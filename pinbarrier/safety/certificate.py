@@ -315,7 +315,7 @@ def _holding_cause(
     robot: Robot, bounds: JointBounds, u: Uncertainty, rooms: FloatArray, gbar: FloatArray
 ) -> str | None:
     """Which cause failed the holding check (:func:`~.holding.holding_need`, a search whose needs are exact): a
-    plant of the set that needs more than the room (no bound can pass), or only Proposition 6's conservatism."""
+    plant of the set that needs more than the room (no bound can pass), or only the bounds' conservatism."""
     hn = holding_need(robot, u, bounds)
     if hn is None:
         return None
@@ -336,8 +336,9 @@ def _holding_cause(
     found = ", ".join(f"{names[j]!r} {hn.need[j]:.4g} of {rooms[j]:.4g} N·m (bound {gbar[j]:.4g})" for j in failed)
     return (
         f"the largest holding torque a search found for a plant of the set is within the room on every refused joint "
-        f"({found}): Proposition 6's lever-arm bound may be what refuses this set, not the arm (a search, not a bound: "
-        "it may have missed a configuration that needs more)"
+        f"({found}): the bounds (Propositions 6–7, which hold at every configuration and ignore the joints' ranges) "
+        "may be what refuses this set, not the arm (a search, not a bound: it may have missed a configuration that "
+        "needs more)"
     )
 
 

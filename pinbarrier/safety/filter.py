@@ -33,7 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import jit
 from .design import BRAKE, Design, choose_design
-from .drift import DriftConstants, derivative_bounds, proved_drift, revolute_chain
+from .drift import DriftConstants, derivative_bounds, proved_drift
+from .levers import revolute_chain
 from .plant_set import (
     ModelAtState,
     PlantSet,
