@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .design import position_box
 from .levers import gravity_factors, lever_arms, moving_joints, revolute_chain, vertical_joints
 
 if TYPE_CHECKING:
@@ -70,8 +71,7 @@ def subtree_bound(robot: Robot, uncertainty: Uncertainty) -> FloatArray | None:
         children[model.parents[k]].append(k)
     s_lo, s_hi = float(uncertainty.scale[0]), float(uncertainty.scale[1])
     m_max, L = float(uncertainty.payload_mass), uncertainty.payload_body + 1
-    lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
-    corners = [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]
+    corners = uncertainty.com_corners()
     M_lo: dict[int, float] = {}
     M_hi: dict[int, float] = {}
     sets: dict[int, tuple[float, float, float, float]] = {}  # (zeta_lo, zeta_hi, rho, B) of S_k in frame k
@@ -274,8 +274,7 @@ class _Points:
         model, n = robot.model, robot.nv
         self.robot, self.n, self.data = robot, n, model.createData()
         self.g = np.asarray(model.gravity.linear, dtype=float)
-        lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
-        corners = np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
+        corners = uncertainty.com_corners()
         # points: the n bodies' centres of mass (mass m_l), then the payload box's 8 corners (1 kg) on its body
         self.body = np.concatenate([np.arange(n), np.full(8, uncertainty.payload_body)])
         self.local = np.vstack([[model.inertias[b + 1].lever for b in range(n)], corners])
@@ -333,8 +332,6 @@ def holding_need(
     joint. A search (it may miss the maximum); each need it reports is exact. None if a joint is not revolute."""
     if not revolute_chain(robot):
         return None
-    from .design import position_box
-
     pts = _Points(robot, uncertainty)
     n = robot.nv
     ql, qu = position_box(bounds)

@@ -30,7 +30,7 @@ def lever_arms(robot: Robot, uncertainty: Uncertainty) -> tuple[FloatArray, Floa
         max(abs(float(robot.lower[k - 1])), abs(float(robot.upper[k - 1]))) if joint_kind(model, k) == "P" else 0.0
         for k in range(1, model.njoints)
     ]
-    corner = max(np.linalg.norm(np.asarray(c)) for c in _corners(uncertainty))
+    corner = float(np.linalg.norm(uncertainty.com_corners(), axis=1).max())
     for body in range(1, model.njoints):
         dist = 0.0
         chain = []
@@ -103,9 +103,3 @@ def moving_joints(model: Any, body: int) -> list[int]:
 def joint_kind(model: Any, k: int) -> str:
     """``"R"`` (revolute, continuous included), ``"P"`` (prismatic) or another letter, for joint ``k`` of the model."""
     return str(model.joints[k].shortname().replace("JointModel", ""))[:1]
-
-
-def _corners(u: Uncertainty) -> list[FloatArray]:
-    """The eight corners of the payload's centre box."""
-    lo, hi = np.asarray(u.com_lower), np.asarray(u.com_upper)
-    return [np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)]

@@ -432,7 +432,7 @@ class PlantSet:
         self.theta_center = uncertainty.center_theta(robot)
         self.center_robot = robot.with_parameters(self.theta_center)
         lo, hi = np.asarray(uncertainty.com_lower), np.asarray(uncertainty.com_upper)
-        self._corners = np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
+        self._corners = uncertainty.com_corners()
         self._push = np.asarray(uncertainty.push, dtype=float)
         self._zero = np.zeros(robot.nv)
         self._c0 = 0.5 * (lo + hi)  # the payload's box centre, where the set's centre model puts half the payload

@@ -52,7 +52,7 @@ def sampled_braking(
     robot, u = plant_set.robot, plant_set.uncertainty
     rng = np.random.default_rng(seed)
     thetas = [u.sample_plant(robot, rng, corner=k % 2 == 0) for k in range(plants)]
-    effort = np.where(np.isfinite(robot.effort_limit), robot.effort_limit, np.inf)
+    effort = robot.effort_limit  # inf where none is declared
     n = robot.nv
     fits, leaves = dict.fromkeys(factors, 0), dict.fromkeys(factors, 0)
     share = dict.fromkeys(factors, 0.0)

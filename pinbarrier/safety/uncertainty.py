@@ -168,6 +168,11 @@ class Uncertainty:
         }
 
     # ------------------------------------------------------------------ derived
+    def com_corners(self) -> FloatArray:
+        """The eight corners of the payload's centre box, (8, 3)."""
+        lo, hi = np.asarray(self.com_lower, dtype=float), np.asarray(self.com_upper, dtype=float)
+        return np.array([np.where(np.array(bits) == 1, hi, lo) for bits in np.ndindex(2, 2, 2)], dtype=float)
+
     @property
     def payload_body(self) -> int:
         """0-based body index of the payload's link (Pinocchio joint id − 1)."""
