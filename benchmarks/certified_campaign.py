@@ -61,7 +61,9 @@ ARM_NAMES = (
 ROTOR = {"panda+rotor": ("panda", 0.1), "ur5+rotor": ("ur5", 0.1), "ur10+rotor": ("ur10", 0.1)}
 # kept for --timing: (scale half-width, velocity fraction)
 ARMS = {"two_link": (0.1, 0.5), "panda": (0.02, 0.5), "ur5": (0.02, 0.5), "ur3": (0.05, 0.5), "ur10": (0.05, 0.5)}
-PAYLOADS = (0.2, 0.1, 0.05, 0.02, 0.01, 0.005, 0.0)  # fractions of the moving mass, largest first
+# fractions of the moving mass, largest first; 1 % steps up to 10 % since v10 (the braking margin is not monotone
+# in the payload, and v9's grid 0.05, 0.1 left UR5's 6-9 % and random:4's 6-9 % untried)
+PAYLOADS = (0.2, 0.15, 0.1, 0.09, 0.08, 0.07, 0.06, 0.05, 0.04, 0.03, 0.02, 0.015, 0.01, 0.0075, 0.005, 0.0025, 0.0)
 SCALES = (0.1, 0.05, 0.02)
 PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limit; sensor errors (rad, rad/s)
 PUSHES = (PUSH, 0.0)
@@ -426,20 +428,23 @@ FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)  # --sampled: the sampled errors times each
 def sampled_least_box(name: str, frac: float, w: float = 0.02, plants: int = 200) -> dict[str, Any]:
     """:func:`pinbarrier.safety.sampled.sampled_braking` for one arm: links ±w, a payload of ``frac`` of the moving
     mass, no push, the campaign's bounds, each of :data:`FACTORS` on the sampled errors."""
-    from pinbarrier.safety.sampled import sampled_braking
+    from pinbarrier.safety.sampled import one_torque_braking, sampled_braking
 
     r = load(name)
     sf = SafetyFilter(r, campaign_bounds(r), declared(r, w, frac, 0.0), T)
     out = sampled_braking(sf.plant_set, sf.bounds, plants, FACTORS)
+    one = one_torque_braking(sf.plant_set, sf.bounds, plants)
     return {"arm": name, "payload": frac, "links": w, "states": out[0].states, "fits": {x.factor: x.fits for x in out},
-            "leaves": out[0].leaves, "worst_effort_share": out[0].effort_share, "margin": float(sf.design.margin.min())}  # fmt: skip
+            "leaves": out[0].leaves, "worst_effort_share": out[0].effort_share, "margin": float(sf.design.margin.min()),
+            "one_torque": one.braked, "one_torque_decel": one.deceleration}  # fmt: skip
 
 
 def sampled_table(names: list[str], fractions: list[float]) -> str:
     """:func:`sampled_least_box` for each arm and payload, as a markdown table."""
     rows = ["| arm | payload (of moving mass) | design states whose sampled least box fits the effort, leaves it | largest effort "
             "share of those boxes (Proposition 5) | largest factor on the sampled errors that still fits at every "
-            "state | the certificate's smallest braking margin [rad/s²] |", "|---|---|---|---|---|---|"]  # fmt: skip
+            "state | one torque brakes every joint (design states) | its least common deceleration [rad/s²] | the "
+            "certificate's smallest braking margin [rad/s²] |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for name in names:
         for frac in fractions:
             x = sampled_least_box(name, frac)
@@ -447,7 +452,8 @@ def sampled_table(names: list[str], fractions: list[float]) -> str:
             share = f"{x['worst_effort_share']:.2f}" if fits[1.0] else "–"
             factor = max((k for k in FACTORS if fits[k] == n), default=None)
             rows.append(f"| {name} | {frac:.0%} | {fits[1.0]} of {n}, {x['leaves']} | {share} | "
-                        f"{'none' if factor is None else f'{factor:g}'} | {x['margin']:.3g} |")  # fmt: skip
+                        f"{'none' if factor is None else f'{factor:g}'} | {x['one_torque']} of {n} | "
+                        f"{x['one_torque_decel']:.3g} | {x['margin']:.3g} |")  # fmt: skip
             print(rows[-1], flush=True)
     return "\n".join(rows)
 
@@ -568,7 +574,7 @@ def main() -> None:
     ap.add_argument("--holding", action="store_true", help="only print what gravity allows each arm, from both sides")
     ap.add_argument(
         "--sampled", nargs="*", type=float, metavar="FRACTION",
-        help="only print the least braking box with sampled errors (default payloads 0.05 0.1 of the moving mass)",
+        help="only print the least braking box with sampled errors, and what one torque per design state does (default payloads 0.05 0.1 of the moving mass)",
     )  # fmt: skip
     args = ap.parse_args()
     if args.sampled is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -1224,10 +1225,17 @@ def test_a_passed_braking_check_has_a_sampled_braking_box(name: str, frac: float
 
 
 def test_certificate_tells_the_braking_checks_causes_apart() -> None:
-    """A failed braking check comes with its cause: on UR10 at 10 % payload even the sampled plants' exact errors
-    leave no braking box within the effort limits (no bound can pass), on UR5 at 10 % they do (the bounds'
-    conservatism fails it)."""
-    for name, verdict in (("ur10", "no bound can pass the braking check"), ("ur5", "the bounds' conservatism")):
+    """A failed braking check comes with its cause. At 10 % payload: on UR5 the sampled plants' exact errors leave a
+    braking box within the effort limits (the bounds' conservatism fails it); on UR10 they leave none (no bound can
+    pass), yet one torque per design state brakes every joint (the check's box is the limit, not the arm); on xArm7
+    not even one torque does at some design states (no layer that stops every joint at once can pass). The payload
+    remedy is found by bisection, and a design with it passes the braking check."""
+    verdicts = {
+        "ur10": ("no bound can pass the braking check", "the limit is the check's box"),
+        "xarm7": ("nor does any torque within the effort limits",),
+        "ur5": ("the bounds' conservatism",),
+    }
+    for name, expected in verdicts.items():
         r = robot(name)
         b = pb.JointBounds.from_robot(r, margin=0.05)
         b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
@@ -1239,7 +1247,13 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         q0, dq0, _ = desired(0.0)
         cert = certify(r, b, u, desired, q0, dq0, 1e-3)
         assert not cert.ok and any(f.check == "braking" for f in cert.findings)
-        assert any(verdict in note for note in cert.notes), cert.notes
+        for verdict in expected:
+            assert any(verdict in note for note in cert.notes), (name, cert.notes)
+        if name == "ur5":  # 5 % passes (the campaign's set), so the bisection's first midpoint keeps it
+            (note,) = [n for n in cert.notes if n.startswith("a payload of ")]
+            m = float(note.split()[3])
+            assert 0.05 * moving_mass(r) <= m < u.payload_mass
+            assert (SafetyFilter(r, b, replace(u, payload_mass=m), 1e-3).design.margin > 0).all()
 
 
 def test_a_one_joint_arm_needs_no_kernels_of_its_own() -> None:
@@ -1292,3 +1306,31 @@ def test_certificate_says_when_a_joint_has_no_effort_limit(tmp_path: Path) -> No
         findings = [f for f in cert.findings if f.check == "braking"]
         assert bool(findings) is braking
         assert all("no effort limit" in f.message and "effort-feasible" not in f.message for f in findings)
+
+
+def test_one_torque_braking_solves_its_linear_program() -> None:
+    """:func:`one_torque_braking`'s common deceleration is the best a single torque of the effort box does on the
+    sampled plants: on the 2-link arm, against a 201 × 201 grid of torques evaluated exactly on the same plants at
+    the same design states, it is at least the grid's best at the worst state (a linear program's optimum), close
+    to it (the grid is fine), and reported at that state."""
+    from pinbarrier.safety.sampled import _sampled_states, one_torque_braking
+
+    r = robot("two_link")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    u = Uncertainty.for_robot(r, scale=(0.9, 1.1), payload_mass=0.3 * moving_mass(r), pickup=True)
+    ps = PlantSet(r, u)
+    one = one_torque_braking(ps, b, plants=30, samples=6)
+    assert one.states == 6 and 0 <= one.braked <= 6 and np.isfinite(one.deceleration)
+    grid = np.stack(np.meshgrid(*[np.linspace(-e, e, 201) for e in r.effort_limit]), -1).reshape(-1, r.nv)
+    best = []
+    for _, v, _, _, models in _sampled_states(ps, b, 30, 6, 0):
+        sign = np.where(v >= 0, 1.0, -1.0)
+        worst = np.full(len(grid), np.inf)
+        for M_p, h_p in models:  # each grid torque's common deceleration on these plants
+            a = np.linalg.solve(M_p, (grid - h_p).T).T
+            worst = np.minimum(worst, (-sign * a).min(axis=1))
+        best.append(worst.max())
+    assert one.deceleration >= min(best) - 1e-9
+    assert one.deceleration <= min(best) + 0.05 * abs(min(best)) + 1.0
+    assert one.state == int(np.argmin(best))
+    assert one.braked == sum(x > 0 for x in best) or abs(min(best)) < 1.0

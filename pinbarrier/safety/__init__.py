@@ -8,7 +8,7 @@ from .design import Design, choose_design
 from .filter import FilterStep, SafetyFilter
 from .holding import HoldingNeed, holding_bound, holding_need
 from .plant_set import PlantSet
-from .sampled import SampledBraking, sampled_braking
+from .sampled import OneTorque, SampledBraking, one_torque_braking, sampled_braking
 from .uncertainty import Uncertainty, moving_mass
 from .viability import AccelerationBox, acceleration_box
 
@@ -19,6 +19,7 @@ __all__ = [
     "FilterStep",
     "Finding",
     "HoldingNeed",
+    "OneTorque",
     "PlantSet",
     "SafetyFilter",
     "SampledBraking",
@@ -29,6 +30,7 @@ __all__ = [
     "holding_bound",
     "holding_need",
     "moving_mass",
+    "one_torque_braking",
     "require_certificate",
     "sampled_braking",
 ]

@@ -35,8 +35,8 @@ from ..bounds import JointBounds
 from ..errors import BoundsError, NotCertifiedError
 from .design import UNLIMITED_ACCEL, Design
 from .filter import SafetyFilter
-from .holding import holding_bound, holding_need, largest_payload, payload_held
-from .uncertainty import Uncertainty
+from .holding import bisect_down, holding_bound, holding_need, largest_payload, payload_held
+from .uncertainty import Uncertainty, moving_mass
 from .viability import viable
 
 if TYPE_CHECKING:
@@ -343,18 +343,33 @@ def _holding_cause(
 
 
 def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
-    """Which of the braking check's two causes failed it: the bounds' conservatism, or the check itself on this arm
-    (:func:`~.sampled.sampled_braking`: the least braking box with sampled plants' exact errors)."""
-    from .sampled import sampled_braking
+    """Which cause failed the braking check, from the sampled plants' exact errors (:mod:`.sampled`): the bounds'
+    conservatism (a braking box exists), the check's box itself (no box, but one torque per design state brakes every
+    joint: :func:`~.sampled.one_torque_braking`), or the arm at its effort limits (not even one torque does)."""
+    from .sampled import one_torque_braking, sampled_braking
 
     (x,) = sampled_braking(sf.plant_set, sf.bounds, plants)
+    names = sf.robot.joint_names
     if x.leaves:
-        return (
+        box = (
             f"no bound can pass the braking check for this set: with the errors of {plants} sampled plants computed "
             f"exactly (not bounded), no braking box within the effort limits exists at {x.leaves} of {x.states} "
-            f"design states (the first is state {x.state}, where joint {sf.robot.joint_names[x.joint]!r} runs out of "
-            "effort); declare a smaller payload or scale range, lower velocity bounds, or the real arm's rotor "
-            "inertia (armature)"
+            f"design states (the first is state {x.state}, where joint {names[x.joint]!r} runs out of effort)"
+        )
+        one = one_torque_braking(sf.plant_set, sf.bounds, plants)
+        if one.braked < one.states:
+            return (
+                f"{box}; nor does any torque within the effort limits decelerate every joint against its velocity on "
+                f"every sampled plant at {one.states - one.braked} of them (at state {one.state} the best common "
+                f"deceleration is {one.deceleration:.3g} rad/s²): no layer that must be able to stop every joint at "
+                "once from every state of the bounds can pass this set; declare a smaller payload or scale range, or "
+                "the real arm's rotor inertia (armature)"
+            )
+        return (
+            f"{box}; yet at every design state one torque within the effort limits decelerates every joint against "
+            f"its velocity on every sampled plant (by at least {one.deceleration:.3g} rad/s²): the limit is the check's "
+            "box (every command of one box, each joint braking both ways), not the arm; with this layer, declare a "
+            "smaller payload or scale range, lower velocity bounds, or the real arm's rotor inertia (armature)"
         )
     share = (  # (a share of an effort limit means nothing on an arm that declares none)
         f" (using up to {x.effort_share:.0%} of an effort limit)" if np.isfinite(sf.robot.effort_limit).any() else ""
@@ -379,11 +394,14 @@ def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> li
         if passes(b2, u):
             out.append(f"velocity bounds × {f} would pass the braking check")
             break
-    if u.payload_mass > 0:
-        for f in (0.5, 0.25, 0.1, 0.0):
-            if passes(bounds, replace(u, payload_mass=f * u.payload_mass)):
-                out.append(f"a payload of at most {f * u.payload_mass:.3g} kg would pass the braking check")
-                break
+    if u.payload_mass > 0 and passes(bounds, replace(u, payload_mass=0.0)):
+
+        def carries(m: float) -> bool:
+            return passes(bounds, replace(u, payload_mass=m))
+
+        m = bisect_down(carries, 0.0, u.payload_mass, monotone=False)  # about 15 designs of 0.05-0.2 s each
+        out.append(f"a payload of {m:.3g} kg would pass the braking check (found by bisection below the declared "
+                   f"{u.payload_mass:.3g} kg, of {moving_mass(robot):.3g} kg moving)")  # fmt: skip
     s_lo, s_hi = u.scale
     for f in (0.5, 0.25, 0.1):
         uu = replace(u, scale=(1 - f * (1 - s_lo), 1 + f * (s_hi - 1)))

@@ -19,6 +19,7 @@ the set needs to hold itself, from above and from below.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -241,11 +242,22 @@ def largest_payload(robot: Robot, uncertainty: Uncertainty, room: ArrayLike, dig
         m_lo, m_hi = m_hi, 2.0 * m_hi
         if m_hi > 1e6:
             return float("inf")
-    for _ in range(14):  # 2^-14 of the bracket, below the digits kept
-        mid = 0.5 * (m_lo + m_hi)
-        m_lo, m_hi = (mid, m_hi) if fits(mid) else (m_lo, mid)
-    e = 10.0 ** (np.floor(np.log10(m_lo)) - digits + 1) if m_lo > 0 else 1.0
-    return float(np.floor(m_lo / e) * e)
+    return bisect_down(fits, m_lo, m_hi, digits)
+
+
+def bisect_down(
+    fits: Callable[[float], bool], lo: float, hi: float, digits: int = 3, steps: int = 14, monotone: bool = True
+) -> float:
+    """A value in ``[lo, hi)`` that ``fits``, from ``lo`` (which must fit) by bisection toward ``hi`` (which need
+    not), rounded down to ``digits`` significant digits. Where ``fits`` is monotone (holding) it is the largest to
+    those digits; otherwise (braking, not known to be monotone) one that fits: the rounded value is checked again,
+    and the unrounded one kept if it fails."""
+    for _ in range(steps):  # 2^-14 of the bracket, below the digits kept
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    e = 10.0 ** (np.floor(np.log10(lo)) - digits + 1) if lo > 0 else 1.0
+    down = float(np.floor(lo / e) * e)
+    return down if monotone or down == lo or fits(down) else lo
 
 
 ASCENT_STEPS = 40

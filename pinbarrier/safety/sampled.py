@@ -10,17 +10,28 @@ sampled plants. A sound bound's need is at least this one at every :math:`m` and
 every box the check can accept is at least this least box (drift and sensor errors, left out here, only add to it):
 where it leaves the effort limits, no bound passes the check. This is a measurement over sampled plants, not a
 bound; it tells a failed check's two causes apart (the bounds' conservatism, or the check itself).
+
+:func:`one_torque_braking` asks the question without the box: whether one torque per design state decelerates
+every joint on every sampled plant (a linear program). Where it does and the box does not, the check's box
+formulation, not the arm, is the limit; where it does not, no layer that must be able to stop every joint at once
+can pass.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from scipy.optimize import linprog
 
 if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
     from ..bounds import JointBounds
     from .plant_set import PlantSet
+
+    FloatArray = NDArray[np.float64]
 
 
 class SampledBraking(NamedTuple):
@@ -47,23 +58,15 @@ def sampled_braking(
     """The least braking box of the design's check with the errors of ``plants`` sampled plants of the set (half at
     corners) computed exactly, at the design's ``samples`` states (:func:`~.design.design_states`), for each factor
     on those errors (module docstring)."""
-    from .design import design_states
-
-    robot, u = plant_set.robot, plant_set.uncertainty
-    rng = np.random.default_rng(seed)
-    thetas = [u.sample_plant(robot, rng, corner=k % 2 == 0) for k in range(plants)]
+    robot = plant_set.robot
     effort = robot.effort_limit  # inf where none is declared
     n = robot.nv
     fits, leaves = dict.fromkeys(factors, 0), dict.fromkeys(factors, 0)
     share = dict.fromkeys(factors, 0.0)
     first: dict[float, tuple[int, int]] = dict.fromkeys(factors, (-1, -1))
-    q_s, v_s = design_states(bounds, samples, seed)
-    for s, (q, v) in enumerate(zip(q_s, v_s, strict=True)):
-        terms = plant_set.terms(q, v)
-        M_c, h_c = plant_set.model(terms, plant_set.theta_center)
+    for s, (_, _, M_c, h_c, models) in enumerate(_sampled_states(plant_set, bounds, plants, samples, seed)):
         E, c = np.empty((plants, n, n)), np.empty((plants, n))
-        for p, th in enumerate(thetas):  # each plant's M_p, h_p from the shared regressor pieces (exact)
-            M_p, h_p = plant_set.model(terms, th)
+        for p, (M_p, h_p) in enumerate(models):
             N_p = np.linalg.inv(M_p)
             E[p], c[p] = N_p @ (M_c - M_p), np.abs(N_p @ (h_c - h_p))
         own = 1.0 + np.diagonal(E, axis1=1, axis2=2)  # how much of a joint's own command still acts on it
@@ -85,3 +88,63 @@ def sampled_braking(
                     break
                 m = new
     return tuple(SampledBraking(k, samples, fits[k], leaves[k], share[k], *first[k]) for k in factors)
+
+
+class OneTorque(NamedTuple):
+    """:func:`one_torque_braking`: what a single torque per design state can do on the sampled plants."""
+
+    states: int  # design states
+    braked: int  # where one torque within the effort limits decelerates every joint on every sampled plant
+    deceleration: float  # the smallest over the states of the largest such common deceleration (rad/s²; <= 0: none)
+    state: int  # the design state where it is smallest
+
+
+def one_torque_braking(
+    plant_set: PlantSet, bounds: JointBounds, plants: int = 200, samples: int = 24, seed: int = 0
+) -> OneTorque:
+    r"""Whether *any* torque can brake every joint at once at the design states, on sampled plants (their exact
+    accelerations): at each state the largest :math:`t` such that one torque :math:`|\tau| \le \tau_{\max}` gives
+    every sampled plant :math:`\mathrm{sign}(\dot q_j)\,a_{p,j} \le -t` on every joint (a linear program in
+    :math:`(\tau, t)`, :math:`a_p = M_p^{-1}(\tau - h_p)`). Where :math:`t \le 0`, no torque decelerates every joint
+    for every sampled plant: no layer that must be able to stop every joint at once passes that state, however it is
+    built. Where :math:`t > 0` but :func:`sampled_braking` finds no box, the limit is the braking check's box (every
+    command of one box, each joint braking both ways), not the arm. A measurement over sampled plants, not a bound."""
+    effort = plant_set.robot.effort_limit
+    limits = [(-e, e) if np.isfinite(e) else (None, None) for e in effort]
+    worst, where, braked, count = np.inf, -1, 0, 0
+    for s, (_, v, _, _, models) in enumerate(_sampled_states(plant_set, bounds, plants, samples, seed)):
+        count += 1
+        sign = np.where(v >= 0, 1.0, -1.0)
+        rows, rhs = [], []
+        for M_p, h_p in models:  # sign_j (N_p tau)_j + t <= sign_j (N_p h_p)_j
+            N_p = np.linalg.inv(M_p)
+            rows.append(np.hstack([sign[:, None] * N_p, np.ones((len(v), 1))]))
+            rhs.append(sign * (N_p @ h_p))
+        cost = np.zeros(len(v) + 1)
+        cost[-1] = -1.0  # maximise t
+        lp = linprog(
+            cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), bounds=[*limits, (None, None)], method="highs"
+        )
+        t = float(-lp.fun) if lp.status == 0 else (np.inf if lp.status == 3 else -np.inf)  # 3: unbounded, 2: none
+        braked += t > 0
+        if t < worst:
+            worst, where = t, s
+    return OneTorque(count, braked, worst, where)
+
+
+def _sampled_states(
+    plant_set: PlantSet, bounds: JointBounds, plants: int, samples: int, seed: int
+) -> Iterator[tuple[FloatArray, FloatArray, FloatArray, FloatArray, list[tuple[FloatArray, FloatArray]]]]:
+    """At each of the design's ``samples`` states (:func:`~.design.design_states`): ``q, v``, the set centre's
+    :math:`M_c, h_c` and ``plants`` sampled plants' :math:`(M_p, h_p)` (half at corners), from the shared
+    regressor pieces (exact)."""
+    from .design import design_states
+
+    robot, u = plant_set.robot, plant_set.uncertainty
+    rng = np.random.default_rng(seed)
+    thetas = [u.sample_plant(robot, rng, corner=k % 2 == 0) for k in range(plants)]
+    q_s, v_s = design_states(bounds, samples, seed)
+    for q, v in zip(q_s, v_s, strict=True):
+        terms = plant_set.terms(q, v)
+        M_c, h_c = plant_set.model(terms, plant_set.theta_center)
+        yield q, v, M_c, h_c, [plant_set.model(terms, th) for th in thetas]
