@@ -1334,3 +1334,32 @@ def test_one_torque_braking_solves_its_linear_program() -> None:
     assert one.deceleration <= min(best) + 0.05 * abs(min(best)) + 1.0
     assert one.state == int(np.argmin(best))
     assert one.braked == sum(x > 0 for x in best) or abs(min(best)) < 1.0
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dof=st.integers(2, 5), fraction=st.sampled_from((0.0, 0.05, 0.2)))
+def test_a_sampled_braking_box_means_one_torque_brakes(seed: int, dof: int, fraction: float, tmp_path_factory) -> None:  # type: ignore[no-untyped-def]
+    """Wherever :func:`sampled_braking`'s least box settles inside the effort limits, its braking vector
+    :math:`a^* = -\\mathrm{sign}(\\dot q)\\,m` is a torque within them under which no sampled plant accelerates a joint
+    toward its velocity, so :func:`one_torque_braking`'s optimum cannot be below 0 there (generated arms, payloads
+    0-20 %)."""
+    from pinbarrier.campaign.arms import random_arm_urdf
+    from pinbarrier.safety.sampled import one_torque_braking, sampled_braking
+
+    rng = np.random.default_rng(seed)
+    path = tmp_path_factory.mktemp("arm") / "arm.urdf"
+    path.write_text(random_arm_urdf(rng, dof, kinds=("revolute", "prismatic", "continuous")))
+    r = pb.Robot.from_urdf(path)
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    b = pb.JointBounds(
+        np.where(np.isfinite(b.q_lower), b.q_lower, -np.pi), np.where(np.isfinite(b.q_upper), b.q_upper, np.pi),
+        np.where(np.isfinite(b.dq_lower), 0.5 * b.dq_lower, -1.0), np.where(np.isfinite(b.dq_upper), 0.5 * b.dq_upper, 1.0),
+        b.joint_names,
+    )  # fmt: skip
+    u = Uncertainty.for_robot(r, scale=(0.95, 1.05), payload_mass=fraction * moving_mass(r), pickup=True)
+    ps = PlantSet(r, u)
+    (box,) = sampled_braking(ps, b, plants=20, samples=6)
+    one = one_torque_braking(ps, b, plants=20, samples=6)
+    assert one.states == box.states == 6
+    if box.fits == box.states:
+        assert one.deceleration >= -1e-6, (box, one)  # rad/s²: the least box brakes by 0 on its worst plant

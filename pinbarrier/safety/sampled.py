@@ -109,27 +109,36 @@ def one_torque_braking(
     for every sampled plant: no layer that must be able to stop every joint at once passes that state, however it is
     built. Where :math:`t > 0` but :func:`sampled_braking` finds no box, the limit is the braking check's box (every
     command of one box, each joint braking both ways), not the arm. A measurement over sampled plants, not a bound."""
-    effort = plant_set.robot.effort_limit
-    limits = [(-e, e) if np.isfinite(e) else (None, None) for e in effort]
     worst, where, braked, count = np.inf, -1, 0, 0
     for s, (_, v, _, _, models) in enumerate(_sampled_states(plant_set, bounds, plants, samples, seed)):
         count += 1
-        sign = np.where(v >= 0, 1.0, -1.0)
-        rows, rhs = [], []
-        for M_p, h_p in models:  # sign_j (N_p tau)_j + t <= sign_j (N_p h_p)_j
-            N_p = np.linalg.inv(M_p)
-            rows.append(np.hstack([sign[:, None] * N_p, np.ones((len(v), 1))]))
-            rhs.append(sign * (N_p @ h_p))
-        cost = np.zeros(len(v) + 1)
-        cost[-1] = -1.0  # maximise t
-        lp = linprog(
-            cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), bounds=[*limits, (None, None)], method="highs"
-        )
-        t = float(-lp.fun) if lp.status == 0 else (np.inf if lp.status == 3 else -np.inf)  # 3: unbounded, 2: none
+        t = one_torque(models, v, plant_set.robot.effort_limit)[1]
         braked += t > 0
         if t < worst:
             worst, where = t, s
     return OneTorque(count, braked, worst, where)
+
+
+def one_torque(
+    models: list[tuple[FloatArray, FloatArray]], v: FloatArray, effort: FloatArray
+) -> tuple[FloatArray | None, float]:
+    """The linear program of :func:`one_torque_braking` at one state: the torque and its common deceleration
+    :math:`t` over the plants ``models`` (their :math:`(M_p, h_p)`) for the velocity ``v``; (None, -inf) if no
+    torque within ``effort`` (inf: none) exists, (None, inf) if :math:`t` is unbounded (no effort limit)."""
+    n = len(v)
+    sign = np.where(v >= 0, 1.0, -1.0)
+    rows, rhs = [], []
+    for M_p, h_p in models:  # sign_j (N_p tau)_j + t <= sign_j (N_p h_p)_j
+        N_p = np.linalg.inv(M_p)
+        rows.append(np.hstack([sign[:, None] * N_p, np.ones((n, 1))]))
+        rhs.append(sign * (N_p @ h_p))
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0  # maximise t
+    limits = [(-e, e) if np.isfinite(e) else (None, None) for e in effort]
+    lp = linprog(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), bounds=[*limits, (None, None)], method="highs")
+    if lp.status == 0:
+        return np.asarray(lp.x[:n]), float(-lp.fun)
+    return None, (np.inf if lp.status == 3 else -np.inf)  # 3: unbounded, 2: infeasible
 
 
 def _sampled_states(
