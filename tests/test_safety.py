@@ -1363,3 +1363,37 @@ def test_a_sampled_braking_box_means_one_torque_brakes(seed: int, dof: int, frac
     assert one.states == box.states == 6
     if box.fits == box.states:
         assert one.deceleration >= -1e-6, (box, one)  # rad/s²: the least box brakes by 0 on its worst plant
+
+
+def test_largest_certified_payload_certifies_what_it_returns(capsys: pytest.CaptureFixture[str]) -> None:
+    """:func:`largest_certified_payload` on the 2-link arm: a declared 20 kg payload fails; the payload it returns is
+    below it, its certificate (recomputed here) passes, and twice it does not (so the search moved off 0). The CLI's
+    ``--largest-payload`` prints what it found, in text and in JSON, with the declared set's exit status, and the
+    payload it found certifies the same run when declared."""
+    import json
+
+    from pinbarrier.cli import main
+    from pinbarrier.safety import largest_certified_payload
+
+    r = robot("two_link")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    u = Uncertainty.for_robot(r, payload_mass=20.0, pickup=True)
+    desired = pb.SumOfSines.within(b, 0.5, 0.5)
+    q0, dq0, _ = desired(0.0)
+    assert not certify(r, b, u, desired, q0, dq0, 1e-3, duration=0.5, remedies=False).ok
+    found = largest_certified_payload(r, b, u, desired, q0, dq0, 1e-3, duration=0.5)
+    assert found.upto == 20.0 and 0 < found.payload_mass < 20.0 and found.certificate.ok
+    assert found.fraction == pytest.approx(found.payload_mass / moving_mass(r))
+    again = certify(r, b, replace(u, payload_mass=found.payload_mass), desired, q0, dq0, 1e-3, duration=0.5)
+    assert again.ok
+    assert not certify(r, b, replace(u, payload_mass=2 * found.payload_mass), desired, q0, dq0, 1e-3, duration=0.5).ok
+    args = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.5", "--payload", "20",
+            "--pickup"]  # fmt: skip
+    assert main([*args, "--largest-payload"]) == 4
+    assert "largest payload found that certifies this run" in capsys.readouterr().out
+    assert main([*args, "--largest-payload", "--json"]) == 4
+    doc = json.loads(capsys.readouterr().out)
+    mass = doc["largest_payload"]["mass"]
+    assert doc["largest_payload"]["certified"] is True and 0 < mass < 20.0
+    assert main([*args[:-2], f"{mass!r}", "--pickup"]) == 0  # the printed payload certifies the same run

@@ -3,7 +3,7 @@ bounds at every instant for every plant of the set, and a certificate before the
 
 from __future__ import annotations
 
-from .certificate import Certificate, Finding, certify, require_certificate
+from .certificate import Certificate, Finding, PayloadSearch, certify, largest_certified_payload, require_certificate
 from .design import Design, choose_design
 from .filter import FilterStep, SafetyFilter
 from .holding import HoldingNeed, holding_bound, holding_need
@@ -20,6 +20,7 @@ __all__ = [
     "Finding",
     "HoldingNeed",
     "OneTorque",
+    "PayloadSearch",
     "PlantSet",
     "SafetyFilter",
     "SampledBraking",
@@ -29,6 +30,7 @@ __all__ = [
     "choose_design",
     "holding_bound",
     "holding_need",
+    "largest_certified_payload",
     "moving_mass",
     "one_torque_braking",
     "require_certificate",

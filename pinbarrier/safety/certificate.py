@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..bounds import JointBounds
-from ..errors import BoundsError, NotCertifiedError
+from ..errors import BoundsError, ConfigError, NotCertifiedError
 from .design import UNLIMITED_ACCEL, Design
 from .filter import SafetyFilter
 from .holding import bisect_down, holding_bound, holding_need, largest_payload, payload_held
@@ -309,6 +309,53 @@ def require_certificate(
             "reduce the uncertainty or the speed as the remedies say, or opt out explicitly (allow_uncertified=True)"
         )
     return cert
+
+
+class PayloadSearch(NamedTuple):
+    """:func:`largest_certified_payload`: the payload found and its certificate."""
+
+    payload_mass: float  # kg; 0 with a failed certificate if even no payload is certified
+    fraction: float  # of the moving mass
+    certificate: Certificate  # of the declared set with this payload (remedies not searched)
+    upto: float  # the top of the searched range (kg)
+
+
+def largest_certified_payload(
+    robot: Robot,
+    bounds: JointBounds | None,
+    uncertainty: Uncertainty,
+    desired: Callable[[float], tuple[FloatArray, FloatArray, FloatArray]],
+    q0: ArrayLike,
+    dq0: ArrayLike,
+    control_period: float,
+    *,
+    upto: float | None = None,
+    **kwargs: Any,
+) -> PayloadSearch:
+    """The largest payload mass, in ``[0, upto]`` (default: the declared one, or the moving mass if none is
+    declared), with which the whole certificate of this run passes, every other part of the declared set as given:
+    bisection to 3 significant digits (about 15 certificates). The braking margin is not monotone in the payload
+    (docs/theory.md §8.6), so this is the largest found, not a proved largest; its certificate passed."""
+    if upto is None:
+        upto = uncertainty.payload_mass if uncertainty.payload_mass > 0 else moving_mass(robot)
+    if not (np.isfinite(upto) and upto >= 0):
+        raise ConfigError(f"upto must be a finite payload mass >= 0 kg, got {upto}")
+    certs: dict[float, Certificate] = {}
+
+    def passes(m: float) -> bool:
+        certs[m] = certify(robot, bounds, replace(uncertainty, payload_mass=m), desired, q0, dq0, control_period,
+                           remedies=False, **kwargs)  # fmt: skip
+        return certs[m].ok
+
+    mass = moving_mass(robot)
+    if passes(upto):
+        return PayloadSearch(upto, upto / mass, certs[upto], upto)
+    if upto == 0 or not passes(0.0):
+        return PayloadSearch(0.0, 0.0, certs[0.0], upto)
+    m = bisect_down(passes, 0.0, upto, monotone=False)
+    if m not in certs:
+        passes(m)
+    return PayloadSearch(m, m / mass, certs[m], upto)
 
 
 def _holding_cause(

@@ -45,6 +45,10 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
     p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
     p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
+    p.add_argument(
+        "--largest-payload", action="store_true",
+        help="also search the largest payload (up to the declared one, or the moving mass) this run certifies with",
+    )  # fmt: skip
     p.set_defaults(func=cmd_check)
     return p
 
@@ -69,7 +73,7 @@ def _read_toml(path: Path | None) -> tuple[dict[str, Any], dict[str, Any]]:
 def cmd_check(args: argparse.Namespace) -> int:
     from ..config import bounds_for, parse_config, robot_for
     from ..trajectories import SumOfSines
-    from .certificate import certify
+    from .certificate import certify, largest_certified_payload
     from .uncertainty import Uncertainty
 
     data, unc = _read_toml(args.config)
@@ -123,11 +127,18 @@ def cmd_check(args: argparse.Namespace) -> int:
         allow_wider_bounds=args.allow_wider_bounds,
         check_drift=args.check_drift,
     )
+    found = None
+    if args.largest_payload:  # the exit status stays the declared set's
+        found = largest_certified_payload(robot, bounds, u, desired, q0, dq0, period, duration=duration,
+                                          allow_wider_bounds=args.allow_wider_bounds)  # fmt: skip
     if args.json:  # one JSON document on stdout, for scripts (the exit status as without it)
         import json
 
         doc = {"robot": robot.name, "joints": list(robot.joint_names), "control_period": period,
                "duration": duration, "uncertainty": u.as_dict(), **cert.as_dict(robot.joint_names)}  # fmt: skip
+        if found is not None:
+            doc["largest_payload"] = {"mass": found.payload_mass, "fraction": found.fraction, "upto": found.upto,
+                                      "certified": found.certificate.ok}  # fmt: skip
         print(json.dumps(doc, indent=2))
         return 0 if cert.ok else EXIT_NOT_CERTIFIED
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
@@ -143,6 +154,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     if cert.design is not None:
         print("braking deceleration b (rad/s²): " + ", ".join(f"{b:.3g}" for b in cert.design.brake))
     print(cert.format())
+    if found is not None:
+        if found.certificate.ok:
+            print(f"largest payload found that certifies this run: {found.payload_mass:.3g} kg ({found.fraction:.1%} "
+                  f"of the moving mass; bisection up to {found.upto:.3g} kg, a search: not proved the largest)")  # fmt: skip
+        else:
+            print("largest payload found that certifies this run: none (not even without a payload; see the findings)")
     return 0 if cert.ok else EXIT_NOT_CERTIFIED
 
 
