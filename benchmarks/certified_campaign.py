@@ -126,19 +126,25 @@ def declared(r: pb.Robot, w: float, frac: float, push: float = PUSH) -> Uncertai
 
 
 def choose_set(
-    name: str, probes: int = PROBES, probe_seed: int = PROBE_SEED, timing: tuple[float, float] = (0.0, 0.0)
+    name: str,
+    probes: int = PROBES,
+    probe_seed: int = PROBE_SEED,
+    timing: tuple[float, float] = (0.0, 0.0),
+    scales: tuple[float, ...] = SCALES,
+    pushes: tuple[float, ...] = PUSHES,
 ) -> dict[str, Any]:
     """The largest payload fraction, then with pushes if a set passes with them, then the largest scale range of
     the grids whose design passes the braking check (every joint's margin > 0) and whose certificate accepts at
     least ``PROBE_SHARE`` of ``probes`` probe trials drawn with ``probe_seed`` (not the campaign's seed; a set whose braking
     margin is positive but tiny passes check 3 and then refuses every motion); the smallest set of the grids if
-    none does (then every trial is refused). ``timing``: the declared (late, delay) of the sets searched."""
+    none does (then every trial is refused). ``timing``: the declared (late, delay) of the sets searched; ``scales``
+    and ``pushes``: the grids searched (the campaign's by default; :func:`frontier_table` gives one scale each)."""
     r = load(name)
     bounds = campaign_bounds(r)
     t0 = time.perf_counter()
     for frac in PAYLOADS:
-        for push in PUSHES:
-            for w in SCALES:
+        for push in pushes:
+            for w in scales:
                 u = dataclasses.replace(declared(r, w, frac, push), late=timing[0], delay=timing[1])
                 design = SafetyFilter(r, bounds, u, T).design
                 if not (design.margin > 0).all():
@@ -151,7 +157,7 @@ def choose_set(
                     return dict(arm=name, w=w, frac=frac, push=push, passes=True, search_s=time.perf_counter() - t0,
                                 payload_kg=frac * moving_mass(r), moving_mass=moving_mass(r),
                                 probes_accepted=f"{accepted}/{probes}")  # fmt: skip
-    return dict(arm=name, w=SCALES[-1], frac=0.0, push=0.0, passes=False, search_s=time.perf_counter() - t0,
+    return dict(arm=name, w=scales[-1], frac=0.0, push=0.0, passes=False, search_s=time.perf_counter() - t0,
                 payload_kg=0.0, moving_mass=moving_mass(r))  # fmt: skip
 
 
@@ -458,6 +464,27 @@ def sampled_table(names: list[str], fractions: list[float]) -> str:
     return "\n".join(rows)
 
 
+def _frontier_job(job: tuple[str, float]) -> dict[str, Any]:
+    return choose_set(job[0], scales=(job[1],), pushes=(0.0,))
+
+
+def frontier_table(names: list[str], workers: int) -> str:
+    """Each arm's largest payload per links' scale range (no push), by the set search's rule (braking check and
+    ``PROBE_SHARE`` of the probe trials): what the campaign's one set per arm trades away."""
+    jobs = [(a, w) for a in names for w in SCALES]
+    with mp.get_context("spawn").Pool(max(1, workers)) as pool:
+        found = {(x["arm"], x["w"]): x for x in pool.imap_unordered(_frontier_job, jobs)}
+    head = " | ".join(f"links ±{w:.0%}" for w in SCALES)
+    rows = [f"| arm | {head} |", "|---|" + "---|" * len(SCALES)]
+    for a in names:
+        cells = []
+        for w in SCALES:
+            x = found[(a, w)]
+            cells.append(f"{x['frac']:.2%} ({x['payload_kg']:.3g} kg)" if x["passes"] else "none")
+        rows.append(f"| {a} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def holding_table(names: list[str], w: float = 0.02, effort_fraction: float = 0.9) -> str:
     """What gravity allows each arm (links ±``w``, the campaign's bounds and centre box), from both sides: the payload
     Proposition 6 passes (the certificate's check 2) and the payload above which a plant that
@@ -572,6 +599,7 @@ def main() -> None:
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
     ap.add_argument("--timing", action="store_true", help="only time the certificate and the filter step")
     ap.add_argument("--holding", action="store_true", help="only print what gravity allows each arm, from both sides")
+    ap.add_argument("--frontier", action="store_true", help="only print each arm's largest payload per scale range")
     ap.add_argument(
         "--sampled", nargs="*", type=float, metavar="FRACTION",
         help="only print the least braking box with sampled errors, and what one torque per design state does (default payloads 0.05 0.1 of the moving mass)",
@@ -579,6 +607,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.sampled is not None:
         print(sampled_table(args.arms, args.sampled or [0.05, 0.1]))
+        return
+    if args.frontier:
+        print(frontier_table(args.arms, args.workers))
         return
     if args.holding:
         print(holding_table(args.arms))
