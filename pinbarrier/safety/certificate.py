@@ -341,10 +341,11 @@ def largest_certified_payload(
     if not (np.isfinite(upto) and upto >= 0):
         raise ConfigError(f"upto must be a finite payload mass >= 0 kg, got {upto}")
     certs: dict[float, Certificate] = {}
+    options = {**kwargs, "remedies": False}  # each certificate's own remedies would cost more than the search
 
     def passes(m: float) -> bool:
         certs[m] = certify(robot, bounds, replace(uncertainty, payload_mass=m), desired, q0, dq0, control_period,
-                           remedies=False, **kwargs)  # fmt: skip
+                           **options)  # fmt: skip
         return certs[m].ok
 
     mass = moving_mass(robot)
