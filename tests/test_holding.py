@@ -207,3 +207,30 @@ def test_extremes_of_many_parts_stay_bounds() -> None:
         assert np.linalg.norm(x[:2]) <= r_max + 1e-12 and np.linalg.norm(x) <= n_max + 1e-12
         assert a_lo - 1e-12 <= x[2] <= a_hi + 1e-12
     assert a_hi == pytest.approx(sum(max(v[2] for v in p) for p in parts))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    top=st.floats(1e-3, 1e3),
+    share=st.floats(0.0, 1.0),
+    holes=st.lists(st.floats(0.0, 1.0), max_size=5),
+)
+def test_bisect_down_returns_a_value_that_fits(top: float, share: float, holes: list[float]) -> None:
+    """:func:`bisect_down`: on a threshold (monotone) it returns the threshold rounded down to 3 digits, from below;
+    on a non-monotone predicate (the threshold with holes cut into it) whatever it returns fits."""
+    from pinbarrier.safety.holding import bisect_down
+
+    x_star = share * top
+
+    def below(x: float) -> bool:
+        return x <= x_star
+
+    got = bisect_down(below, 0.0, top)
+    assert got <= x_star and x_star - got <= 1e-2 * x_star + top * 2.0**-13  # 3 digits, 14 halvings
+    cut = [h * top for h in holes]
+
+    def holed(x: float) -> bool:
+        return x <= x_star and all(abs(x - c) > 1e-3 * top for c in cut)
+
+    got = bisect_down(holed, 0.0, top, monotone=False)
+    assert got == 0.0 or holed(got)
