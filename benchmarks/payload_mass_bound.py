@@ -27,6 +27,7 @@ import numpy as np
 from certified_campaign import T, campaign_bounds, declared, load
 
 from pinbarrier.safety import SafetyFilter
+from pinbarrier.safety.payload_mass import payload_mass_interval
 from pinbarrier.safety.sampled import _sampled_states, one_torque
 
 
@@ -37,15 +38,9 @@ def mass_slice(sf: SafetyFilter, q: np.ndarray, v: np.ndarray, tau: np.ndarray) 
     terms = ps.terms(q, v)
     centre = 0.5 * (np.asarray(u.com_lower) + np.asarray(u.com_upper))
     M_s, h_s = ps.model(terms, u.plant_theta(r, np.ones(nb), 0.0, centre))
-    a_s = np.linalg.solve(M_s, tau - h_s)
     assert terms.kin is not None
-    J, alpha, g = terms.kin.J0, terms.kin.alpha0, terms.kin.gravity
-    G = np.linalg.solve(M_s, J.T)
-    lam, V = np.linalg.eigh(J @ G)
-    phi_max = u.payload_mass / (1.0 + u.payload_mass * lam)
-    w = (G @ V) * (V.T @ (J @ a_s + alpha - g))[None, :] * phi_max[None, :]
-    hi = a_s - np.minimum(w, 0.0).sum(axis=1)
-    lo = a_s - np.maximum(w, 0.0).sum(axis=1)
+    kin = terms.kin
+    lo, hi, _ = payload_mass_interval(M_s, kin.J0, tau - h_s, kin.alpha0 - kin.gravity, u.payload_mass)
     grid = []
     for m in np.linspace(0.0, u.payload_mass, 201):
         M_p, h_p = ps.model(terms, u.plant_theta(r, np.ones(nb), float(m), centre))
