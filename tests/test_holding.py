@@ -105,13 +105,16 @@ def test_payload_held_caps_the_payload_that_can_pass() -> None:
         assert bool(hn.links[j] + m * hn.per_kg[j] > room[j]) is over
 
 
-@pytest.mark.parametrize(("shoulder", "fraction", "cause"), [(0.3, 0.15, "may be what refuses this set"),
-                                                             (None, 0.3, "no bound can pass the holding check")])  # fmt: skip
-def test_certificate_tells_the_holding_checks_causes_apart(shoulder: float | None, fraction: float, cause: str) -> None:
+@pytest.mark.parametrize(("shoulder", "fraction", "cause", "code"),
+                         [(0.3, 0.15, "may be what refuses this set", "holding: bounds"),
+                          (None, 0.3, "no bound can pass the holding check", "holding: arm")])  # fmt: skip
+def test_certificate_tells_the_holding_checks_causes_apart(
+    shoulder: float | None, fraction: float, cause: str, code: str
+) -> None:
     """The Panda with joint 2 kept within ±0.3 rad of upright, at 15 % payload: the bounds (which hold at every
     configuration, the ranges ignored) refuse joint 2, while what a plant of the set needs inside these bounds is
     far within the room: the note says the bounds refused it. At 30 % over the whole range a plant needs more than
-    the room: the note says no bound can pass, and names the configuration."""
+    the room: the note says no bound can pass, and names the configuration. ``causes`` says it as a code."""
     r = load_robot("panda")
     b = pb.JointBounds.from_robot(r, margin=0.05)
     if shoulder is not None:
@@ -123,6 +126,7 @@ def test_certificate_tells_the_holding_checks_causes_apart(shoulder: float | Non
     cert = certify(r, b, u, lambda t: (q0, np.zeros(r.nv), np.zeros(r.nv)), q0, np.zeros(r.nv), 1e-3, duration=0.1)
     assert any(f.check == "holding" and f.joint == "panda_joint2" for f in cert.findings)
     assert any(cause in n for n in cert.notes), cert.notes
+    assert code in cert.causes and cert.as_dict()["causes"] == list(cert.causes)  # the same, for scripts
 
 
 def test_certificate_names_every_joint_without_a_velocity_bound() -> None:

@@ -1235,6 +1235,7 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         "xarm7": ("nor does any torque within the effort limits",),
         "ur5": ("the bounds' conservatism",),
     }
+    codes = {"ur10": "braking: box", "xarm7": "braking: arm", "ur5": "braking: bounds"}  # Certificate.causes
     for name, expected in verdicts.items():
         r = robot(name)
         b = pb.JointBounds.from_robot(r, margin=0.05)
@@ -1249,6 +1250,7 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         assert not cert.ok and any(f.check == "braking" for f in cert.findings)
         for verdict in expected:
             assert any(verdict in note for note in cert.notes), (name, cert.notes)
+        assert codes[name] in cert.causes, (name, cert.causes)
         if name == "ur5":  # 5 % passes (the campaign's set), so the bisection's first midpoint keeps it
             (note,) = [n for n in cert.notes if n.startswith("a payload of ")]
             m = float(note.split()[3])

@@ -67,6 +67,10 @@ class Certificate(NamedTuple):
     design: Design | None
     safety_filter: SafetyFilter | None
     elapsed: float  # s
+    # which cause refused a failed check, for scripts (the notes say it in words): "holding: arm" (a plant of the set
+    # needs more than the room), "holding: bounds", "braking: bounds" (a braking box exists with sampled plants'
+    # exact errors), "braking: box" (none does, yet one torque per design state brakes every joint), "braking: arm"
+    causes: tuple[str, ...] = ()
 
     def as_dict(self, joint_names: Sequence[str] | None = None) -> dict[str, Any]:
         """The certificate as plain JSON-ready data: verdict, every finding (numbers, message, remedy), the notes,
@@ -88,6 +92,7 @@ class Certificate(NamedTuple):
             "notes": list(self.notes),
             "holding_bound": per_joint(self.holding),
             "braking_deceleration": None if self.design is None else per_joint(self.design.brake),
+            "causes": list(self.causes),
             "elapsed_s": self.elapsed,
         }
 
@@ -132,6 +137,7 @@ def certify(
     names = robot.joint_names
     findings: list[Finding] = []
     notes: list[str] = []
+    causes: list[str] = []
     u = uncertainty
     # 1. bounds
     if not allow_wider_bounds:
@@ -175,9 +181,10 @@ def certify(
                         f"more than {1 - effort_margin:.0%} of the effort limit {eff[j]:.4g}", fix)
             )  # fmt: skip
     if remedies and any(f.check == "holding" for f in findings):
-        note = _holding_cause(robot, bounds, u, rooms, gbar)
-        if note:
-            notes.append(note)
+        found = _holding_cause(robot, bounds, u, rooms, gbar)
+        if found:
+            causes.append(found[0])
+            notes.append(found[1])
     # 3. braking (design)
     sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)
     d = sf.design
@@ -271,7 +278,9 @@ def certify(
                      "Assumption A2")  # fmt: skip
     ok = not findings
     if not ok and remedies and any(f.check == "braking" for f in findings):
-        notes.append(_braking_cause(sf))
+        cause, note = _braking_cause(sf)
+        causes.append(cause)
+        notes.append(note)
         notes.extend(_remedies(robot, bounds, u, control_period))
     if not ok and remedies and u.variable_timing and all(f.check in ("braking", "start", "path") for f in findings):
         # the declared timing may be what leaves too little braking (a longer horizon, a larger drift): the largest
@@ -285,7 +294,7 @@ def certify(
                 notes.append(f"a loop with samples at most {uu.late:.3g} s late and torques delayed at most "
                              f"{uu.delay:.3g} s would pass this certificate")  # fmt: skip
                 break
-    return Certificate(ok, tuple(findings), tuple(notes), gbar, d, sf, time.perf_counter() - t_start)
+    return Certificate(ok, tuple(findings), tuple(notes), gbar, d, sf, time.perf_counter() - t_start, tuple(causes))
 
 
 def require_certificate(
@@ -361,7 +370,7 @@ def largest_certified_payload(
 
 def _holding_cause(
     robot: Robot, bounds: JointBounds, u: Uncertainty, rooms: FloatArray, gbar: FloatArray
-) -> str | None:
+) -> tuple[str, str] | None:
     """Which cause failed the holding check (:func:`~.holding.holding_need`, a search whose needs are exact): a
     plant of the set that needs more than the room (no bound can pass), or only the bounds' conservatism."""
     hn = holding_need(robot, u, bounds)
@@ -376,13 +385,13 @@ def _holding_cause(
         cap_txt = (
             f"; no declared payload above {cap:.3g} kg can pass" if np.isfinite(cap) and cap < u.payload_mass else ""
         )
-        return (
+        return "holding: arm", (
             f"no bound can pass the holding check for this set: a plant of the set needs {hn.need[j]:.4g} N·m at joint "
             f"{names[j]!r} to hold itself at q = {np.array2string(hn.q[j], precision=3, separator=', ')} (computed "
             f"exactly there), more than its room {rooms[j]:.4g} N·m{cap_txt}"
         )
     found = ", ".join(f"{names[j]!r} {hn.need[j]:.4g} of {rooms[j]:.4g} N·m (bound {gbar[j]:.4g})" for j in failed)
-    return (
+    return "holding: bounds", (
         f"the largest holding torque a search found for a plant of the set is within the room on every refused joint "
         f"({found}): the bounds (Propositions 6–7, which hold at every configuration and ignore the joints' ranges) "
         "may be what refuses this set, not the arm (a search, not a bound: it may have missed a configuration that "
@@ -390,7 +399,7 @@ def _holding_cause(
     )
 
 
-def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
+def _braking_cause(sf: SafetyFilter, plants: int = 200) -> tuple[str, str]:
     """Which cause failed the braking check, from the sampled plants' exact errors (:mod:`.sampled`): the bounds'
     conservatism (a braking box exists), the check's box itself (no box, but one torque per design state brakes every
     joint: :func:`~.sampled.one_torque_braking`), or the arm at its effort limits (not even one torque does)."""
@@ -406,14 +415,14 @@ def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
         )
         one = one_torque_braking(sf.plant_set, sf.bounds, plants)
         if one.braked < one.states:
-            return (
+            return "braking: arm", (
                 f"{box}; nor does any torque within the effort limits decelerate every joint against its velocity on "
                 f"every sampled plant at {one.states - one.braked} of them (at state {one.state} the best common "
                 f"deceleration is {one.deceleration:.3g} rad/s²): no layer that must be able to stop every joint at "
                 "once from every state of the bounds can pass this set; declare a smaller payload or scale range, or "
                 "the real arm's rotor inertia (armature)"
             )
-        return (
+        return "braking: box", (
             f"{box}; yet at every design state one torque within the effort limits decelerates every joint against "
             f"its velocity on every sampled plant (by at least {one.deceleration:.3g} rad/s²): the limit is the check's "
             "box (every command of one box, each joint braking both ways), not the arm; with this layer, declare a "
@@ -422,7 +431,7 @@ def _braking_cause(sf: SafetyFilter, plants: int = 200) -> str:
     share = (  # (a share of an effort limit means nothing on an arm that declares none)
         f" (using up to {x.effort_share:.0%} of an effort limit)" if np.isfinite(sf.robot.effort_limit).any() else ""
     )
-    return (
+    return "braking: bounds", (
         f"with the errors of {plants} sampled plants computed exactly (not bounded), a braking box exists at every "
         f"design state{share}: the bounds' conservatism fails this set, not the arm"
     )
