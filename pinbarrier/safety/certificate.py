@@ -362,9 +362,7 @@ def largest_certified_payload(
         return PayloadSearch(upto, upto / mass, certs[upto], upto)
     if upto == 0 or not passes(0.0):
         return PayloadSearch(0.0, 0.0, certs[0.0], upto)
-    m = bisect_down(passes, 0.0, upto, monotone=False)
-    if m not in certs:
-        passes(m)
+    m = bisect_down(passes, 0.0, upto, monotone=False)  # 0.0 (evaluated above) or a value it evaluated
     return PayloadSearch(m, m / mass, certs[m], upto)
 
 
