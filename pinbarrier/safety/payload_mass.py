@@ -52,9 +52,16 @@ def payload_mass_interval(M_s: ArrayLike, J: ArrayLike, b: ArrayLike, c: ArrayLi
     if not (np.isfinite(m_max) and m_max >= 0):
         raise ShapeError(f"m_max must be a finite mass >= 0, got {m_max}")
     a_s = np.linalg.solve(M, bb)
-    G = np.linalg.solve(M, Jp.T)  # n × 3
-    lam, V = np.linalg.eigh(0.5 * (Jp @ G + (Jp @ G).T))  # JM_s^{-1}J^T >= 0
-    lam = np.maximum(lam, 0.0)  # the true lambda is >= 0, and 0 gives phi its widest range (m_max)
+    GV, V, lam = mass_directions(M, Jp)
     phi_max = m_max / (1.0 + m_max * lam)
-    w = (G @ V) * (V.T @ (Jp @ a_s + cc))[None, :] * phi_max[None, :]  # joint j, direction i, at phi_i's top
+    w = GV * (V.T @ (Jp @ a_s + cc) * phi_max)[None, :]  # joint j, direction i, at phi_i's top
     return MassInterval(a_s - np.maximum(w, 0.0).sum(axis=1), a_s - np.minimum(w, 0.0).sum(axis=1), a_s)
+
+
+def mass_directions(M_s: FloatArray, J: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Lemma 9's directions: :math:`GV` (n × 3), :math:`V` (3 × 3) and :math:`\lambda \ge 0`, with
+    :math:`G = M_s^{-1}J^T` and :math:`JG = V\mathrm{diag}(\lambda)V^T`."""
+    G = np.linalg.solve(M_s, J.T)  # n × 3
+    lam, V = np.linalg.eigh(0.5 * (J @ G + (J @ G).T))  # JM_s^{-1}J^T >= 0
+    lam = np.maximum(lam, 0.0)  # the true lambda is >= 0, and 0 gives phi its widest range (m_max)
+    return G @ V, V, lam

@@ -1,0 +1,138 @@
+"""Lemma 10 (docs/theory.md §8.2): one torque's accelerations over the whole declared set, and its braking torque."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import pinbarrier as pb
+from pinbarrier.safety import PlantSet, Uncertainty, moving_mass
+from pinbarrier.safety.design import design_states
+from pinbarrier.safety.one_torque import braking_torque, one_torque_terms, torque_interval
+
+
+def _states(r: pb.Robot, rng: np.random.Generator, k: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    q_lo, q_hi = np.where(np.isfinite(b.q_lower), b.q_lower, -np.pi), np.where(np.isfinite(b.q_upper), b.q_upper, np.pi)
+    v_hi = np.where(np.isfinite(b.dq_upper), b.dq_upper, 2.0)
+    return [(rng.uniform(q_lo, q_hi), rng.uniform(-v_hi, v_hi)) for _ in range(k)]
+
+
+def _plants(r: pb.Robot, u: Uncertainty, rng: np.random.Generator, k: int) -> list[np.ndarray]:
+    """Random plants and corner plants of the set, with the payload's ends (none, full at a corner of its box)."""
+    nb = r.n_parameters // 10
+    out = [u.sample_plant(r, rng, corner=i % 2 == 0) for i in range(k)]
+    for m in (0.0, u.payload_mass):
+        s = np.where(rng.random(nb) < 0.5, u.scale[0], u.scale[1])
+        out.append(u.plant_theta(r, s, m, np.where(rng.random(3) < 0.5, u.com_lower, u.com_upper)))
+    return out
+
+
+def _inside(ps: PlantSet, r: pb.Robot, u: Uncertainty, rng: np.random.Generator, cells: int, mass_cells: int) -> int:
+    """Every plant's acceleration under random torques lies in the interval; returns how many states closed."""
+    closed = 0
+    thetas = _plants(r, u, rng, 30)
+    for q, v in _states(r, rng, 4):
+        terms = one_torque_terms(ps, q, v, cells, mass_cells)
+        closed += bool(terms.cells)
+        tp = ps.terms(q, v)
+        models = [ps.model(tp, th) for th in thetas]
+        push = np.asarray(u.push)
+        for _ in range(3):
+            tau = rng.uniform(-1, 1, r.nv) * np.where(np.isfinite(r.effort_limit), r.effort_limit, 50.0)
+            lo, hi = torque_interval(terms, tau)
+            for M_p, h_p in models:
+                for ext in (np.zeros(r.nv), push * np.where(rng.random(r.nv) < 0.5, -1.0, 1.0)):
+                    a = np.linalg.solve(M_p, tau + ext - h_p)
+                    tol = 1e-9 * (1.0 + np.abs(a))
+                    assert (a >= lo - tol).all() and (a <= hi + tol).all(), (a, lo, hi)
+    return closed
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    dof=st.integers(1, 6),
+    fraction=st.sampled_from((0.0, 0.05, 0.3)),
+    half=st.sampled_from((0.0, 0.1)),
+    cells=st.integers(1, 2),
+    mass_cells=st.integers(1, 2),
+)
+def test_lemma10_every_plant_is_inside_on_generated_arms(  # type: ignore[no-untyped-def]
+    seed: int, dof: int, fraction: float, half: float, cells: int, mass_cells: int, tmp_path_factory
+) -> None:
+    """Generated arms (revolute, prismatic and continuous joints, 1-6 of them), random states, torques within the
+    effort limits, random and corner plants of the set (links ±0-10 %, payload 0-30 % of the moving mass at any
+    point of a ±3 cm box, the payload's ends included) and pushes at their bound: every acceleration, solved
+    directly, lies in Lemma 10's interval."""
+    from pinbarrier.campaign.arms import random_arm_urdf
+
+    rng = np.random.default_rng(seed)
+    path = tmp_path_factory.mktemp("arm") / "arm.urdf"
+    path.write_text(random_arm_urdf(rng, dof, kinds=("revolute", "prismatic", "continuous")))
+    r = pb.Robot.from_urdf(path)
+    e = np.where(np.isfinite(r.effort_limit), r.effort_limit, 0.0)
+    u = Uncertainty.for_robot(
+        r, scale=(1 - half, 1 + half), payload_mass=fraction * moving_mass(r), com_lower=(-0.03, -0.01, 0.0),
+        com_upper=(0.03, 0.02, 0.04), pickup=True, push=0.01 * e,
+    )  # fmt: skip
+    _inside(PlantSet(r, u), r, u, rng, cells, mass_cells)
+
+
+def test_lemma10_every_plant_is_inside_on_ur5_and_the_panda() -> None:
+    """The same on two real arms at a 10 % payload with links ±2 % (the campaign's kind of set), where the bound
+    closes at every state tried (else the check would be empty)."""
+    rng = np.random.default_rng(5)
+    for name in ("ur5", "panda"):
+        r = pb.Robot.from_example(name)
+        u = Uncertainty.for_robot(
+            r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
+            pickup=True, push=0.002 * r.effort_limit,
+        )  # fmt: skip
+        assert _inside(PlantSet(r, u), r, u, rng, 2, 2) == 4
+
+
+def test_lemma10_is_exact_without_uncertainty() -> None:
+    """With the links at their URDF values, no payload and no push, the set is one plant: the interval is its
+    acceleration."""
+    r = pb.Robot.from_example("ur5")
+    u = Uncertainty.for_robot(r, scale=(1.0, 1.0))
+    ps = PlantSet(r, u)
+    rng = np.random.default_rng(2)
+    for q, v in _states(r, rng, 3):
+        tau = rng.uniform(-1, 1, r.nv) * r.effort_limit
+        lo, hi = torque_interval(one_torque_terms(ps, q, v), tau)
+        M, h = ps.model(ps.terms(q, v), r.theta)
+        a = np.linalg.solve(M, tau - h)
+        assert np.allclose(lo, a, atol=1e-9) and np.allclose(hi, a, atol=1e-9)
+
+
+def test_braking_torque_is_within_effort_and_brakes_every_sampled_plant() -> None:
+    """UR5 at a 10 % payload (links ±2 %, pushes, the campaign's bounds: the set its box check refuses): at the
+    design states the program's torque is within the effort limits, the deceleration reported is the interval's at
+    that torque, every sampled plant decelerates every joint by at least that much, and it is positive (measured:
+    8.2 rad/s² at the worst of the 24 states, benchmarks/one_torque_bound.py)."""
+    r = pb.Robot.from_example("ur5")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    u = Uncertainty.for_robot(
+        r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
+        pickup=True, push=0.002 * r.effort_limit,
+    )  # fmt: skip
+    ps = PlantSet(r, u)
+    rng = np.random.default_rng(0)
+    thetas = _plants(r, u, rng, 40)
+    q_s, v_s = design_states(b, 24, 0)
+    for q, v in list(zip(q_s, v_s, strict=True))[::4]:
+        terms = one_torque_terms(ps, q, v, 2, 2)
+        bt = braking_torque(terms, v, r.effort_limit)
+        assert bt.torque is not None and (np.abs(bt.torque) <= r.effort_limit * (1 + 1e-9)).all()
+        lo, hi = torque_interval(terms, bt.torque)
+        assert np.isclose(bt.deceleration, -np.max(np.where(v >= 0, hi, -lo)))
+        assert bt.deceleration > 0
+        tp = ps.terms(q, v)
+        for th in thetas:
+            M_p, h_p = ps.model(tp, th)
+            a = np.linalg.solve(M_p, bt.torque - h_p)
+            assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
