@@ -271,7 +271,7 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
                        push=ext, noise=noise, rng=np.random.default_rng(loop_seed))  # fmt: skip
         row[key] = dict(crossed=res.crossings > 0, finite=bool(res.finite), uncertified=int(res.uncertified),
                         clipped=int(res.clipped), rms=_rms(res) if res.finite else None,
-                        worst_margin=float(res.worst_margin))  # fmt: skip
+                        worst_margin=float(res.worst_margin), one_torque=int(res.one_torque))  # fmt: skip
     return row
 
 

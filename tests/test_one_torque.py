@@ -136,3 +136,76 @@ def test_braking_torque_is_within_effort_and_brakes_every_sampled_plant() -> Non
             M_p, h_p = ps.model(tp, th)
             a = np.linalg.solve(M_p, bt.torque - h_p)
             assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
+
+
+def _ur5_set() -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:
+    """UR5 with the campaign's kind of set at a 10 % payload (links ±2 %, ±2 cm centre box, pushes, sensor errors),
+    velocity bounds at half the URDF's: its box check alone refuses it, the second route passes it."""
+    r = pb.Robot.from_example("ur5")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    u = Uncertainty.for_robot(
+        r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
+        pickup=True, push=0.002 * r.effort_limit, q_error=1e-4, dq_error=1e-3,
+    )  # fmt: skip
+    return r, b, u
+
+
+def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -> None:
+    """Where the box certifies no command (a design state of UR5 at 10 %), the filter's second route returns a torque
+    within the effort limits whose Lemma 10 interval, widened by the drift, lies in Theorem 1's limits; every
+    sampled plant's acceleration at the sample, under every corner of the push, lies in that interval."""
+    import itertools
+
+    from pinbarrier.safety import SafetyFilter
+    from pinbarrier.safety.filter import true_range
+
+    r, b, u = _ur5_set()
+    sf = SafetyFilter(r, b, u, 1e-3)
+    assert (sf.design.margin > 0).all() and sf.design.one_torque.any()
+    q_s, v_s = design_states(b, 24, 0)
+    steps = [(q, v, sf.step(q, v, np.zeros(r.nv))) for q, v in zip(q_s, v_s, strict=True)]
+    second = [(q, v, st) for q, v, st in steps if st.model == "one torque"]
+    assert second, "no design state took the second route"
+    rng = np.random.default_rng(3)
+    thetas = _plants(r, u, rng, 30)
+    ps = PlantSet(r, u)
+    for q, v, st in second:
+        assert st.certified and (np.abs(st.tau) <= r.effort_limit * (1 + 1e-12)).all()
+        L, U = true_range(st.box)
+        assert (st.box.lower - st.drift >= L).all() and (st.box.upper + st.drift <= U).all()
+        tp = ps.terms(q, v)
+        for th in thetas:
+            M_p, h_p = ps.model(tp, th)
+            for signs in itertools.islice(itertools.product((-1.0, 1.0), repeat=r.nv), 0, 64, 9):
+                a = np.linalg.solve(M_p, st.tau + u.push * np.array(signs) - h_p)
+                assert (a >= st.box.lower - 1e-9).all() and (a <= st.box.upper + 1e-9).all()
+
+
+def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
+    """From a design state where only the second route certifies (UR5 at 10 %: moving near its velocity bounds), a
+    reckless nominal law (full effort toward a bound) through the layer, on the heaviest and the lightest plant with
+    pushes at their bound and an RK4 check of every substep: every sample certified, some by the second route, no
+    crossing."""
+    from conftest import Reckless
+
+    from pinbarrier.safety import SafetyFilter
+    from pinbarrier.safety.loop import run_loop
+
+    r, b, u = _ur5_set()
+    sf = SafetyFilter(r, b, u, 1e-3)
+    q_s, v_s = design_states(b, 24, 0)
+    starts = [(q, v) for q, v in zip(q_s, v_s, strict=True) if sf.step(q, v, np.zeros(r.nv)).model == "one torque"]
+    assert starts
+    q0, dq0 = starts[0]
+    des = pb.SumOfSines.within(b, 0.5, 0.3)
+    nb = r.n_parameters // 10
+    heavy = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[1]), u.payload_mass, u.com_upper))
+    light = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[0])))
+    ext = lambda t: u.push * np.sign(np.sin(25 * t + np.arange(r.nv)))  # noqa: E731
+    second = 0
+    for plant in (heavy, light):
+        res = run_loop(Reckless(r), sf, lambda t, p=plant: p, b, des, q0, dq0, 0.3, 1e-3, push=ext)
+        assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
+        second += res.one_torque
+    assert second > 0

@@ -659,7 +659,15 @@ def test_require_certificate_refuses_unless_opted_out() -> None:
     assert not cert.ok
 
 
-def test_filter_does_not_certify_a_state_whose_holding_torque_exceeds_the_effort() -> None:
+def test_a_state_whose_holding_torque_exceeds_the_effort_is_certified_only_by_a_torque_within_it() -> None:
+    """Gravity alone exceeds the effort limits here: the box (Proposition 5: the model's torque must fit) refuses the
+    state. The second route may still certify it, since one period's fall from rest mid-range stays inside Theorem
+    1's limits; then its torque is within the limits, and the exact plant's acceleration under it, for every corner
+    of the push, is inside those limits (the guarantee itself, checked on the one plant of the set)."""
+    import itertools
+
+    from pinbarrier.safety.filter import true_range
+
     r = robot("ur5")
     bounds = slow_bounds(r, 0.5)
     f = SafetyFilter(r, bounds, Uncertainty.for_robot(r, scale=(0.9, 1.1)), T)
@@ -669,9 +677,14 @@ def test_filter_does_not_certify_a_state_whose_holding_torque_exceeds_the_effort
     g = SafetyFilter(weak, bounds, Uncertainty.for_robot(weak, scale=(1.0, 1.0), push=1e-3), T, design=f.design)
     q = np.where(np.isfinite(bounds.q_lower), 0.5 * (bounds.q_lower + bounds.q_upper), 0.0)
     q[1] = -np.pi / 2 + 1.5  # shoulder lift near horizontal
+    assert (np.abs(weak.inverse_dynamics(q, np.zeros(r.nv), np.zeros(r.nv))) > weak.effort_limit).any()
     st = g.step(q, np.zeros(r.nv), np.zeros(r.nv))
-    assert not st.certified
     assert (np.abs(st.tau) <= weak.effort_limit + 1e-12).all()
+    assert st.certified and st.model == "one torque"  # not the box
+    L, U = true_range(st.box)
+    for signs in itertools.product((-1.0, 1.0), repeat=r.nv):
+        a = weak.forward_dynamics(q, np.zeros(r.nv), st.tau + 1e-3 * np.array(signs))
+        assert (a >= L + st.drift).all() and (a <= U - st.drift).all()
 
 
 # ---------------------------------------------------------------- wired into track() and the CLI
@@ -1225,11 +1238,12 @@ def test_a_passed_braking_check_has_a_sampled_braking_box(name: str, frac: float
 
 
 def test_certificate_tells_the_braking_checks_causes_apart() -> None:
-    """A failed braking check comes with its cause. At 10 % payload: on UR5 the sampled plants' exact errors leave a
-    braking box within the effort limits (the bounds' conservatism fails it); on UR10 they leave none (no bound can
-    pass), yet one torque per design state brakes every joint (the check's box is the limit, not the arm); on xArm7
-    not even one torque does at some design states (no layer that stops every joint at once can pass). The payload
-    remedy is found by bisection, and a design with it passes the braking check."""
+    """A failed braking check comes with its cause. At 10 % payload on UR10 the sampled plants' exact errors leave no
+    braking box (no bound can pass), yet one torque per design state brakes every joint (the check's box is the
+    limit, not the arm); on xArm7 not even one torque does at some design states (no layer that stops every joint at
+    once can pass). On UR5 at 15 % (10 % passes by the second route, Lemma 10) they leave a braking box within the
+    effort limits (the bounds' conservatism fails it). The payload remedy is found by bisection, and a design with
+    it passes the braking check."""
     verdicts = {
         "ur10": ("no bound can pass the braking check", "the limit is the check's box"),
         "xarm7": ("nor does any torque within the effort limits",),
@@ -1241,8 +1255,8 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         b = pb.JointBounds.from_robot(r, margin=0.05)
         b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
         u = Uncertainty.for_robot(
-            r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3,
-            com_upper=(0.02,) * 3, pickup=True, q_error=1e-4, dq_error=1e-3,
+            r, scale=(0.98, 1.02), payload_mass=(0.15 if name == "ur5" else 0.1) * moving_mass(r),
+            com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, pickup=True, q_error=1e-4, dq_error=1e-3,
         )  # fmt: skip
         desired = pb.SumOfSines.within(b, 0.3, 0.3)
         q0, dq0, _ = desired(0.0)
@@ -1251,7 +1265,7 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         for verdict in expected:
             assert any(verdict in note for note in cert.notes), (name, cert.notes)
         assert codes[name] in cert.causes, (name, cert.causes)
-        if name == "ur5":  # 5 % passes (the campaign's set), so the bisection's first midpoint keeps it
+        if name == "ur5":  # 5 % passes, so the bisection's first midpoint keeps it
             (note,) = [n for n in cert.notes if n.startswith("a payload of ")]
             m = float(note.split()[3])
             assert 0.05 * moving_mass(r) <= m < u.payload_mass

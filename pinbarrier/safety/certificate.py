@@ -202,6 +202,12 @@ def certify(
                         f"{-d.margin[j]:.4g} rad/s² (no braking deceleration b > 0 is left)",
                         "see the remedies below (smaller payload, narrower scale range, lower velocity bounds, smaller push)")
             )  # fmt: skip
+    if d.one_torque.any():  # the second route (one torque certified by Lemma 10, §8.5) set those states' margins
+        notes.append(
+            f"at {int(d.one_torque.sum())} of {len(d.one_torque)} design states the braking margin is one torque's, "
+            "certified for every plant of the set (Lemma 10, the layer's second route): no box of commands brakes "
+            "every joint there; the filter takes that route at the samples its box does not certify"
+        )
     if unlimited:  # Proposition 5 cannot bound their torque, and the box the design searches has no actuator behind it
         notes.append(
             f"{', '.join(map(repr, unlimited))} {'has' if len(unlimited) == 1 else 'have'} no effort limit (the URDF's "

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from ..errors import BoundsError
 from ..kernels import jit
+from .one_torque import braking_margin
 from .plant_set import ms_effort_scale, ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
 
 if TYPE_CHECKING:
@@ -41,6 +42,7 @@ class Design(NamedTuple):
     worst_state: NDArray[np.int64]  # index of the design state where the margin is smallest
     G_q: FloatArray  # Assumption A2: |∂a_j/∂q_k| <= G_q[j, k]
     G_v: FloatArray  # Assumption A2: |∂a_j/∂dq_k| <= G_v[j, k]
+    one_torque: NDArray[np.bool_]  # per design state: its margin is the second route's (Lemma 10, one torque)
 
 
 def state_box(bounds: JointBounds) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -170,22 +172,45 @@ def _compute_design(
     # the bounds at each design state do not depend on the box: built once
     models = [plant_set.at(plant_set.terms(q, v), theta_c) for q, v in zip(q_s, v_s, strict=True)]
     # G from any torque within the effort limits first, then alternately the box for G and G for the box's torques;
-    # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs)
+    # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs;
+    # with the second route, for any torque within the effort limits too)
     G_q, G_v = drift_constants(plant_set, bounds)
+    G_any = (G_q, G_v)  # for any torque within the effort limits
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
     A = a_ref
     for rounds in (0, 1, 2):
         A, _ = _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
         G_q, G_v = drift_constants(plant_set, bounds, A)
-    leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, control_period)
-    margins = np.array(
-        [
-            _margin(plant_set, t, A, G_q, G_v, v, control_period, window, lb)
-            for t, v, lb in zip(models, v_s, leasts, strict=True)
-        ]
-    )
+    margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window)
+    if second.any():  # the second route's torques are any within the effort limits: A2's constants must cover them
+        G_q, G_v = np.maximum(G_q, G_any[0]), np.maximum(G_v, G_any[1])
+        margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window)
     m = margins.min(axis=0)
-    return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v)
+    return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v, second)
+
+
+def _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, T, window):  # type: ignore[no-untyped-def]
+    """Each design state's braking margin per joint (:func:`_margin`, the box), and where no box brakes every joint
+    at some state, the second route's (one torque certified by Lemma 10, :func:`~.one_torque.braking_margin`; §8.5,
+    §8.6 check 3), state by state from the worst while it raises the worst state's margin, so that a set whose boxes
+    all brake keeps its design. Returns ``(margins, second)``, ``second[k]``: state k's margin is the second route's."""
+    leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, T)
+    margins = np.array(
+        [_margin(plant_set, t, A, G_q, G_v, v, T, window, lb) for t, v, lb in zip(models, v_s, leasts, strict=True)]
+    )
+    second = np.zeros(len(margins), dtype=bool)
+    tried = np.zeros(len(margins), dtype=bool)
+    while margins.min() <= 0 or second.any():
+        k = int(np.argmin(margins.min(axis=1)))
+        if tried[k]:
+            break
+        tried[k] = True
+        dq = np.asarray(v_s[k], dtype=np.float64)
+        room = braking_margin(plant_set, q_s[k], dq, G_q, G_v, *_sensor_errors(plant_set, dq), T, window)
+        if not room.min() > margins[k].min():
+            break
+        margins[k], second[k] = room, True
+    return margins, second
 
 
 def _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=2, window=np.inf):  # type: ignore[no-untyped-def]

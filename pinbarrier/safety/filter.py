@@ -35,6 +35,7 @@ from ..kernels import jit
 from .design import BRAKE, Design, choose_design
 from .drift import DriftConstants, derivative_bounds, proved_drift
 from .levers import revolute_chain
+from .one_torque import one_torque_step
 from .plant_set import (
     ModelAtState,
     PlantSet,
@@ -71,7 +72,7 @@ class FilterStep(NamedTuple):
     eps_model: FloatArray  # ε^m for the chosen box (Lemmas 2–3)
     drift: FloatArray  # η (Lemma 4)
     a_box: FloatArray  # the magnitude box m of the sample (|a*| <= m), chosen by SafetyFilter.search
-    model: str  # "estimate" or "center"
+    model: str  # "estimate" or "center" (the box), "one torque" (Lemma 10's route: box holds its interval)
     certified: bool
     clipped: bool
     drift_proved: bool | None = None  # Lemma 8's bound <= the drift allowed for (no A2 needed); None: not checked
@@ -157,6 +158,7 @@ class SafetyFilter:
             for x in (self.b, 0.0, np.inf, self.velocity_pad, every_instant)
         )
         self._prev_accel: tuple[FloatArray, FloatArray] | None = None  # true acceleration range of the last torque
+        self._second_previous: FloatArray | None = None  # the last torque the second route certified (a candidate)
         self.drift_constants: DriftConstants | None = None
         if check_drift:
             if not revolute_chain(robot):
@@ -285,6 +287,10 @@ class SafetyFilter:
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
         iv = Interval(*iv)
         box = AccelerationBox(*rows)
+        if not certified:  # the second route: one torque certified by Lemma 10 (§8.5)
+            second = self._one_torque(q, dq, box, tau_n if tau_nominal is not None else None, a_nom, eq_s, ev_s)
+            if second is not None:
+                return second
         proved = None
         if certified and self.drift_constants is not None:
             # Lemma 8 within the drift the interval allowed for: every bound of the sample is proved (§8.3)
@@ -301,6 +307,36 @@ class SafetyFilter:
             reach = iv.a_mag + iv.eta
             L, U = true_range(box)
             self._prev_accel = (np.maximum(L, -reach), np.minimum(U, reach))
+        else:
+            self._prev_accel = None
+        return step
+
+    def _one_torque(
+        self, q: FloatArray, dq: FloatArray, box: AccelerationBox, tau_n: FloatArray | None, a_nom: FloatArray,
+        eq: FloatArray, ev: FloatArray,
+    ) -> FilterStep | None:  # fmt: skip
+        """The second route at a sample the box did not certify (:func:`~.one_torque.one_torque_step`): a torque
+        under which every plant's acceleration stays in Theorem 1's limits (already relaxed by Lemma 7 at a
+        successor), closest to the nominal torque (``tau_n``, else the centre model's torque of ``a_nom``)."""
+        ps = self.plant_set
+        M_c, h_c = ps.model(ps.terms(q, dq), self.theta_center)
+        tau_nom = M_c @ a_nom + h_c if tau_n is None else tau_n
+        L, U = true_range(box)
+        A, G_q, G_v = self._design_args
+        route = one_torque_step(ps, q, dq, L, U, G_q, G_v, eq, ev, self.H, A, tau_nom, self._second_previous)
+        if route is None:
+            self._second_previous = None
+            return None
+        self._second_previous = route.tau
+        a_cmd = np.asarray(np.linalg.solve(M_c, route.tau - h_c), dtype=np.float64)
+        half = 0.5 * (route.upper - route.lower)
+        step = FilterStep(
+            route.tau, a_cmd, a_nom, box._replace(lower=route.lower, upper=route.upper), half + route.eta, half,
+            route.eta, route.a_mag, "one torque", True, bool(not np.allclose(route.tau, tau_nom)), None,
+        )  # fmt: skip
+        self.last = step
+        if self.delay > 0:  # the true acceleration range while this torque acts (as the box's)
+            self._prev_accel = (np.maximum(L, route.lower - route.eta), np.minimum(U, route.upper + route.eta))
         else:
             self._prev_accel = None
         return step

@@ -32,6 +32,7 @@ class LoopResult(NamedTuple):
     clipped: int  # samples where the filter changed the nominal command
     finite: bool
     drift_proved: int = 0  # samples whose drift Lemma 8 proved (with a filter that checks it; §8.3)
+    one_torque: int = 0  # samples certified by the layer's second route (Lemma 10, one torque; §8.5)
 
 
 def rk4_hold(plant: Robot, q: FloatArray, dq: FloatArray, tau: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
@@ -84,7 +85,7 @@ def run_loop(
         steps = len(plan)
     Q, V, QD = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
     Q[0], V[0] = q, dq
-    crossings = uncertified = clipped = proved = 0
+    crossings = uncertified = clipped = proved = second = 0
     prev_certified = False  # Lemma 7 only after a certified sample (within the declared timing)
     worst = np.inf
     finite = True
@@ -109,6 +110,7 @@ def run_loop(
             uncertified += not st.certified
             clipped += st.clipped
             proved += st.drift_proved is True
+            second += st.model == "one torque"
         else:
             tau = tau_nom
         pieces = [(tau_prev if tau_prev is not None else tau, delay), (tau, period - delay)]
@@ -147,4 +149,5 @@ def run_loop(
         clipped,
         finite,
         proved,
+        second,
     )

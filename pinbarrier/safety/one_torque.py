@@ -20,13 +20,14 @@ This is proved (Lemma 10) and **not used by the filter**: no check of the certif
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import linprog
 
 from .payload_mass import mass_directions
-from .plant_set import neumann_inverse, payload_motion
+from .plant_set import drift_box, neumann_inverse, payload_motion
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -179,65 +180,272 @@ class BrakingTorque(NamedTuple):
     deceleration: float  # the least over the joints of -sign(dq_j) a_j's bound at that torque (rad/s²); -inf: none
 
 
-def braking_torque(terms: OneTorqueTerms, dq: ArrayLike, effort: ArrayLike) -> BrakingTorque:
+_Form = tuple[list[tuple[Any, Any]], Any]  # an affine form: (columns, values) parts and its constant
+
+
+class _Rows:
+    r"""Sparse rows of :math:`A_{ub}x \le b_{ub}`, appended block by block."""
+
+    def __init__(self) -> None:
+        self.r: list[FloatArray] = []
+        self.c: list[FloatArray] = []
+        self.v: list[FloatArray] = []
+        self.b: list[FloatArray] = []
+        self.m = 0
+
+    def add(self, parts: list[tuple[ArrayLike, ArrayLike]], rhs: ArrayLike) -> None:
+        """One block of rows: each part is (columns, values), both (rows, k) (or broadcastable to it)."""
+        b = np.atleast_1d(np.asarray(rhs, dtype=float))
+        k = len(b)
+        for cols, vals in parts:
+            cc = np.asarray(cols).reshape(k, -1)
+            va = np.asarray(vals, dtype=float)
+            vv = np.broadcast_to(va if va.ndim == 0 else va.reshape(k, -1), cc.shape)
+            self.r.append(np.repeat(np.arange(self.m, self.m + k), cc.shape[1]))
+            self.c.append(cc.ravel())
+            self.v.append(vv.ravel())
+        self.b.append(b)
+        self.m += k
+
+    def matrix(self, size: int) -> tuple[sparse.csr_matrix, FloatArray]:
+        A = sparse.coo_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
+                              shape=(self.m, size))  # fmt: skip
+        return A.tocsr(), np.concatenate(self.b)
+
+
+def _program(terms: OneTorqueTerms, first: int, rows: _Rows) -> list[tuple[_Form, _Form]]:
+    r"""Lemma 10's interval as linear constraints in :math:`\tau` (columns 0..n-1), with each cell's variables from
+    column ``first`` on: :math:`P^\pm_{jl}` above the spread's positive and negative parts and :math:`A_j` above
+    :math:`|a_{ref,j}|`. Returns per cell, per joint, the affine forms (parts, constant) of the upper end
+    :math:`\mathrm{hi}_j` and of :math:`-\mathrm{lo}_j`."""
+    n = len(terms.h)
+    N, h = terms.N, terms.h
+    tau_cols = np.broadcast_to(np.arange(n), (n, n))
+    out = []
+    for i, cell in enumerate(terms.cells):
+        base = first + i * 7 * n
+        plus = base + np.arange(3 * n).reshape(n, 3)
+        minus = plus + 3 * n
+        amax = base + 6 * n + np.arange(n)
+        VB, Vb = cell.V.T @ cell.J @ N, cell.V.T @ (cell.kappa - cell.J @ N @ h)  # V^T u = VB tau + Vb
+        Aff, aff0 = N - (cell.GV * cell.phi_a) @ VB, -N @ h - (cell.GV * cell.phi_a) @ Vb  # the reference's base
+        coef = cell.GV * (cell.phi_b - cell.phi_a)[None, :]  # spread_jl = coef_jl (V^T u)_l
+        S, s0 = (coef[:, :, None] * VB[None, :, :]).reshape(3 * n, n), (coef * Vb[None, :]).ravel()
+        wide = np.broadcast_to(np.arange(n), (3 * n, n))
+        for sgn, var in ((1.0, plus), (-1.0, minus)):  # P+ >= spread, P- >= -spread
+            rows.add([(wide, sgn * S), (var.reshape(-1, 1), -1.0)], -sgn * s0)
+        for sgn, var in ((1.0, minus), (-1.0, plus)):  # aff + sum P- <= A, -aff + sum P+ <= A
+            rows.add([(tau_cols, sgn * Aff), (var, 1.0), (amax.reshape(-1, 1), -1.0)], -sgn * aff0)
+        amax_cols = np.broadcast_to(amax, (n, n))
+        upper = ([(tau_cols, Aff), (minus, 1.0), (amax_cols, cell.C)], aff0 + cell.c0)
+        neg_lower = ([(tau_cols, -Aff), (plus, 1.0), (amax_cols, cell.C)], -aff0 + cell.c0)
+        out.append((upper, neg_lower))
+    return out
+
+
+def _effort_bounds(effort: ArrayLike) -> list[tuple[float | None, float | None]]:
+    return [(-x, x) if np.isfinite(x) else (None, None) for x in np.asarray(effort, dtype=float)]
+
+
+def _envelope(terms: OneTorqueTerms, rows: _Rows, first: int) -> tuple[Any, Any, Any]:
+    """Columns ``hi, -lo, a_bar`` (n each, from ``first`` on; the cells' variables follow them) with Lemma 10's
+    constraints: every cell's upper end below ``hi``, its ``-lo`` below ``-lo``, and both below ``a_bar``."""
+    n = len(terms.h)
+    hi_c, nlo_c, a_c = (first + k * n + np.arange(n).reshape(-1, 1) for k in range(3))
+    for upper, neg_lower in _program(terms, first + 3 * n, rows):
+        for (parts, const), col in ((upper, hi_c), (neg_lower, nlo_c)):
+            rows.add([*parts, (col, -1.0)], -const)
+    for col in (hi_c, nlo_c):
+        rows.add([(col, 1.0), (a_c, -1.0)], np.zeros(n))
+    return hi_c, nlo_c, a_c
+
+
+def _size(terms: OneTorqueTerms, before: int) -> int:
+    """Columns of a program with ``before`` leading ones, then hi, -lo, a_bar and the cells' variables."""
+    n = len(terms.h)
+    return before + 3 * n + 7 * n * len(terms.cells)
+
+
+def braking_torque(
+    terms: OneTorqueTerms,
+    dq: ArrayLike,
+    effort: ArrayLike,
+    drift: tuple[FloatArray, FloatArray] | None = None,
+    window: ArrayLike | None = None,
+) -> BrakingTorque:
     r"""The torque :math:`|\tau| \le` ``effort`` that maximises the deceleration :math:`t` Lemma 10 guarantees on
     every joint against its velocity ``dq`` (:math:`\mathrm{sign}(\dot q_j)a_j \le -t` for every plant of the set),
-    by one linear program. In each cell the positive and negative parts of the spread of Lemma 9's terms and the
-    bound on :math:`|a_{ref}|` are variables, each above its value (which only loosens the constraints); the
-    deceleration returned is recomputed by :func:`torque_interval` at the torque found."""
+    by one linear program (:func:`_program`: each auxiliary variable above its value, which only loosens the
+    constraints); the deceleration returned is recomputed by :func:`torque_interval` at the torque found.
+
+    With ``drift = (eta0, D)`` the program takes off the drift :math:`\eta_0 + D\bar a`, which grows with the bound
+    :math:`\bar a \ge |a|` (Lemma 4's is linear in it: :func:`drift_slope`), and with ``window`` :math:`W` it also
+    asks :math:`t \le W - (\mathrm{hi} - \mathrm{lo})/2 - \eta` (the design's velocity-window room, §8.6): it does
+    not buy braking with accelerations whose drift or spread costs more. The deceleration returned is the braking
+    alone, without either."""
     v = np.asarray(dq, dtype=float)
     n = len(v)
     if not terms.cells:
         return BrakingTorque(None, -np.inf)
-    sign = np.where(v >= 0, 1.0, -1.0)
-    N, h = terms.N, terms.h
-    per = 7 * n  # per cell: P+ (n x 3), P- (n x 3), A (n)
-    size = n + 1 + len(terms.cells) * per
-    A_rows: list[FloatArray] = []
-    b_rows: list[FloatArray] = []
-    for i, cell in enumerate(terms.cells):
-        base = n + 1 + i * per
-        plus = base + np.arange(3 * n).reshape(n, 3)
-        minus = plus + 3 * n
-        amax = base + 6 * n + np.arange(n)
-        # V^T u = VB tau + Vb; the reference's affine part aff = Aff tau + aff0; spread_jl = S_jl . tau + s_jl
-        VB, Vb = cell.V.T @ cell.J @ N, cell.V.T @ (cell.kappa - cell.J @ N @ h)
-        Aff, aff0 = N - (cell.GV * cell.phi_a) @ VB, -N @ h - (cell.GV * cell.phi_a) @ Vb
-        coef = cell.GV * (cell.phi_b - cell.phi_a)[None, :]  # (n, 3)
-        # P+_jl >= spread_jl, P-_jl >= -spread_jl
-        S = coef[:, :, None] * VB[None, :, :]  # (n, 3, n)
-        s0 = coef * Vb[None, :]
-        for sgn, var in ((1.0, plus), (-1.0, minus)):
-            block = np.zeros((3 * n, size))
-            block[:, :n] = sgn * S.reshape(3 * n, n)
-            block[np.arange(3 * n), var.ravel()] = -1.0
-            A_rows.append(block)
-            b_rows.append(-sgn * s0.ravel())
-        # |a_ref| <= A: aff + sum P- <= A and -aff + sum P+ <= A
-        for sgn, var in ((1.0, minus), (-1.0, plus)):
-            block = np.zeros((n, size))
-            block[:, :n] = sgn * Aff
-            block[np.arange(n)[:, None], var] = 1.0
-            block[np.arange(n), amax] = -1.0
-            A_rows.append(block)
-            b_rows.append(-sgn * aff0)
-        # the braking side + the error + t <= 0: hi = aff + sum P- + C A + c0; mirror -lo = -aff + sum P+ + C A + c0
-        block = np.zeros((n, size))
-        block[:, :n] = sign[:, None] * Aff
-        side = np.where(sign[:, None] > 0, minus, plus)
-        block[np.arange(n)[:, None], side] = 1.0
-        block[:, amax] = cell.C
-        block[:, n] = 1.0
-        A_rows.append(block)
-        b_rows.append(-sign * aff0 - cell.c0)
+    rows = _Rows()
+    size = _size(terms, n + 1)  # tau, t first
+    t_col = np.full((n, 1), n)
+    hi_c, nlo_c, a_c = _envelope(terms, rows, n + 1)
+    eta0, D = drift if drift is not None else (np.zeros(n), np.zeros((n, n)))
+    a_all = np.broadcast_to(a_c.ravel(), (n, n))
+    side = np.where((v >= 0).reshape(-1, 1), hi_c, nlo_c)  # the side that opposes the velocity
+    rows.add([(side, 1.0), (t_col, 1.0), (a_all, D)], -eta0)  # side + t + eta <= 0
+    if window is not None:
+        W = np.asarray(window, dtype=float)
+        rows.add([(hi_c, 0.5), (nlo_c, 0.5), (t_col, 1.0), (a_all, D)], W - eta0)  # half the spread + t + eta <= W
+    A, b = rows.matrix(size)
     cost = np.zeros(size)
     cost[n] = -1.0
-    e = np.asarray(effort, dtype=float)
-    bounds = [(-x, x) if np.isfinite(x) else (None, None) for x in e]
-    bounds += [(None, None)] + [(0.0, None)] * (size - n - 1)
-    lp = linprog(cost, A_ub=np.vstack(A_rows), b_ub=np.concatenate(b_rows), bounds=bounds, method="highs")
+    bounds = [*_effort_bounds(effort)] + [(None, None)] * (3 * n + 1) + [(0.0, None)] * (size - 4 * n - 1)
+    lp = linprog(cost, A_ub=A, b_ub=b, bounds=bounds, method="highs")
     if lp.status != 0:
         return BrakingTorque(None, np.inf if lp.status == 3 else -np.inf)
     tau = np.asarray(lp.x[:n])
     lo, hi = torque_interval(terms, tau)  # the guarantee at the torque found, from the bound itself
     return BrakingTorque(tau, float(-np.max(np.where(v >= 0, hi, -lo))))
+
+
+def drift_slope(
+    G_q: FloatArray, G_v: FloatArray, dq: FloatArray, eps_q: FloatArray, eps_v: FloatArray, T: float, beta: float = 0.5
+) -> tuple[FloatArray, FloatArray]:
+    r"""Lemma 4's drift as an affine function of the bound :math:`\bar a` (:func:`~.plant_set.drift_bound`):
+    :math:`\eta = \eta_0 + D\bar a` with :math:`\eta_0 = G_q(\varepsilon_q + (|\dot q| + \varepsilon_v)T) + G_v\varepsilon_v`
+    and :math:`D = (1 + \beta)(G_qT^2/2 + G_vT)`."""
+    eta0 = G_q @ (eps_q + (np.abs(dq) + eps_v) * T) + G_v @ eps_v
+    return eta0, (1.0 + beta) * (0.5 * T**2 * G_q + T * G_v)
+
+
+# ---------------------------------------------------------------------- the layer's second route (docs/theory.md §8.5)
+CELLS, MASS_CELLS = 2, 2  # the filter's and the design's cuts of the payload's centre box and mass (16 cells)
+
+
+def torque_within(
+    terms: OneTorqueTerms,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    effort: ArrayLike,
+    tau_nominal: ArrayLike,
+    drift: tuple[FloatArray, FloatArray] | None = None,
+) -> FloatArray | None:
+    r"""A torque :math:`|\tau| \le` ``effort`` under which Lemma 10 keeps every plant's acceleration within
+    [``lower`` + η, ``upper`` − η] (infinite ends are no constraint), the closest to ``tau_nominal`` in the
+    effort-weighted :math:`\ell_1` distance, by one linear program; with ``drift = (eta0, D)`` the drift is
+    :math:`\eta = \eta_0 + D\bar a` for the program's bound :math:`\bar a \ge |a|` (:func:`drift_slope`), else 0.
+    The constraints are tightened by 1e-7 relative so that the solver's tolerance does not decide; None if it
+    finds no torque. The caller checks the torque (:func:`_certified`)."""
+    if not terms.cells:
+        return None
+    lo_b, hi_b, e, tn = (np.asarray(x, dtype=float) for x in (lower, upper, effort, tau_nominal))
+    n = len(tn)
+    rows = _Rows()
+    size = _size(terms, 2 * n)  # tau, s (|tau - tau_nom| <= s) first
+    eye = np.arange(n).reshape(-1, 1)
+    for sgn in (1.0, -1.0):  # sgn (tau - tau_nom) <= s
+        rows.add([(eye, sgn), (eye + n, -1.0)], sgn * tn)
+    hi_c, nlo_c, a_c = _envelope(terms, rows, 2 * n)
+    eta0, D = drift if drift is not None else (np.zeros(n), np.zeros((n, n)))
+    a_all = np.broadcast_to(a_c.ravel(), (n, n))
+    finite = lambda x: np.where(np.isfinite(x), x, 0.0)  # noqa: E731
+    tight = 1e-7 * (1.0 + np.abs(finite(hi_b)) + np.abs(finite(lo_b)))
+    for col, bound in ((hi_c, hi_b), (nlo_c, -lo_b)):  # hi + eta <= upper, -lo + eta <= -lower
+        keep = np.isfinite(bound)
+        if keep.any():
+            rows.add([(col[keep], 1.0), (a_all[keep], D[keep])], (bound - eta0 - tight)[keep])
+    A, b = rows.matrix(size)
+    cost = np.zeros(size)
+    cost[n : 2 * n] = 1.0 / np.where(np.isfinite(e) & (e > 0), e, 1.0)
+    bounds = [*_effort_bounds(e)] + [(0.0, None)] * n + [(None, None)] * (2 * n) + [(0.0, None)] * (size - 4 * n)
+    lp = linprog(cost, A_ub=A, b_ub=b, bounds=bounds, method="highs")
+    if lp.status != 0:
+        return None
+    return np.minimum(np.maximum(np.asarray(lp.x[:n]), -e), e)
+
+
+class OneTorqueStep(NamedTuple):
+    """:func:`one_torque_step`: a torque certified by Lemma 10 for one period."""
+
+    tau: FloatArray
+    lower: FloatArray  # every plant's acceleration at the sample lies in [lower, upper] (Lemma 10)
+    upper: FloatArray
+    eta: FloatArray  # Lemma 4's drift over the horizon for a_mag
+    a_mag: FloatArray  # >= |a^(m)| (Lemma 4's bound, raised where its consistency asked)
+
+
+def one_torque_step(
+    plant_set: PlantSet, q: ArrayLike, dq: ArrayLike, L: ArrayLike, U: ArrayLike, G_q: FloatArray, G_v: FloatArray,
+    eps_q: FloatArray, eps_v: FloatArray, H: float, A: FloatArray, tau_nominal: ArrayLike,
+    tau_previous: ArrayLike | None = None,
+) -> OneTorqueStep | None:  # fmt: skip
+    r"""The layer's second route (``docs/theory.md`` §8.5): a torque within the effort limits whose every plant's
+    acceleration stays in Theorem 1's limits ``[L, U]`` over the horizon ``H``. Candidates are checked in turn by
+    :func:`_certified` (Lemma 10 at the torque, Lemma 4's drift for its interval's magnitude): the nominal torque
+    (clipped to the effort limits), then, with ``tau_previous`` (the last torque this route certified), torques
+    between it and the nominal one. Then one linear program (:func:`torque_within`): Lemma 10's interval within
+    ``[L + eta, U - eta]`` with Lemma 4's drift :math:`\eta` linear in the program's bound on :math:`|a|`
+    (:func:`drift_slope`; sensor errors ``eps_q, eps_v``), and its torque checked like the others. ``A`` (the
+    design box) is not used by the program. None if nothing is certified."""
+    terms = one_torque_terms(plant_set, q, dq, CELLS, MASS_CELLS)
+    if not terms.cells:
+        return None
+    Lb, Ub, v = (np.asarray(x, dtype=float) for x in (L, U, dq))
+    v = np.ascontiguousarray(v)
+    effort = plant_set.robot.effort_limit
+    drift = (G_q, G_v, v, eps_q, eps_v, float(H))
+    tau_n = np.minimum(np.maximum(np.asarray(tau_nominal, dtype=float), -effort), effort)
+    candidates = [tau_n]
+    if tau_previous is not None:
+        tp = np.asarray(tau_previous, dtype=float)
+        candidates += [tp + f * (tau_n - tp) for f in (0.5, 0.25, 0.0)]
+    for tau in candidates:
+        step = _certified(terms, tau, Lb, Ub, drift)
+        if step is not None:
+            return step
+    tau_lp = torque_within(terms, Lb, Ub, effort, tau_n, drift_slope(G_q, G_v, v, eps_q, eps_v, float(H)))
+    return None if tau_lp is None else _certified(terms, tau_lp, Lb, Ub, drift)
+
+
+def _certified(
+    terms: OneTorqueTerms, tau: FloatArray, L: FloatArray, U: FloatArray, drift: tuple[Any, ...]
+) -> OneTorqueStep | None:
+    """The torque ``tau`` if Lemma 10's interval at it, widened by Lemma 4's drift for that interval's magnitude, lies
+    in ``[L, U]`` on every joint (``drift``: :func:`~.plant_set.drift_box`'s arguments but the magnitude)."""
+    if not np.isfinite(tau).all():
+        return None
+    lo, hi = torque_interval(terms, tau)
+    a_bar = np.ascontiguousarray(np.maximum(np.abs(lo), np.abs(hi)))
+    if not np.isfinite(a_bar).all():
+        return None
+    G_q, G_v, v, eps_q, eps_v, H = drift
+    a_mag, eta, ok = drift_box(G_q, G_v, v, a_bar, eps_q, eps_v, H)
+    if ok.all() and (lo - eta >= L).all() and (hi + eta <= U).all():
+        return OneTorqueStep(tau, lo, hi, eta, a_mag)
+    return None
+
+
+def braking_margin(
+    plant_set: PlantSet, q: ArrayLike, dq: ArrayLike, G_q: FloatArray, G_v: FloatArray, eps_q: FloatArray,
+    eps_v: FloatArray, T: float, window: FloatArray,
+) -> FloatArray:  # fmt: skip
+    r"""The design's braking margin at one state by the second route (§8.6, check 3), per joint: the deceleration
+    against the velocity that :func:`braking_torque`'s torque is guaranteed (Lemma 10), less Lemma 4's drift for its
+    interval's magnitude, and no more than the velocity window leaves (as the box's margin:
+    :math:`(\Delta_2 - \delta_2 - 4\varepsilon_v)/(4T)` less the interval's half-width and the drift). All
+    :math:`-\infty` where the bound does not close or no torque exists."""
+    v = np.asarray(dq, dtype=float)
+    terms = one_torque_terms(plant_set, q, v, CELLS, MASS_CELLS)
+    room = (window - 4.0 * eps_v) / (4.0 * T)
+    bt = braking_torque(terms, v, plant_set.robot.effort_limit, drift_slope(G_q, G_v, v, eps_q, eps_v, T), room)
+    if bt.torque is None or not np.isfinite(bt.deceleration):
+        return np.full(len(v), -np.inf)
+    lo, hi = torque_interval(terms, bt.torque)
+    a_bar = np.ascontiguousarray(np.maximum(np.abs(lo), np.abs(hi)))
+    _, eta, ok = drift_box(G_q, G_v, np.ascontiguousarray(v), a_bar, eps_q, eps_v, float(T))
+    if not ok.all():
+        return np.full(len(v), -np.inf)
+    brake = -np.where(v >= 0, hi, -lo)  # the deceleration against the velocity each joint is guaranteed
+    return np.asarray(np.minimum(brake - eta, room - 0.5 * (hi - lo) - eta), dtype=float)
