@@ -165,21 +165,21 @@ def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -
     assert (sf.design.margin > 0).all() and sf.design.one_torque.any()
     q_s, v_s = design_states(b, 24, 0)
     steps = [(q, v, sf.step(q, v, np.zeros(r.nv))) for q, v in zip(q_s, v_s, strict=True)]
-    second = [(q, v, st) for q, v, st in steps if st.model == "one torque"]
+    second = [(q, v, s) for q, v, s in steps if s.model == "one torque"]
     assert second, "no design state took the second route"
     rng = np.random.default_rng(3)
     thetas = _plants(r, u, rng, 30)
     ps = PlantSet(r, u)
-    for q, v, st in second:
-        assert st.certified and (np.abs(st.tau) <= r.effort_limit * (1 + 1e-12)).all()
-        L, U = true_range(st.box)
-        assert (st.box.lower - st.drift >= L).all() and (st.box.upper + st.drift <= U).all()
+    for q, v, step in second:
+        assert step.certified and (np.abs(step.tau) <= r.effort_limit * (1 + 1e-12)).all()
+        L, U = true_range(step.box)
+        assert (step.box.lower - step.drift >= L).all() and (step.box.upper + step.drift <= U).all()
         tp = ps.terms(q, v)
         for th in thetas:
             M_p, h_p = ps.model(tp, th)
             for signs in itertools.islice(itertools.product((-1.0, 1.0), repeat=r.nv), 0, 64, 9):
-                a = np.linalg.solve(M_p, st.tau + u.push * np.array(signs) - h_p)
-                assert (a >= st.box.lower - 1e-9).all() and (a <= st.box.upper + 1e-9).all()
+                a = np.linalg.solve(M_p, step.tau + u.push * np.array(signs) - h_p)
+                assert (a >= step.box.lower - 1e-9).all() and (a <= step.box.upper + 1e-9).all()
 
 
 def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
