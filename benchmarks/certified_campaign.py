@@ -69,8 +69,10 @@ PUSH, Q_ERR, DQ_ERR = 0.002, 1e-4, 1e-3  # push as a fraction of the effort limi
 PUSHES = (PUSH, 0.0)
 # the set search's probe trials (another seed than the campaign's 0) and the share of them a set's certificate must
 # accept. 9 of 10 let pybullet's iiwa declare 1 % (b = 0.8 x the margin) that accepted 80 % of the campaign's
-# trials (.cache/certified_v8.jsonl); 19 of 20 asks the probes for the campaign's 90 % with some room
-PROBES, PROBE_SEED, PROBE_SHARE = 20, 1, 0.95
+# trials (.cache/certified_v8.jsonl); 19 of 20 asks the probes for the campaign's 90 % with some room. 19 of 20 let
+# random:5 declare 9 % (with the second route) that accepted 88 % of the campaign's trials (.cache/certified_v11.jsonl):
+# 38 of 40 since v12
+PROBES, PROBE_SEED, PROBE_SHARE = 40, 1, 0.95
 TIMED = (0.5 * T, 0.5 * T)  # "timed" trials: declared late and delay (Theorem 3), and the loop's jitter within them
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 

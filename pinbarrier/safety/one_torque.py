@@ -13,8 +13,9 @@ with :math:`Z \ge |(M_{sc} + mJ_i^TJ_i)^{-1}|` over the cell's masses (Woodbury 
 bound on :math:`|a_{ref}|`, and :math:`\beta, K` from the links' scales (exact), the push and the payload's offset
 :math:`|c - c_i| \le d_i` within the cell. Every end is piecewise linear in :math:`\tau`, so :func:`braking_torque`
 finds the torque that decelerates every joint most for every plant of the set by one linear program (scipy's HiGHS).
-This is proved (Lemma 10) and **not used by the filter**: no check of the certificate calls it;
-``benchmarks/one_torque_bound.py`` measures what it would certify.
+The layer's second route (:func:`one_torque_step`, the filter's, and :func:`braking_margin`, the design's) uses it
+where no box of commands is certified (``docs/theory.md`` §8.5, §8.6 check 3); ``benchmarks/one_torque_bound.py``
+measures the braking it certifies at the design states.
 """
 
 from __future__ import annotations

@@ -6,10 +6,9 @@ For a fixed torque, arm (its scales) and payload point, a point mass :math:`m` c
 
 with :math:`b = \tau - h_s`, :math:`a_s = M_s^{-1}b`, :math:`G = M_s^{-1}J^T`,
 :math:`JG = V\mathrm{diag}(\lambda)V^T`, :math:`u = Ja_s + c` and :math:`\varphi_i(m) = m/(1 + m\lambda_i)`, each
-increasing from 0. :func:`payload_mass_interval` bounds every joint over :math:`m \in [0, \bar m]` from it. This is
-a building block of a layer that would certify single torques (docs/benchmarks.md, "Toward a layer that certifies
-single torques"); the safety filter does not use it: it fixes the links' scales and the payload's point, which the
-declared set lets vary.
+increasing from 0. :func:`payload_mass_interval` bounds every joint over :math:`m \in [0, \bar m]` from it. It fixes
+the links' scales and the payload's point; Lemma 10 (:mod:`.one_torque`) builds on :func:`mass_directions` to add
+them, and the layer's second route uses that.
 """
 
 from __future__ import annotations
