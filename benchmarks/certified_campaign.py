@@ -544,15 +544,18 @@ def bounds_demo() -> None:
 
 
 def timing(names: list[str]) -> None:
-    """Certificate of a 5 s run (design included, and with the design reused) and one filter step, per arm."""
+    """Certificate of a 5 s run (design included, and with the design reused) and one filter step, per arm;
+    ``arm@fraction`` declares that payload (of the moving mass; e.g. ``ur5@0.1``, whose design takes the second
+    route), else none."""
     import pinocchio as pin
 
-    for name in names:
+    for label in names:
+        name, _, frac = label.partition("@")
         r = load(name)
-        w, vel = ARMS[name]
+        w, vel = ARMS.get(name, (0.02, VEL))
         b0 = pb.JointBounds.from_robot(r, margin=0.05)
         bounds = pb.JointBounds(b0.q_lower, b0.q_upper, vel * b0.dq_lower, vel * b0.dq_upper, b0.joint_names)
-        u = declared(r, w, 0.0)
+        u = declared(r, w, float(frac or 0.0))
         des = pb.SumOfSines.within(bounds, 0.8, 0.3)
         q0, dq0, _ = des(0.0)
         t0 = time.perf_counter()
@@ -572,9 +575,10 @@ def timing(names: list[str]) -> None:
         for _ in range(reps):
             pin.computeJointTorqueRegressor(r.model, r.data, qc, dq0, dq0)
         t_reg = (time.perf_counter() - t0) / reps
-        print(f"{name:9s} certificate of a 5 s run: {t_full:.2f} s (design included), {t_reuse:.2f} s (design reused); "
+        print(f"{label:9s} certificate of a 5 s run: {t_full:.2f} s (design included), {t_reuse:.2f} s (design reused); "
               f"filter step {1e3 * t_step:.2f} ms = {t_step / t_reg:.0f}× one computeJointTorqueRegressor "
-              f"({1e6 * t_reg:.1f} µs); certified: {cert.ok}", flush=True)  # fmt: skip
+              f"({1e6 * t_reg:.1f} µs); certified: {cert.ok}; design states on the second route: "
+              f"{int(cert.design.one_torque.sum())}", flush=True)  # fmt: skip
 
 
 def _pulses(level: np.ndarray, phase: np.ndarray):  # type: ignore[no-untyped-def]
@@ -617,7 +621,7 @@ def main() -> None:
         print(holding_table(args.arms))
         return
     if args.timing:
-        timing([a for a in args.arms if a in ARMS])
+        timing([a for a in args.arms if a.partition("@")[0] in ARMS] if args.arms != list(ARM_NAMES) else list(ARMS))
         return
     if args.bounds_demo:
         bounds_demo()

@@ -181,26 +181,36 @@ def _compute_design(
     for rounds in (0, 1, 2):
         A, _ = _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
         G_q, G_v = drift_constants(plant_set, bounds, A)
-    margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window)
-    if second.any():  # the second route's torques are any within the effort limits: A2's constants must cover them
-        G_q, G_v = np.maximum(G_q, G_any[0]), np.maximum(G_v, G_any[1])
-        margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window)
+    margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window, False)
+    if margins.min() < SECOND_ROUTE_BELOW:
+        # the second route's torques are any within the effort limits: A2's constants must cover them, and the box's
+        # margins are computed again with them; kept only if the worst state is better off than with the box alone
+        G2 = np.maximum(G_q, G_any[0]), np.maximum(G_v, G_any[1])
+        m2, s2 = _state_margins(plant_set, models, q_s, v_s, A, *G2, control_period, window, True)
+        if s2.any() and m2.min() > margins.min():
+            margins, second, (G_q, G_v) = m2, s2, G2
     m = margins.min(axis=0)
     return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v, second)
 
 
-def _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, T, window):  # type: ignore[no-untyped-def]
+# the second route is tried where the box leaves a design state less braking than this (rad/s²): a margin below
+# it leaves a b no start can use (a joint at 0.1 rad/s with 0.5 rad to go needs 0.01), e.g. 2e-6 rad/s² on the
+# Panda with links ±2 % and pushes, where the box's margin is positive and the certificate refuses every start
+SECOND_ROUTE_BELOW = 0.01
+
+
+def _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, T, window, second_route):  # type: ignore[no-untyped-def]
     """Each design state's braking margin per joint (:func:`_margin`, the box), and where no box brakes every joint
-    at some state, the second route's (one torque certified by Lemma 10, :func:`~.one_torque.braking_margin`; §8.5,
-    §8.6 check 3), state by state from the worst while it raises the worst state's margin, so that a set whose boxes
-    all brake keeps its design. Returns ``(margins, second)``, ``second[k]``: state k's margin is the second route's."""
+    at some state by :data:`SECOND_ROUTE_BELOW` or more, the second route's (one torque certified by Lemma 10, :func:`~.one_torque.braking_margin`; §8.5,
+    §8.6 check 3), with ``second_route``, state by state from the worst while it raises the worst state's margin.
+    Returns ``(margins, second)``, ``second[k]``: state k's margin is the second route's."""
     leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, T)
     margins = np.array(
         [_margin(plant_set, t, A, G_q, G_v, v, T, window, lb) for t, v, lb in zip(models, v_s, leasts, strict=True)]
     )
     second = np.zeros(len(margins), dtype=bool)
     tried = np.zeros(len(margins), dtype=bool)
-    while margins.min() <= 0 or second.any():
+    while second_route and (margins.min() < SECOND_ROUTE_BELOW or second.any()):
         k = int(np.argmin(margins.min(axis=1)))
         if tried[k]:
             break

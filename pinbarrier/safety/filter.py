@@ -11,10 +11,12 @@ At each sample, from the measured state and the estimate :math:`\hat\theta`:
    :math:`\sum_j \varepsilon_j/\bar A_j` is used;
 3. :math:`a^* = \mathrm{clip}(a^*_{nom}, \ell, u)`, :math:`\tau = \hat M a^* + \hat h` with that model.
 
-If no candidate has a non-empty interval, the state is *not certified*: the filter still returns a
-torque (per joint the nominal command clipped into its interval where that is not empty, else the middle of
-the empty interval, within the effort box), and records ``certified = False``; Theorem 1 says nothing about
-that sample.
+If no candidate has a non-empty interval, the filter takes its second route
+(:func:`~pinbarrier.safety.one_torque.one_torque_step`): one torque within the effort limits whose every plant's
+acceleration Lemma 10 keeps in Theorem 1's limits (``FilterStep.model == "one torque"``). If that fails too, the
+state is *not certified*: the filter still returns a torque (per joint the nominal command clipped into its
+interval where that is not empty, else the middle of the empty interval, within the effort box), and records
+``certified = False``; Theorem 1 says nothing about that sample.
 
 The interval of a box (:func:`certified_interval`) and the box search (:func:`search_box`) are compiled
 (numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`. :meth:`SafetyFilter.step` makes
