@@ -138,15 +138,15 @@ def test_braking_torque_is_within_effort_and_brakes_every_sampled_plant() -> Non
             assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
 
 
-def _ur5_set() -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:
+def _ur5_set(fraction: float = 0.1) -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:
     """UR5 with the campaign's kind of set at a 10 % payload (links ±2 %, ±2 cm centre box, pushes, sensor errors),
     velocity bounds at half the URDF's: its box check alone refuses it, the second route passes it."""
     r = pb.Robot.from_example("ur5")
     b = pb.JointBounds.from_robot(r, margin=0.05)
     b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
     u = Uncertainty.for_robot(
-        r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
-        pickup=True, push=0.002 * r.effort_limit, q_error=1e-4, dq_error=1e-3,
+        r, scale=(0.98, 1.02), payload_mass=fraction * moving_mass(r), com_lower=(-0.02,) * 3,
+        com_upper=(0.02,) * 3, pickup=True, push=0.002 * r.effort_limit, q_error=1e-4, dq_error=1e-3,
     )  # fmt: skip
     return r, b, u
 
@@ -209,3 +209,19 @@ def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
         assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
         second += res.one_torque
     assert second > 0
+
+
+def test_a_box_margin_too_small_to_stop_takes_the_second_route() -> None:
+    """UR5 at 8 % (the same kind of set): the box alone leaves a positive braking margin of a few 1e-6 rad/s² (no
+    start can stop with it: the certificate refused every motion before). The design then takes the second route at
+    every design state, keeps a margin above SECOND_ROUTE_BELOW, and a motion from mid-range certifies."""
+    from pinbarrier.safety import SafetyFilter, certify
+    from pinbarrier.safety.design import SECOND_ROUTE_BELOW
+
+    r, b, u = _ur5_set(0.08)
+    d = SafetyFilter(r, b, u, 1e-3).design
+    assert d.one_torque.all() and d.margin.min() > SECOND_ROUTE_BELOW
+    des = pb.SumOfSines.within(b, 0.8, 0.3)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, b, u, des, q0, dq0, 1e-3, duration=1.0)
+    assert cert.ok, cert.format()
