@@ -206,7 +206,9 @@ def test_printed_law_grazes_the_bound_and_completes() -> None:
 
 def test_chunked_and_whole_run_integration_agree() -> None:
     """The printed law's closed loop over 0-1.2 s (through the graze) in one pass and restarted every
-    50 ms from the previous end: the same solution to the tolerance."""
+    50 ms from the previous end: the same solution to the tolerance. Tight error control (rtol 1e-9): at the
+    default 1e-7 the two step sequences' errors, amplified by the graze, differ by 2e-5 to 1.4e-4 rad/s from one
+    machine to another (the compiled kernels' rounding), which says nothing about the restart."""
     robot = seed.robot()
     b = seed.bounds(robot.joint_names)
     ctrl = pb.make_controller("paper", robot, b, theta0=seed.theta0(robot, "half"), **seed.gains(robot, "gain"))
@@ -220,22 +222,23 @@ def test_chunked_and_whole_run_integration_agree() -> None:
 
     grid = np.arange(0.0, 1.2, 1e-3)
     x0 = np.concatenate([q0, dq0, ctrl.theta_hat])
-    whole = integrate(rhs, (0.0, 1.2), x0, grid, max_step=1e-3)
+    tol = dict(max_step=1e-3, rtol=1e-9, atol=1e-11)
+    whole = integrate(rhs, (0.0, 1.2), x0, grid, **tol)
     assert whole.status == "completed"
     pieces, x = [], x0
     for start in range(0, len(grid), 50):
         inner = grid[start : start + 50]
         end = grid[start + 50] if start + 50 < len(grid) else 1.2
-        sol = integrate(rhs, (inner[0], end), x, inner, max_step=1e-3)
+        sol = integrate(rhs, (inner[0], end), x, inner, **tol)
         assert sol.status == "completed"
         pieces.append(sol.x)
         x = sol.x_end
     chunked = np.vstack(pieces)
     assert chunked.shape == whole.x.shape
-    # positions; measured 6e-8 rad on the numpy form of the law, 1.1e-6 rad on its compiled kernels
-    # (rounding differences of 1e-16 amplified by the graze of the velocity bound)
-    assert np.abs(chunked[:, :2] - whole.x[:, :2]).max() < 1e-5
-    assert np.abs(chunked[:, 2:4] - whole.x[:, 2:4]).max() < 1e-4  # velocities; measured 2.4e-5 rad/s
+    # measured 3.0e-8 rad and 6.5e-7 rad/s (2026-12-24, AMD EPYC); a restart that lost any state would be off by
+    # the step error of a cold start, orders above
+    assert np.abs(chunked[:, :2] - whole.x[:, :2]).max() < 1e-6
+    assert np.abs(chunked[:, 2:4] - whole.x[:, 2:4]).max() < 1e-5
 
 
 def test_law_undefined_on_the_solution_inside_the_bounds(falling: tuple[pb.Robot, pb.JointBounds, float]) -> None:
