@@ -138,6 +138,46 @@ def test_braking_torque_is_within_effort_and_brakes_every_sampled_plant() -> Non
             assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
 
 
+def test_cutting_planes_find_the_full_programs_optimum_and_fine_cells_close_a_light_wrist() -> None:
+    """UR3 at a 10 % payload (links ±2 %, the campaign's bounds): Lemma 10 does not close with 16 cells at the
+    design states (the payload dominates the wrist), and with 8 cells per axis (1024) one torque brakes every
+    sampled plant. With more than CUT_ABOVE cells braking_torque works by cutting planes: its deceleration is the
+    program's over every cell (at 128 cells, against the full program solved at once), within the solver's
+    tolerance, and is Lemma 10's at its torque."""
+    from pinbarrier.safety.one_torque import CUT_ABOVE, _braking_program
+
+    r = pb.Robot.from_example("ur3")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
+    u = Uncertainty.for_robot(
+        r, scale=(0.98, 1.02), payload_mass=0.1 * moving_mass(r), com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3,
+        pickup=True,
+    )  # fmt: skip
+    ps = PlantSet(r, u)
+    rng = np.random.default_rng(0)
+    thetas = _plants(r, u, rng, 30)
+    q_s, v_s = design_states(b, 24, 0)
+    for q, v in list(zip(q_s, v_s, strict=True))[:2]:
+        assert not one_torque_terms(ps, q, v, 2, 2).cells  # rho(K) >= 1: no bound with 16 cells
+        mid = one_torque_terms(ps, q, v, 4, 2)
+        assert len(mid.cells) > CUT_ABOVE
+        full = _braking_program(mid, v, r.effort_limit, None, None)
+        lo, hi = torque_interval(mid, full)
+        cut = braking_torque(mid, v, r.effort_limit)
+        assert cut.deceleration >= -np.max(np.where(v >= 0, hi, -lo)) - 1e-6 * (1 + abs(cut.deceleration))
+        fine = one_torque_terms(ps, q, v, 8, 2)
+        bt = braking_torque(fine, v, r.effort_limit)
+        assert bt.torque is not None and (np.abs(bt.torque) <= r.effort_limit * (1 + 1e-9)).all()
+        lo, hi = torque_interval(fine, bt.torque)
+        assert np.isclose(bt.deceleration, -np.max(np.where(v >= 0, hi, -lo)))
+        assert bt.deceleration > 0  # measured 171 and 76 rad/s² at these two states
+        tp = ps.terms(q, v)
+        for th in thetas:
+            M_p, h_p = ps.model(tp, th)
+            a = np.linalg.solve(M_p, bt.torque - h_p)
+            assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
+
+
 def _ur5_set(fraction: float = 0.1) -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:
     """UR5 with the campaign's kind of set at a 10 % payload (links ±2 %, ±2 cm centre box, pushes, sensor errors),
     velocity bounds at half the URDF's: its box check alone refuses it, the second route passes it."""
@@ -152,21 +192,21 @@ def _ur5_set(fraction: float = 0.1) -> tuple[pb.Robot, pb.JointBounds, Uncertain
 
 
 def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -> None:
-    """Where the box certifies no command (a design state of UR5 at 10 %), the filter's second route returns a torque
-    within the effort limits whose Lemma 10 interval, widened by the drift, lies in Theorem 1's limits; every
-    sampled plant's acceleration at the sample, under every corner of the push, lies in that interval."""
+    """The filter's second route alone (``box_route=False``) at the design states of UR5 at 10 %: where it certifies,
+    its torque is within the effort limits, its Lemma 10 interval widened by the drift lies in Theorem 1's limits,
+    and every sampled plant's acceleration at the sample, under every corner of the push, lies in that interval."""
     import itertools
 
     from pinbarrier.safety import SafetyFilter
     from pinbarrier.safety.filter import true_range
 
     r, b, u = _ur5_set()
-    sf = SafetyFilter(r, b, u, 1e-3)
+    sf = SafetyFilter(r, b, u, 1e-3, box_route=False)
     assert (sf.design.margin > 0).all() and sf.design.one_torque.any()
     q_s, v_s = design_states(b, 24, 0)
     steps = [(q, v, sf.step(q, v, np.zeros(r.nv))) for q, v in zip(q_s, v_s, strict=True)]
     second = [(q, v, s) for q, v, s in steps if s.model == "one torque"]
-    assert second, "no design state took the second route"
+    assert len(second) >= 12, f"the second route certified {len(second)} of 24 design states"
     rng = np.random.default_rng(3)
     thetas = _plants(r, u, rng, 30)
     ps = PlantSet(r, u)
@@ -183,42 +223,38 @@ def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -
 
 
 def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
-    """From a design state where only the second route certifies (UR5 at 10 %: moving near its velocity bounds), a
-    reckless nominal law (full effort toward a bound) through the layer, on the heaviest and the lightest plant with
-    pushes at their bound and an RK4 check of every substep: every sample certified, some by the second route, no
-    crossing."""
-    from conftest import Reckless
-
+    """The second route alone (``box_route=False``; along the campaign's motions the box certifies every sample it
+    can, so the route is seen in a loop only this way) carries a closed loop: UR5 at 10 %, the barrier law tracking a
+    sum of sines through the layer, on the heaviest and the lightest plant with pushes at their bound and an RK4
+    check of every substep: every sample certified by the second route, no crossing. (A reckless law, full effort
+    toward a bound, leaves most samples uncertified with this route alone: measured 248 of 300, no crossing.)"""
     from pinbarrier.safety import SafetyFilter
     from pinbarrier.safety.loop import run_loop
 
     r, b, u = _ur5_set()
-    sf = SafetyFilter(r, b, u, 1e-3)
-    q_s, v_s = design_states(b, 24, 0)
-    starts = [(q, v) for q, v in zip(q_s, v_s, strict=True) if sf.step(q, v, np.zeros(r.nv)).model == "one torque"]
-    assert starts
-    q0, dq0 = starts[0]
+    sf = SafetyFilter(r, b, u, 1e-3, box_route=False)
     des = pb.SumOfSines.within(b, 0.5, 0.3)
+    q0, dq0, _ = des(0.0)
     nb = r.n_parameters // 10
     heavy = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[1]), u.payload_mass, u.com_upper))
     light = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[0])))
     ext = lambda t: u.push * np.sign(np.sin(25 * t + np.arange(r.nv)))  # noqa: E731
-    second = 0
     for plant in (heavy, light):
-        res = run_loop(Reckless(r), sf, lambda t, p=plant: p, b, des, q0, dq0, 0.3, 1e-3, push=ext)
+        ctrl = pb.make_controller("barrier", r, b)
+        res = run_loop(ctrl, sf, lambda t, p=plant: p, b, des, q0, dq0, 0.3, 1e-3, push=ext)
         assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
-        second += res.one_torque
-    assert second > 0
+        assert res.one_torque == 300, res.one_torque  # every sample of the 0.3 s run
 
 
 def test_a_box_margin_too_small_to_stop_takes_the_second_route() -> None:
-    """UR5 at 8 % (the same kind of set): the box alone leaves a positive braking margin of a few 1e-6 rad/s² (no
-    start can stop with it: the certificate refused every motion before). The design then takes the second route at
-    every design state, keeps a margin above SECOND_ROUTE_BELOW, and a motion from mid-range certifies."""
+    """UR5 at 10 % (the same kind of set): the box alone leaves a braking margin below SECOND_ROUTE_BELOW at some
+    design state (no start can stop with it). The design then takes the second route at every design state
+    (measured: margin 5.3 rad/s²), keeps a margin above SECOND_ROUTE_BELOW, and a motion from mid-range
+    certifies."""
     from pinbarrier.safety import SafetyFilter, certify
-    from pinbarrier.safety.design import SECOND_ROUTE_BELOW
+    from pinbarrier.safety.one_torque import SECOND_ROUTE_BELOW
 
-    r, b, u = _ur5_set(0.08)
+    r, b, u = _ur5_set(0.1)
     d = SafetyFilter(r, b, u, 1e-3).design
     assert d.one_torque.all() and d.margin.min() > SECOND_ROUTE_BELOW
     des = pb.SumOfSines.within(b, 0.8, 0.3)

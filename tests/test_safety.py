@@ -458,6 +458,34 @@ def test_assumption_a2_drift_within_a_period(name: str, seed: int) -> None:
         x, v = x + v * T / 20 + 0.5 * a * (T / 20) ** 2, v + a * T / 20
 
 
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "ur3"])
+@given(seed=seeds)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_a2_torque_free_form_holds_for_any_torque(name: str, seed: int) -> None:
+    """Assumption A2's torque-free form (docs/theory.md §8.3, ``design.structured_constants``): at a random state of
+    the bounds, a random plant of the set (a payload of 5 % included) and a random torque within the effort limits
+    plus a push, |da/dq| <= G0 + sum_i H_i |a_i| for the acceleration a that torque causes, and lipschitz_q is that
+    or the cap, whichever is smaller. A check of the sampled constants at states they were not sampled at, not a
+    proof."""
+    import pinocchio as pin
+
+    from pinbarrier.safety.plant_set import lipschitz_q
+
+    r = robot(name)
+    rng = np.random.default_rng(seed)
+    f = _braking_filter(name, 0.05)
+    u, G = f.uncertainty, f.design.G_q
+    n = r.nv
+    q, dq = _random_state(r, f.bounds, rng)
+    p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.integers(2))))
+    tau = r.effort_limit * rng.uniform(-1, 1, n) + u.push * rng.uniform(-1, 1, n)
+    pin.computeABADerivatives(p.model, p.data, p.configuration(q), dq, tau)
+    a = np.abs(np.array(p.data.ddq))
+    free = G[:, :, 0] + G[:, :, 1 : n + 1] @ a
+    assert (np.abs(p.data.ddq_dq) <= free * (1 + 1e-9) + 1e-9).all()
+    assert np.allclose(lipschitz_q(G, a), np.minimum(free, G[:, :, n + 1]))
+
+
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
 @SETTINGS

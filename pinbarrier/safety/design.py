@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from ..errors import BoundsError
 from ..kernels import jit
-from .one_torque import braking_margin
+from .one_torque import SECOND_ROUTE_BELOW, braking_margin
 from .plant_set import ms_effort_scale, ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
 
 if TYPE_CHECKING:
@@ -40,7 +40,7 @@ class Design(NamedTuple):
     brake: FloatArray  # b: braking deceleration of the viability condition
     margin: FloatArray  # min over the design states of c·A_j − ε_j (rad/s²); <= 0: joint j cannot brake
     worst_state: NDArray[np.int64]  # index of the design state where the margin is smallest
-    G_q: FloatArray  # Assumption A2: |∂a_j/∂q_k| <= G_q[j, k]
+    G_q: FloatArray  # A2, (n, n, n + 2): |∂a_j/∂q_k| <= min(G_q[j, k, n + 1], G_q[j, k, 0] + Σ_i G_q[j, k, 1 + i]|a_i|)
     G_v: FloatArray  # Assumption A2: |∂a_j/∂dq_k| <= G_v[j, k]
     one_torque: NDArray[np.bool_]  # per design state: its margin is the second route's (Lemma 10, one torque)
 
@@ -105,6 +105,40 @@ def drift_constants(
         G_q = np.maximum(G_q, np.abs(p.data.ddq_dq))
         G_v = np.maximum(G_v, np.abs(p.data.ddq_dv))
     return DRIFT_SAFETY_FACTOR * G_q, DRIFT_SAFETY_FACTOR * G_v
+
+
+def structured_constants(plant_set: PlantSet, bounds: JointBounds, samples: int = 96, seed: int = 2) -> FloatArray:
+    r"""The torque-free part of Assumption A2 (``docs/theory.md`` §8.3): ``DRIFT_SAFETY_FACTOR`` times the largest
+    :math:`|M^{-1}\partial_{q_k}h|` (``[..., 0]``) and :math:`|M^{-1}\partial_{q_k}M|` (``[..., 1 + i]``, column
+    :math:`i` of :math:`M`) over sampled states and corner plants, from exact RNEA derivatives at each. Since
+    :math:`\partial_qa = -M^{-1}(\partial_qM\,a + \partial_qh)`, they bound :math:`|\partial a_j/\partial q_k|` by
+    :math:`G^0_{jk} + \sum_iH_{jki}|a_i|` for every torque: small where the acceleration is (a braking torque), where
+    the constant of :func:`drift_constants` holds for the largest. (n, n, n + 1). A sampled estimate, not a bound."""
+    robot, u = plant_set.robot, plant_set.uncertainty
+    n = robot.nv
+    rng = np.random.default_rng(seed)
+    q_s, v_s = design_states(bounds, samples, seed)
+    plants = [robot.with_parameters(u.sample_plant(robot, rng, corner=True)) for _ in range(8)]
+    plants.append(robot.with_parameters(u.plant_theta(robot, np.full(robot.n_parameters // 10, u.scale[0]))))
+    S = np.zeros((n, n, n + 1))
+    zero, eye = np.zeros(n), np.eye(n)
+    for i in range(samples):
+        p = plants[i % len(plants)]
+        qc = p.configuration(q_s[i])
+        N = np.linalg.inv(pin.crba(p.model, p.data, qc))
+        pin.computeRNEADerivatives(p.model, p.data, qc, v_s[i], zero)
+        dh_dq = np.array(p.data.dtau_dq)
+        S[:, :, 0] = np.maximum(S[:, :, 0], np.abs(N @ dh_dq))
+        for c in range(n):  # d(M e_c)/dq = dtau_dq(a = e_c) - dtau_dq(a = 0): column c of M, differentiated
+            pin.computeRNEADerivatives(p.model, p.data, qc, v_s[i], eye[c])
+            S[:, :, 1 + c] = np.maximum(S[:, :, 1 + c], np.abs(N @ (np.asarray(p.data.dtau_dq) - dh_dq)))
+    return DRIFT_SAFETY_FACTOR * S
+
+
+def packed(G_cap: FloatArray, S: FloatArray) -> FloatArray:
+    """A2's :math:`G_q` as the filter takes it, (n, n, n + 2): :func:`structured_constants` ``S`` then the cap
+    ``G_cap`` of :func:`drift_constants` (``plant_set.lipschitz_q`` takes the smaller)."""
+    return np.ascontiguousarray(np.concatenate([S, G_cap[:, :, None]], axis=2))
 
 
 BRAKE = 0.8
@@ -173,36 +207,36 @@ def _compute_design(
     models = [plant_set.at(plant_set.terms(q, v), theta_c) for q, v in zip(q_s, v_s, strict=True)]
     # G from any torque within the effort limits first, then alternately the box for G and G for the box's torques;
     # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs;
-    # with the second route, for any torque within the effort limits too)
+    # with the second route, for any torque within the effort limits too). Each is a cap on A2's torque-free form S,
+    # which is smaller where the acceleration is
+    S = structured_constants(plant_set, bounds)
     G_q, G_v = drift_constants(plant_set, bounds)
     G_any = (G_q, G_v)  # for any torque within the effort limits
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)
     A = a_ref
     for rounds in (0, 1, 2):
-        A, _ = _best_box(plant_set, models, a_ref, G_q, G_v, v_s, control_period, rounds=rounds, window=window)
+        A, _ = _best_box(plant_set, models, a_ref, packed(G_q, S), G_v, v_s, control_period, rounds=rounds,
+                         window=window)  # fmt: skip
         G_q, G_v = drift_constants(plant_set, bounds, A)
-    margins, second = _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, control_period, window, False)
+    margins, second = _state_margins(plant_set, models, q_s, v_s, A, packed(G_q, S), G_v, control_period, window,
+                                     False)  # fmt: skip
     if margins.min() < SECOND_ROUTE_BELOW:
         # the second route's torques are any within the effort limits: A2's constants must cover them, and the box's
         # margins are computed again with them; kept only if the worst state is better off than with the box alone
         G2 = np.maximum(G_q, G_any[0]), np.maximum(G_v, G_any[1])
-        m2, s2 = _state_margins(plant_set, models, q_s, v_s, A, *G2, control_period, window, True)
+        m2, s2 = _state_margins(plant_set, models, q_s, v_s, A, packed(G2[0], S), G2[1], control_period, window,
+                                True)  # fmt: skip
         if s2.any() and m2.min() > margins.min():
             margins, second, (G_q, G_v) = m2, s2, G2
     m = margins.min(axis=0)
-    return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), G_q, G_v, second)
-
-
-# the second route is tried where the box leaves a design state less braking than this (rad/s²): a margin below
-# it leaves a b no start can use (a joint at 0.1 rad/s with 0.5 rad to go needs 0.01), e.g. 2e-6 rad/s² on the
-# Panda with links ±2 % and pushes, where the box's margin is positive and the certificate refuses every start
-SECOND_ROUTE_BELOW = 0.01
+    return Design(A, brake * np.maximum(m, 0.0), m, margins.argmin(axis=0), packed(G_q, S), G_v, second)
 
 
 def _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, T, window, second_route):  # type: ignore[no-untyped-def]
     """Each design state's braking margin per joint (:func:`_margin`, the box), and where no box brakes every joint
     at some state by :data:`SECOND_ROUTE_BELOW` or more, the second route's (one torque certified by Lemma 10, :func:`~.one_torque.braking_margin`; §8.5,
-    §8.6 check 3), with ``second_route``, state by state from the worst while it raises the worst state's margin.
+    §8.6 check 3), with ``second_route``, state by state from the worst while it raises the worst state's margin and
+    leaves it positive (a state that cannot brake fails the design: the states after it keep their box's margins).
     Returns ``(margins, second)``, ``second[k]``: state k's margin is the second route's."""
     leasts = _least_boxes(plant_set, models, G_q, G_v, v_s, T)
     margins = np.array(
@@ -220,6 +254,8 @@ def _state_margins(plant_set, models, q_s, v_s, A, G_q, G_v, T, window, second_r
         if not room.min() > margins[k].min():
             break
         margins[k], second[k] = room, True
+        if not room.min() > 0:  # this state cannot brake: the design fails check 3 whatever the other states do
+            break
     return margins, second
 
 

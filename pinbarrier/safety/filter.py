@@ -106,11 +106,14 @@ class SafetyFilter:
         brake: fraction of the braking margin used as :math:`b`, in (0, 1] (default design only; default
             :data:`~pinbarrier.safety.design.BRAKE`).
         use_estimate: also try the estimate :math:`\\hat\\theta` as the layer's model (default False: the torque is
-            always computed with the set's centre, whose torques are the ones Assumption A2's constants were
-            sampled for; the estimate still shapes the nominal command).
+            always computed with the set's centre, as in the campaign's runs; the estimate still shapes the nominal
+            command).
         check_drift: at every certified sample, also compute Lemma 8's proved drift bound (revolute joints; about
             (n_b + 2)(n + 1) RNEA-derivative calls) and record in ``FilterStep.drift_proved`` whether it is below the drift the
             interval allowed for: where it is, the sample's guarantee does not rest on Assumption A2.
+        box_route: certify with the box of commands first (default). False: every sample by the second route
+            alone (one torque, Lemma 10; a linear program of 10-50 ms a sample on a 6-joint arm), e.g. to see what
+            that route does in a loop: along the campaign's motions the box certifies every sample it can.
     """
 
     def __init__(
@@ -124,6 +127,7 @@ class SafetyFilter:
         brake: float = BRAKE,
         use_estimate: bool = False,
         check_drift: bool = False,
+        box_route: bool = True,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -141,6 +145,7 @@ class SafetyFilter:
         self.b = np.maximum(self.design.brake, 1e-9)
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)
+        self.box_route = bool(box_route)
         self.max_iterations = 30
         self.last: FilterStep | None = None
         n = robot.nv
@@ -289,6 +294,9 @@ class SafetyFilter:
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
         iv = Interval(*iv)
         box = AccelerationBox(*rows)
+        if not self.box_route:  # the box still gives Theorem 1's limits; its certificate is not used (where the
+            # second route finds nothing, the box's torque goes out, uncertified)
+            certified = False
         if not certified:  # the second route: one torque certified by Lemma 10 (§8.5)
             second = self._one_torque(q, dq, box, tau_n if tau_nominal is not None else None, a_nom, eq_s, ev_s)
             if second is not None:

@@ -162,16 +162,23 @@ def _reference(terms: OneTorqueTerms, cell: Cell, tau: FloatArray) -> tuple[Floa
 def torque_interval(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
     r"""Lemma 10: per joint, bounds on the acceleration of every plant of the set under the torque ``tau`` at the
     state of ``terms`` (:func:`one_torque_terms`); ``(-inf, inf)`` where the bound does not close."""
-    t = np.asarray(tau, dtype=float)
     n = len(terms.h)
     if not terms.cells:
         return np.full(n, -np.inf), np.full(n, np.inf)
-    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    lo, hi = cell_intervals(terms, tau)
+    return lo.min(axis=0), hi.max(axis=0)
+
+
+def cell_intervals(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Lemma 10's bounds cell by cell, (cells, n) each: :func:`torque_interval` is their envelope."""
+    t = np.asarray(tau, dtype=float)
+    out = []
     for cell in terms.cells:
         lo_r, hi_r, _ = _reference(terms, cell, t)
         err = cell.C @ np.maximum(np.abs(lo_r), np.abs(hi_r)) + cell.c0
-        lo, hi = np.minimum(lo, lo_r - err), np.maximum(hi, hi_r + err)
-    return lo, hi
+        out.append((lo_r - err, hi_r + err))
+    lo, hi = zip(*out, strict=True)
+    return np.array(lo), np.array(hi)
 
 
 class BrakingTorque(NamedTuple):
@@ -276,18 +283,82 @@ def braking_torque(
 ) -> BrakingTorque:
     r"""The torque :math:`|\tau| \le` ``effort`` that maximises the deceleration :math:`t` Lemma 10 guarantees on
     every joint against its velocity ``dq`` (:math:`\mathrm{sign}(\dot q_j)a_j \le -t` for every plant of the set),
-    by one linear program (:func:`_program`: each auxiliary variable above its value, which only loosens the
-    constraints); the deceleration returned is recomputed by :func:`torque_interval` at the torque found.
+    by one linear program (:func:`_braking_program`); the deceleration returned is recomputed by
+    :func:`torque_interval` at the torque found, over every cell.
 
     With ``drift = (eta0, D)`` the program takes off the drift :math:`\eta_0 + D\bar a`, which grows with the bound
     :math:`\bar a \ge |a|` (Lemma 4's is linear in it: :func:`drift_slope`), and with ``window`` :math:`W` it also
     asks :math:`t \le W - (\mathrm{hi} - \mathrm{lo})/2 - \eta` (the design's velocity-window room, §8.6): it does
     not buy braking with accelerations whose drift or spread costs more. The deceleration returned is the braking
-    alone, without either."""
+    alone, without either.
+
+    With more than :data:`CUT_ABOVE` cells the program is solved over a subset of them and the subset grown by
+    cutting planes: at each round's torque every cell is evaluated, and for each joint the cells that set its
+    braking side, its upper and its lower end join the program, until none is new or the program's value is met
+    (:data:`CUT_ROUNDS` rounds at most). The program over a subset only proposes torques: the guarantee is always
+    Lemma 10 over every cell at the torque returned, the best of the rounds'."""
     v = np.asarray(dq, dtype=float)
-    n = len(v)
     if not terms.cells:
         return BrakingTorque(None, -np.inf)
+    if len(terms.cells) <= CUT_ABOVE:
+        tau = _braking_program(terms, v, effort, drift, window)
+        if not isinstance(tau, np.ndarray):
+            return BrakingTorque(None, tau)
+        lo, hi = torque_interval(terms, tau)  # the guarantee at the torque found, from the bound itself
+        return BrakingTorque(tau, float(-np.max(np.where(v >= 0, hi, -lo))))
+    n = len(v)
+    eta0, D = drift if drift is not None else (np.zeros(n), np.zeros((n, n)))
+    W = np.full(n, np.inf) if window is None else np.asarray(window, dtype=float)
+
+    def score(tau: FloatArray) -> tuple[float, float, FloatArray, FloatArray]:
+        """The program's objective at ``tau`` over every cell, the braking alone, and the cells' ends."""
+        lo, hi = cell_intervals(terms, tau)
+        lo_e, hi_e = lo.min(axis=0), hi.max(axis=0)
+        eta = eta0 + D @ np.maximum(np.abs(lo_e), np.abs(hi_e))
+        side = np.where(v >= 0, hi_e, -lo_e)
+        t = np.minimum(-side - eta, W - 0.5 * (hi_e - lo_e) - eta)
+        return float(t.min()), float(-side.max()), lo, hi
+
+    def setting(lo: FloatArray, hi: FloatArray) -> set[int]:
+        """The cells that set some joint's braking side, upper end or lower end."""
+        side = np.where(v >= 0, hi, -lo)
+        return {int(i) for x in (side, hi, -lo) for i in np.argmax(x, axis=0)}
+
+    _, _, lo, hi = score(np.zeros(n))
+    active = sorted(setting(lo, hi))
+    best: BrakingTorque = BrakingTorque(None, -np.inf)
+    best_t = -np.inf
+    for _ in range(CUT_ROUNDS):
+        sub = terms._replace(cells=tuple(terms.cells[i] for i in active))
+        tau = _braking_program(sub, v, effort, drift, window, value=True)
+        if not isinstance(tau, tuple):
+            return best if best.torque is not None else BrakingTorque(None, tau)
+        tau, value = tau
+        t, brake, lo, hi = score(tau)
+        if t > best_t:
+            best, best_t = BrakingTorque(tau, brake), t
+        new = setting(lo, hi) - set(active)
+        if not new or value - t <= 1e-6 * (1.0 + abs(t)):
+            break
+        active = sorted(set(active) | new)
+    return best
+
+
+CUT_ABOVE, CUT_ROUNDS = 64, 12
+""":func:`braking_torque` solves its program over every cell up to ``CUT_ABOVE`` cells, by cutting planes above."""
+
+
+def _braking_program(
+    terms: OneTorqueTerms,
+    v: FloatArray,
+    effort: ArrayLike,
+    drift: tuple[FloatArray, FloatArray] | None,
+    window: ArrayLike | None,
+    value: bool = False,
+) -> Any:
+    """:func:`braking_torque`'s linear program over the cells of ``terms``: the torque (with ``value``, and the
+    program's optimum), or the deceleration to report where the solver finds none (inf: unbounded)."""
+    n = len(v)
     rows = _Rows()
     size = _size(terms, n + 1)  # tau, t first
     t_col = np.full((n, 1), n)
@@ -305,24 +376,35 @@ def braking_torque(
     bounds = [*_effort_bounds(effort)] + [(None, None)] * (3 * n + 1) + [(0.0, None)] * (size - 4 * n - 1)
     lp = linprog(cost, A_ub=A, b_ub=b, bounds=bounds, method="highs")
     if lp.status != 0:
-        return BrakingTorque(None, np.inf if lp.status == 3 else -np.inf)
+        return np.inf if lp.status == 3 else -np.inf
     tau = np.asarray(lp.x[:n])
-    lo, hi = torque_interval(terms, tau)  # the guarantee at the torque found, from the bound itself
-    return BrakingTorque(tau, float(-np.max(np.where(v >= 0, hi, -lo))))
+    return (tau, float(lp.x[n])) if value else tau
 
 
 def drift_slope(
     G_q: FloatArray, G_v: FloatArray, dq: FloatArray, eps_q: FloatArray, eps_v: FloatArray, T: float, beta: float = 0.5
 ) -> tuple[FloatArray, FloatArray]:
-    r"""Lemma 4's drift as an affine function of the bound :math:`\bar a` (:func:`~.plant_set.drift_bound`):
-    :math:`\eta = \eta_0 + D\bar a` with :math:`\eta_0 = G_q(\varepsilon_q + (|\dot q| + \varepsilon_v)T) + G_v\varepsilon_v`
-    and :math:`D = (1 + \beta)(G_qT^2/2 + G_vT)`."""
-    eta0 = G_q @ (eps_q + (np.abs(dq) + eps_v) * T) + G_v @ eps_v
-    return eta0, (1.0 + beta) * (0.5 * T**2 * G_q + T * G_v)
+    r"""Lemma 4's drift as an affine function of the bound :math:`\bar a` (:func:`~.plant_set.drift_bound`), to first
+    order, for the linear programs: :math:`\eta \approx \eta_0 + D\bar a` with :math:`\Delta q_0 = \varepsilon_q +
+    (|\dot q| + \varepsilon_v)T`, :math:`G^0 = \min(G_q[..., 0], G_q[..., n + 1])` (the cap),
+    :math:`\eta_0 = G^0\Delta q_0 + G_v\varepsilon_v` and :math:`D = (1 + \beta)(G^0T^2/2 + G_vT + H)`,
+    :math:`H_{ji} = \sum_kG_q[j, k, 1 + i]\Delta q_{0,k}`; since :math:`\min(c, x + y) \le \min(c, x) + y`, it is
+    above :func:`~.plant_set.lipschitz_q`'s drift but for the term in :math:`\bar a^2T^2`. The programs only propose
+    torques: they are checked with the drift itself (:func:`_certified`, :func:`braking_margin`)."""
+    n = len(dq)
+    dq0 = eps_q + (np.abs(dq) + eps_v) * T
+    G0 = np.minimum(G_q[:, :, 0], G_q[:, :, n + 1])
+    H = np.einsum("jki,k->ji", G_q[:, :, 1 : n + 1], dq0)
+    return G0 @ dq0 + G_v @ eps_v, (1.0 + beta) * (0.5 * T**2 * G0 + T * G_v + H)
 
 
 # ---------------------------------------------------------------------- the layer's second route (docs/theory.md §8.5)
 CELLS, MASS_CELLS = 2, 2  # the filter's and the design's cuts of the payload's centre box and mass (16 cells)
+# the second route is tried where the box leaves a design state less braking than this (rad/s²), and the design's
+# finer cuts while the route leaves less: a margin below it leaves a b no start can use (a joint at 0.1 rad/s with
+# 0.5 rad to go needs 0.01), e.g. 2e-6 rad/s² on the Panda with links ±2 % and pushes, where the box's margin is
+# positive and the certificate refuses every start
+SECOND_ROUTE_BELOW = 0.01
 
 
 def torque_within(
@@ -430,15 +512,39 @@ def _certified(
 
 def braking_margin(
     plant_set: PlantSet, q: ArrayLike, dq: ArrayLike, G_q: FloatArray, G_v: FloatArray, eps_q: FloatArray,
-    eps_v: FloatArray, T: float, window: FloatArray,
+    eps_v: FloatArray, T: float, window: FloatArray, enough: float = SECOND_ROUTE_BELOW,
 ) -> FloatArray:  # fmt: skip
     r"""The design's braking margin at one state by the second route (§8.6, check 3), per joint: the deceleration
     against the velocity that :func:`braking_torque`'s torque is guaranteed (Lemma 10), less Lemma 4's drift for its
     interval's magnitude, and no more than the velocity window leaves (as the box's margin:
     :math:`(\Delta_2 - \delta_2 - 4\varepsilon_v)/(4T)` less the interval's half-width and the drift). All
-    :math:`-\infty` where the bound does not close or no torque exists."""
+    :math:`-\infty` where the bound does not close or no torque exists.
+
+    The payload's cells are those of the filter's second route (:data:`CELLS`, :data:`MASS_CELLS`) first, then the
+    finer cuts of :data:`DESIGN_CELLS` while the margin stays below ``enough`` (rad/s²; a light wrist under a
+    payload needs them for the bound to close); the best margin is returned. The filter's route keeps the coarse
+    cut: a fine one costs 0.1-1 s a sample."""
     v = np.asarray(dq, dtype=float)
-    terms = one_torque_terms(plant_set, q, v, CELLS, MASS_CELLS)
+    best = np.full(len(v), -np.inf)
+    for cells, mass_cells in ((CELLS, MASS_CELLS), *DESIGN_CELLS):
+        terms = one_torque_terms(plant_set, q, v, cells, mass_cells)
+        margin = _braking_margin(plant_set, terms, v, G_q, G_v, eps_q, eps_v, T, window)
+        if margin.min() > best.min():
+            best = margin
+        if best.min() >= enough:
+            break
+    return best
+
+
+DESIGN_CELLS = ((4, 2), (8, 2))
+""":func:`braking_margin`'s finer cuts of the payload's centre box (per axis) and mass: 128 and 1024 cells."""
+
+
+def _braking_margin(
+    plant_set: PlantSet, terms: OneTorqueTerms, v: FloatArray, G_q: FloatArray, G_v: FloatArray, eps_q: FloatArray,
+    eps_v: FloatArray, T: float, window: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """:func:`braking_margin` with one cut of the payload's cells (``terms``)."""
     room = (window - 4.0 * eps_v) / (4.0 * T)
     bt = braking_torque(terms, v, plant_set.robot.effort_limit, drift_slope(G_q, G_v, v, eps_q, eps_v, T), room)
     if bt.torque is None or not np.isfinite(bt.deceleration):

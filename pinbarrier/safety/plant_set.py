@@ -957,7 +957,8 @@ def acceleration_error(N, rho, sigma, upper):  # type: ignore[no-untyped-def]
 
 @jit
 def drift_bound(G_q, G_v, dq, a_box, eps_model, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
-    r"""Drift :math:`\eta = G_q\Delta q + G_v\Delta v` of the acceleration within one period (§8.3, Assumption A2).
+    r"""Drift :math:`\eta = G_q(\hat a)\Delta q + G_v\Delta v` of the acceleration within one period (§8.3, Assumption
+    A2; :func:`lipschitz_q`).
 
     The excursion radii are taken for :math:`|a_j| \le \bar a_j = (1 + \beta)(\bar A_j + \varepsilon^m_j)`:
     :math:`\Delta q = \varepsilon_q + (|\dot q_m| + \varepsilon_v)T + \bar aT^2/2`,
@@ -968,16 +969,31 @@ def drift_bound(G_q, G_v, dq, a_box, eps_model, eps_q, eps_v, T, beta=0.5):  # t
     a_bar = (1.0 + beta) * (a_box + eps_model)
     dQ = eps_q + (np.abs(dq) + eps_v) * T + 0.5 * a_bar * T**2
     dV = eps_v + a_bar * T
-    eta = matvec(G_q, dQ) + matvec(G_v, dV)
+    eta = matvec(lipschitz_q(G_q, a_bar), dQ) + matvec(G_v, dV)
     return eta, eta < beta * (a_box + eps_model)
+
+
+@jit
+def lipschitz_q(G_q, a_bar):  # type: ignore[no-untyped-def]
+    r"""A2's bound on :math:`|\partial a/\partial q|` where :math:`|a| \le \bar a` (``design.packed``): the smaller
+    of the cap ``G_q[j, k, n + 1]`` and the torque-free form :math:`G_q[j, k, 0] + \sum_i G_q[j, k, 1 + i]\bar a_i`."""
+    n = G_q.shape[0]
+    out = np.empty((n, n))
+    for j in range(n):
+        for k in range(n):
+            s = G_q[j, k, 0]
+            for i in range(n):
+                s += G_q[j, k, 1 + i] * a_bar[i]
+            out[j, k] = min(s, G_q[j, k, n + 1])
+    return out
 
 
 @jit
 def drift_box(G_q, G_v, dq, a_mag, eps_q, eps_v, T, beta=0.5):  # type: ignore[no-untyped-def]
     r""":func:`drift_bound` for a bound ``a_mag`` on :math:`|a^{(m)}|`. Any larger number bounds it too, so where
     Lemma 4's consistency :math:`\eta_j < \beta\,\bar a_j` fails the bound is raised to :math:`2\eta_j/\beta`
-    and the drift recomputed (the drift grows only by :math:`(G_qT^2/2 + G_vT)` times the raise, tiny for a
-    short period). Returns ``(a, eta, consistent)``, ``a`` the raised bound (Lemma 4's box is that of
+    and the drift recomputed (the drift grows by at most :math:`(G_qT^2/2 + G_vT)` times the raise, and
+    :math:`G_q(\hat a)` by its torque-free part's slope times the raise, never above its cap). Returns ``(a, eta, consistent)``, ``a`` the raised bound (Lemma 4's box is that of
     :math:`(1 + \beta)a`)."""
     a = a_mag.copy()
     zero = np.zeros_like(a)
