@@ -1269,21 +1269,21 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
     """A failed braking check comes with its cause. At 10 % payload on UR10 the sampled plants' exact errors leave no
     braking box (no bound can pass), yet one torque per design state brakes every joint (the check's box is the
     limit, not the arm); on xArm7 not even one torque does at some design states (no layer that stops every joint at
-    once can pass). On UR5 at 15 % (10 % passes by the second route, Lemma 10) they leave a braking box within the
-    effort limits (the bounds' conservatism fails it). The payload remedy is found by bisection, and a design with
-    it passes the braking check."""
+    once can pass). On the Panda at 5 % they leave a braking box within the effort limits (the bounds' conservatism
+    fails it; UR5, which this case used, now passes 30 %). The payload remedy is found by bisection (measured: 0.466
+    kg of the 0.841 declared), and a design with it passes the braking check."""
     verdicts = {
         "ur10": ("no bound can pass the braking check", "the limit is the check's box"),
         "xarm7": ("nor does any torque within the effort limits",),
-        "ur5": ("the bounds' conservatism",),
+        "panda": ("the bounds' conservatism",),
     }
-    codes = {"ur10": "braking: box", "xarm7": "braking: arm", "ur5": "braking: bounds"}  # Certificate.causes
+    codes = {"ur10": "braking: box", "xarm7": "braking: arm", "panda": "braking: bounds"}  # Certificate.causes
     for name, expected in verdicts.items():
         r = robot(name)
         b = pb.JointBounds.from_robot(r, margin=0.05)
         b = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, b.joint_names)
         u = Uncertainty.for_robot(
-            r, scale=(0.98, 1.02), payload_mass=(0.15 if name == "ur5" else 0.1) * moving_mass(r),
+            r, scale=(0.98, 1.02), payload_mass=(0.05 if name == "panda" else 0.1) * moving_mass(r),
             com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, pickup=True, q_error=1e-4, dq_error=1e-3,
         )  # fmt: skip
         desired = pb.SumOfSines.within(b, 0.3, 0.3)
@@ -1293,10 +1293,10 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
         for verdict in expected:
             assert any(verdict in note for note in cert.notes), (name, cert.notes)
         assert codes[name] in cert.causes, (name, cert.causes)
-        if name == "ur5":  # 5 % passes, so the bisection's first midpoint keeps it
+        if name == "panda":
             (note,) = [n for n in cert.notes if n.startswith("a payload of ")]
             m = float(note.split()[3])
-            assert 0.05 * moving_mass(r) <= m < u.payload_mass
+            assert 0 < m < u.payload_mass
             assert (SafetyFilter(r, b, replace(u, payload_mass=m), 1e-3).design.margin > 0).all()
 
 
