@@ -308,12 +308,14 @@ def campaign(
                 sets_path.write_text(json.dumps(sets, indent=1))
                 print(json.dumps(found), flush=True)
     done = {_key(r) for r in rows if "mujoco_error" not in r}  # a MuJoCo plant that failed to build is retried
+    # arm by arm: a worker then reuses each arm's design (choose_design keeps 16; 17 arms in turn would compute
+    # one per trial, up to a minute each where the design cuts the payload into 1024 cells)
     jobs = [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "pinocchio")
-            for i in range(first, trials) for a in arms if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
+            for a in arms for i in range(first, trials) if (a, i, seed, duration, "pinocchio") not in done]  # fmt: skip
     jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "mujoco")
-             for i in range(mujoco) for a in arms if (a, i, seed, duration, "mujoco") not in done]  # fmt: skip
+             for a in arms for i in range(mujoco) if (a, i, seed, duration, "mujoco") not in done]  # fmt: skip
     jobs += [(a, sets[a]["w"], sets[a]["frac"], sets[a]["push"], i, seed, duration, "timed")
-             for i in range(timed) for a in arms if (a, i, seed, duration, "timed") not in done]  # fmt: skip
+             for a in arms for i in range(timed) if (a, i, seed, duration, "timed") not in done]  # fmt: skip
     print(f"{len(jobs)} trials to run ({len(done)} cached)", flush=True)
     with cache.open("a") as out:
         if workers > 1:
