@@ -32,6 +32,7 @@ import dataclasses
 import functools
 import json
 import multiprocessing as mp
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -74,6 +75,9 @@ PUSHES = (PUSH, 0.0)
 # 38 of 40 since v12
 PROBES, PROBE_SEED, PROBE_SHARE = 40, 1, 0.95
 TIMED = (0.5 * T, 0.5 * T)  # "timed" trials: declared late and delay (Theorem 3), and the loop's jitter within them
+# A2's form for every design of the run (``--drift``; docs/theory.md §8.3), through the environment so that the
+# spawned workers see it too
+DRIFT = os.environ.get("PINBARRIER_CAMPAIGN_DRIFT", "constant")
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
@@ -148,7 +152,7 @@ def choose_set(
         for push in pushes:
             for w in scales:
                 u = dataclasses.replace(declared(r, w, frac, push), late=timing[0], delay=timing[1])
-                design = SafetyFilter(r, bounds, u, T).design
+                design = SafetyFilter(r, bounds, u, T, drift=DRIFT).design
                 if not (design.margin > 0).all():
                     continue
                 accepted = 0
@@ -191,7 +195,7 @@ def _arm(
     r = load(name)
     bounds = campaign_bounds(r)
     u = dataclasses.replace(declared(r, w, frac, push), late=late, delay=delay)
-    return r, bounds, u, SafetyFilter(r, bounds, u, T).design
+    return r, bounds, u, SafetyFilter(r, bounds, u, T, drift=DRIFT).design
 
 
 def _feasible(plants: list[pb.Robot], des, duration: float, limit: np.ndarray) -> bool:  # type: ignore[no-untyped-def]
@@ -602,6 +606,8 @@ def main() -> None:
     ap.add_argument("--timed-sets", action="store_true", help="search the sets with that timing declared (new cache)")
     ap.add_argument("--arms", nargs="+", default=list(ARM_NAMES))
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "certified_campaign.jsonl")
+    ap.add_argument("--drift", choices=("constant", "torque-free"), default=None,
+                    help="A2's form for the designs (default: constant; run v14 used torque-free)")  # fmt: skip
     ap.add_argument("--table", action="store_true", help="only print the table from the cache")
     ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
@@ -613,6 +619,9 @@ def main() -> None:
         help="only print the least braking box with sampled errors, and what one torque per design state does (default payloads 0.05 0.1 of the moving mass)",
     )  # fmt: skip
     args = ap.parse_args()
+    if args.drift is not None:  # before any worker starts: they read it at import
+        global DRIFT
+        DRIFT = os.environ["PINBARRIER_CAMPAIGN_DRIFT"] = args.drift
     if args.sampled is not None:
         print(sampled_table(args.arms, args.sampled or [0.05, 0.1]))
         return

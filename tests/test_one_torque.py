@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -191,22 +192,24 @@ def _ur5_set(fraction: float = 0.1) -> tuple[pb.Robot, pb.JointBounds, Uncertain
     return r, b, u
 
 
-def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -> None:
-    """The filter's second route alone (``box_route=False``) at the design states of UR5 at 10 %: where it certifies,
-    its torque is within the effort limits, its Lemma 10 interval widened by the drift lies in Theorem 1's limits,
-    and every sampled plant's acceleration at the sample, under every corner of the push, lies in that interval."""
+@pytest.mark.parametrize("box_route", [True, False])
+def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits(box_route: bool) -> None:
+    """The filter's second route at the design states of UR5 at 10 %: where the box certifies no command (or with
+    ``box_route=False``, the route alone, at 12 or more of the 24 states), it returns a torque within the effort
+    limits whose Lemma 10 interval, widened by the drift, lies in Theorem 1's limits; every sampled plant's
+    acceleration at the sample, under every corner of the push, lies in that interval."""
     import itertools
 
     from pinbarrier.safety import SafetyFilter
     from pinbarrier.safety.filter import true_range
 
     r, b, u = _ur5_set()
-    sf = SafetyFilter(r, b, u, 1e-3, box_route=False)
+    sf = SafetyFilter(r, b, u, 1e-3, box_route=box_route)
     assert (sf.design.margin > 0).all() and sf.design.one_torque.any()
     q_s, v_s = design_states(b, 24, 0)
     steps = [(q, v, sf.step(q, v, np.zeros(r.nv))) for q, v in zip(q_s, v_s, strict=True)]
     second = [(q, v, s) for q, v, s in steps if s.model == "one torque"]
-    assert len(second) >= 12, f"the second route certified {len(second)} of 24 design states"
+    assert len(second) >= (1 if box_route else 12), f"the second route certified {len(second)} of 24 design states"
     rng = np.random.default_rng(3)
     thetas = _plants(r, u, rng, 30)
     ps = PlantSet(r, u)
@@ -223,6 +226,51 @@ def test_the_second_route_keeps_every_sampled_plant_inside_theorem_1s_limits() -
 
 
 def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
+    """From a design state where only the second route certifies (UR5 at 10 %: moving near its velocity bounds), a
+    reckless nominal law (full effort toward a bound) through the layer, on the heaviest and the lightest plant with
+    pushes at their bound and an RK4 check of every substep: every sample certified, some by the second route, no
+    crossing."""
+    from conftest import Reckless
+
+    from pinbarrier.safety import SafetyFilter
+    from pinbarrier.safety.loop import run_loop
+
+    r, b, u = _ur5_set()
+    sf = SafetyFilter(r, b, u, 1e-3)
+    q_s, v_s = design_states(b, 24, 0)
+    starts = [(q, v) for q, v in zip(q_s, v_s, strict=True) if sf.step(q, v, np.zeros(r.nv)).model == "one torque"]
+    assert starts
+    q0, dq0 = starts[0]
+    des = pb.SumOfSines.within(b, 0.5, 0.3)
+    nb = r.n_parameters // 10
+    heavy = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[1]), u.payload_mass, u.com_upper))
+    light = r.with_parameters(u.plant_theta(r, np.full(nb, u.scale[0])))
+    ext = lambda t: u.push * np.sign(np.sin(25 * t + np.arange(r.nv)))  # noqa: E731
+    second = 0
+    for plant in (heavy, light):
+        res = run_loop(Reckless(r), sf, lambda t, p=plant: p, b, des, q0, dq0, 0.3, 1e-3, push=ext)
+        assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
+        second += res.one_torque
+    assert second > 0
+
+
+def test_a_box_margin_too_small_to_stop_takes_the_second_route() -> None:
+    """UR5 at 8 % (the same kind of set): the box alone leaves a positive braking margin of a few 1e-6 rad/s² (no
+    start can stop with it: the certificate refused every motion before). The design then takes the second route at
+    every design state, keeps a margin above SECOND_ROUTE_BELOW, and a motion from mid-range certifies."""
+    from pinbarrier.safety import SafetyFilter, certify
+    from pinbarrier.safety.design import SECOND_ROUTE_BELOW
+
+    r, b, u = _ur5_set(0.08)
+    d = SafetyFilter(r, b, u, 1e-3).design
+    assert d.one_torque.all() and d.margin.min() > SECOND_ROUTE_BELOW
+    des = pb.SumOfSines.within(b, 0.8, 0.3)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, b, u, des, q0, dq0, 1e-3, duration=1.0)
+    assert cert.ok, cert.format()
+
+
+def test_the_second_route_alone_carries_a_closed_loop() -> None:
     """The second route alone (``box_route=False``; along the campaign's motions the box certifies every sample it
     can, so the route is seen in a loop only this way) carries a closed loop: UR5 at 10 %, the barrier law tracking a
     sum of sines through the layer, on the heaviest and the lightest plant with pushes at their bound and an RK4
@@ -244,20 +292,3 @@ def test_the_second_route_in_a_closed_loop_never_crosses() -> None:
         res = run_loop(ctrl, sf, lambda t, p=plant: p, b, des, q0, dq0, 0.3, 1e-3, push=ext)
         assert res.finite and res.uncertified == 0 and res.crossings == 0, res.worst_margin
         assert res.one_torque == 300, res.one_torque  # every sample of the 0.3 s run
-
-
-def test_a_box_margin_too_small_to_stop_takes_the_second_route() -> None:
-    """UR5 at 10 % (the same kind of set): the box alone leaves a braking margin below SECOND_ROUTE_BELOW at some
-    design state (no start can stop with it). The design then takes the second route at every design state
-    (measured: margin 5.3 rad/s²), keeps a margin above SECOND_ROUTE_BELOW, and a motion from mid-range
-    certifies."""
-    from pinbarrier.safety import SafetyFilter, certify
-    from pinbarrier.safety.one_torque import SECOND_ROUTE_BELOW
-
-    r, b, u = _ur5_set(0.1)
-    d = SafetyFilter(r, b, u, 1e-3).design
-    assert d.one_torque.all() and d.margin.min() > SECOND_ROUTE_BELOW
-    des = pb.SumOfSines.within(b, 0.8, 0.3)
-    q0, dq0, _ = des(0.0)
-    cert = certify(r, b, u, des, q0, dq0, 1e-3, duration=1.0)
-    assert cert.ok, cert.format()

@@ -473,8 +473,11 @@ def test_a2_torque_free_form_holds_for_any_torque(name: str, seed: int) -> None:
 
     r = robot(name)
     rng = np.random.default_rng(seed)
-    f = _braking_filter(name, 0.05)
+    f = SafetyFilter(
+        robot(name), slow_bounds(robot(name), 0.5), _error_test_set(robot(name), 0.05), T, drift="torque-free"
+    )
     u, G = f.uncertainty, f.design.G_q
+    assert np.isfinite(G[:, :, 0]).all()  # the torque-free part is there (the default design has none)
     n = r.nv
     q, dq = _random_state(r, f.bounds, rng)
     p = r.with_parameters(u.sample_plant(r, rng, corner=bool(rng.integers(2))))
@@ -484,6 +487,8 @@ def test_a2_torque_free_form_holds_for_any_torque(name: str, seed: int) -> None:
     free = G[:, :, 0] + G[:, :, 1 : n + 1] @ a
     assert (np.abs(p.data.ddq_dq) <= free * (1 + 1e-9) + 1e-9).all()
     assert np.allclose(lipschitz_q(G, a), np.minimum(free, G[:, :, n + 1]))
+    d0 = _braking_filter(name, 0.05).design  # the default: A2 is the constant alone
+    assert np.array_equal(lipschitz_q(d0.G_q, a), d0.G_q[:, :, n + 1])
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
@@ -1270,7 +1275,7 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
     braking box (no bound can pass), yet one torque per design state brakes every joint (the check's box is the
     limit, not the arm); on xArm7 not even one torque does at some design states (no layer that stops every joint at
     once can pass). On the Panda at 5 % they leave a braking box within the effort limits (the bounds' conservatism
-    fails it; UR5, which this case used, now passes 30 %). The payload remedy is found by bisection (measured: 0.466
+    fails it; UR5 at 15 %, which this case used, now passes: the design's finer payload cells). The payload remedy is found by bisection (measured: 0.466
     kg of the 0.841 declared), and a design with it passes the braking check."""
     verdicts = {
         "ur10": ("no bound can pass the braking check", "the limit is the check's box"),

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..errors import BoundsError
+from ..errors import BoundsError, ConfigError
 from ..kernels import jit
 from .one_torque import SECOND_ROUTE_BELOW, braking_margin
 from .plant_set import ms_effort_scale, ms_fits_effort, ms_over_period, pc_braking_capacity, pc_row
@@ -135,6 +135,19 @@ def structured_constants(plant_set: PlantSet, bounds: JointBounds, samples: int 
     return DRIFT_SAFETY_FACTOR * S
 
 
+def no_structure(n: int) -> FloatArray:
+    r"""A torque-free part that never binds (:math:`G^0 = \infty`, :math:`H = 0`): A2 is the constant alone."""
+    S = np.zeros((n, n, n + 1))
+    S[:, :, 0] = np.inf
+    return S
+
+
+DRIFT_FORMS = ("constant", "torque-free")
+"""A2's forms (``docs/theory.md`` §8.3): the constant sampled over torques (default), or the smaller of it and the
+torque-free form :math:`G^0 + H|a|` (:func:`structured_constants`), which lifts the campaign's sets and, with the
+larger braking margins it gives, left more samples uncertified (run v14, docs/benchmarks.md)."""
+
+
 def packed(G_cap: FloatArray, S: FloatArray) -> FloatArray:
     """A2's :math:`G_q` as the filter takes it, (n, n, n + 2): :func:`structured_constants` ``S`` then the cap
     ``G_cap`` of :func:`drift_constants` (``plant_set.lipschitz_q`` takes the smaller)."""
@@ -177,6 +190,7 @@ def choose_design(
     brake: float = BRAKE,
     samples: int = 24,
     seed: int = 0,
+    drift: str = "constant",
 ) -> Design:
     r"""Acceleration box :math:`A = \alpha\,a_{ref}` (:math:`a_{ref,j} = \tau_{\max,j}/M_{jj}` at the middle of the
     range) with :math:`\alpha` on a grid maximising the smallest braking margin :math:`(cA_j - \varepsilon_j)/a_{ref,j}`
@@ -184,9 +198,11 @@ def choose_design(
 
     A deterministic function of its inputs (fixed seeds), so the last :data:`DESIGN_CACHE_SIZE` designs are kept in
     memory: a campaign or a sweep that certifies the same arm, set and bounds again reuses it (a copy)."""
-    key = _design_key(plant_set, bounds, control_period, brake, samples, seed)
+    if drift not in DRIFT_FORMS:
+        raise ConfigError(f"drift must be one of {DRIFT_FORMS}, got {drift!r}")
+    key = _design_key(plant_set, bounds, control_period, brake, samples, seed, DRIFT_FORMS.index(drift))
     if key not in _DESIGNS:
-        _DESIGNS[key] = _compute_design(plant_set, bounds, control_period, brake, samples, seed)
+        _DESIGNS[key] = _compute_design(plant_set, bounds, control_period, brake, samples, seed, drift)
         while len(_DESIGNS) > DESIGN_CACHE_SIZE:
             _DESIGNS.popitem(last=False)
     _DESIGNS.move_to_end(key)
@@ -195,8 +211,9 @@ def choose_design(
 
 
 def _compute_design(
-    plant_set: PlantSet, bounds: JointBounds, control_period: float, brake: float, samples: int, seed: int
-) -> Design:
+    plant_set: PlantSet, bounds: JointBounds, control_period: float, brake: float, samples: int, seed: int,
+    drift: str = "constant",
+) -> Design:  # fmt: skip
     """:func:`choose_design` without the cache."""
     robot = plant_set.robot
     M0 = robot.mass_matrix(robot.neutral())
@@ -209,7 +226,7 @@ def _compute_design(
     # the returned G is sampled for the returned box's torques (Assumption A2 is about the torques the filter outputs;
     # with the second route, for any torque within the effort limits too). Each is a cap on A2's torque-free form S,
     # which is smaller where the acceleration is
-    S = structured_constants(plant_set, bounds)
+    S = structured_constants(plant_set, bounds) if drift == "torque-free" else no_structure(robot.nv)
     G_q, G_v = drift_constants(plant_set, bounds)
     G_any = (G_q, G_v)  # for any torque within the effort limits
     window = np.asarray(bounds.dq_upper) - np.asarray(bounds.dq_lower)

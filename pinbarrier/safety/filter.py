@@ -111,6 +111,9 @@ class SafetyFilter:
         check_drift: at every certified sample, also compute Lemma 8's proved drift bound (revolute joints; about
             (n_b + 2)(n + 1) RNEA-derivative calls) and record in ``FilterStep.drift_proved`` whether it is below the drift the
             interval allowed for: where it is, the sample's guarantee does not rest on Assumption A2.
+        drift: Assumption A2's form (default design only): ``"constant"`` (sampled over the torques) or
+            ``"torque-free"`` (the smaller of that and :math:`G^0 + H|a|`, ``docs/theory.md`` §8.3): larger sets pass,
+            and more samples are left uncertified (run v14, docs/benchmarks.md).
         box_route: certify with the box of commands first (default). False: every sample by the second route
             alone (one torque, Lemma 10; a linear program of 10-50 ms a sample on a 6-joint arm), e.g. to see what
             that route does in a loop: along the campaign's motions the box certifies every sample it can.
@@ -128,6 +131,7 @@ class SafetyFilter:
         use_estimate: bool = False,
         check_drift: bool = False,
         box_route: bool = True,
+        drift: str = "constant",
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -141,7 +145,9 @@ class SafetyFilter:
         self.H = uncertainty.horizon(self.T)
         self.delay = uncertainty.delay
         self.plant_set = PlantSet(robot, uncertainty)
-        self.design = design if design is not None else choose_design(self.plant_set, bounds, self.H, brake)
+        self.design = (
+            design if design is not None else choose_design(self.plant_set, bounds, self.H, brake, drift=drift)
+        )
         self.b = np.maximum(self.design.brake, 1e-9)
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)

@@ -984,7 +984,7 @@ def lipschitz_q(G_q, a_bar):  # type: ignore[no-untyped-def]
             s = G_q[j, k, 0]
             for i in range(n):
                 s += G_q[j, k, 1 + i] * a_bar[i]
-            out[j, k] = min(s, G_q[j, k, n + 1])
+            out[j, k] = s if s < G_q[j, k, n + 1] else G_q[j, k, n + 1]  # the cap where s is inf or nan
     return out
 
 
