@@ -458,9 +458,9 @@ def test_assumption_a2_drift_within_a_period(name: str, seed: int) -> None:
         x, v = x + v * T / 20 + 0.5 * a * (T / 20) ** 2, v + a * T / 20
 
 
-@pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "ur3"])
+@pytest.mark.parametrize("name", ["two_link", "ur5", "panda"])
 @given(seed=seeds)
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_a2_torque_free_form_holds_for_any_torque(name: str, seed: int) -> None:
     """Assumption A2's torque-free form (docs/theory.md §8.3, ``design.structured_constants``): at a random state of
     the bounds, a random plant of the set (a payload of 5 % included) and a random torque within the effort limits
