@@ -981,10 +981,12 @@ def lipschitz_q(G_q, a_bar):  # type: ignore[no-untyped-def]
     out = np.empty((n, n))
     for j in range(n):
         for k in range(n):
-            s = G_q[j, k, 0]
-            for i in range(n):
+            cap, s = G_q[j, k, n + 1], G_q[j, k, 0]
+            for i in range(n):  # every term is >= 0: once s reaches the cap it is the cap (the default's G0 = inf
+                if s >= cap:  # stops here at once, so the constant costs no sum on the filter's path)
+                    break
                 s += G_q[j, k, 1 + i] * a_bar[i]
-            out[j, k] = s if s < G_q[j, k, n + 1] else G_q[j, k, n + 1]  # the cap where s is inf or nan
+            out[j, k] = s if s < cap else cap  # the cap where s is inf or nan
     return out
 
 
