@@ -1275,7 +1275,7 @@ def test_certificate_tells_the_braking_checks_causes_apart() -> None:
     braking box (no bound can pass), yet one torque per design state brakes every joint (the check's box is the
     limit, not the arm); on xArm7 not even one torque does at some design states (no layer that stops every joint at
     once can pass). On the Panda at 5 % they leave a braking box within the effort limits (the bounds' conservatism
-    fails it; UR5 at 15 %, which this case used, now passes: the design's finer payload cells). The payload remedy is found by bisection (measured: 0.466
+    fails it; UR5 at 15 %, which this case used, now passes: the design's finer payload cells). The payload remedy is found by bisection (measured: 0.46
     kg of the 0.841 declared), and a design with it passes the braking check."""
     verdicts = {
         "ur10": ("no bound can pass the braking check", "the limit is the check's box"),

@@ -460,7 +460,8 @@ def _remedies(robot: Robot, bounds: JointBounds, u: Uncertainty, T: float) -> li
         def carries(m: float) -> bool:
             return passes(bounds, replace(u, payload_mass=m))
 
-        m = bisect_down(carries, 0.0, u.payload_mass, monotone=False)  # about 15 designs of 0.05-0.2 s each
+        # a remedy to 2 digits, the bracket cut 2^7 times: 8 designs (a failing one takes 0.1-3 s)
+        m = bisect_down(carries, 0.0, u.payload_mass, digits=2, steps=7, monotone=False)
         out.append(f"a payload of {m:.3g} kg would pass the braking check (found by bisection below the declared "
                    f"{u.payload_mass:.3g} kg, of {moving_mass(robot):.3g} kg moving)")  # fmt: skip
     s_lo, s_hi = u.scale

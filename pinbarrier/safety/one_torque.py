@@ -20,7 +20,6 @@ measures the braking it certifies at the design states.
 
 from __future__ import annotations
 
-import itertools
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -59,6 +58,19 @@ class OneTorqueTerms(NamedTuple):
     N: FloatArray  # M_sc^{-1}: the arm at the centre scales without the payload (armature included)
     h: FloatArray  # h_sc: its bias
     cells: tuple[Cell, ...]  # empty: the bound does not close at this state (rho(ZK) >= 1 in some cell)
+    stack: Cell | None = None  # the same cells as one Cell of stacked arrays (a leading axis over the cells)
+
+
+def _stacked(terms: OneTorqueTerms) -> Cell:
+    """The cells of ``terms`` stacked (kept in ``terms.stack`` by :func:`one_torque_terms`)."""
+    if terms.stack is not None:
+        return terms.stack
+    return Cell(*(np.stack(x) for x in zip(*terms.cells, strict=True)))
+
+
+def _subset(terms: OneTorqueTerms, keep: list[int]) -> OneTorqueTerms:
+    """``terms`` with the cells ``keep`` only."""
+    return terms._replace(cells=tuple(terms.cells[i] for i in keep), stack=Cell(*(x[keep] for x in _stacked(terms))))
 
 
 def one_torque_terms(
@@ -82,8 +94,9 @@ def one_torque_terms(
     # cancellations inside M^{-1} h_l and M^{-1} M_l, as Lemma 3's preconditioner does)
     X_s = np.hstack([terms.h_link, terms.M_link.reshape(n, n * nb), np.eye(n)])
     if m_bar == 0:  # the arm alone: one reference, a_ref = N(tau - h_sc)
-        cell = _cell(M, N, X_s, nb, hw, push, np.zeros((3, n)), np.zeros(3), 0.0, 0.0, None)
-        return OneTorqueTerms(N, h, () if cell is None else (cell,))
+        zero = np.zeros(1)
+        stack = _cells(M, N, X_s, nb, hw, push, np.zeros((1, 3, n)), np.zeros((1, 3)), zero, zero, None)
+        return _terms(N, h, stack)
     raw = ps.pinocchio_terms(qa, va)
     J6, acc_lin, acc_ang, w = payload_motion(raw[1][ps.L], raw[2], raw[3], raw[4], ps._gravity)
     R, Jw = raw[2], J6[3:]
@@ -91,72 +104,72 @@ def one_torque_terms(
     spin = float(np.linalg.norm(acc_ang) + w @ w)  # |alpha(c) - alpha(c_i)| <= spin |c - c_i|
     lo, hi = np.asarray(u.com_lower, dtype=float), np.asarray(u.com_upper, dtype=float)
     d = float(np.linalg.norm(0.5 * (hi - lo) / cells))  # every cell's half-diagonal
-    mass_edges = [0.0] + [m_bar * 2.0 ** (k - mass_cells + 1) for k in range(mass_cells)]
+    mass_edges = np.array([0.0] + [m_bar * 2.0 ** (k - mass_cells + 1) for k in range(mass_cells)])
     axis = [(lo[a] + (hi[a] - lo[a]) * (np.arange(cells) + 0.5) / cells) for a in range(3)]
-    X = np.hstack([X_s, Jw.T])
-    out = []
-    for c_body in np.stack(np.meshgrid(*axis, indexing="ij"), axis=-1).reshape(-1, 3):
-        c = R @ c_body
-        J = J6[:3] - _skew(c) @ Jw  # J_v - [c]x J_w
-        kappa = acc_lin + np.cross(acc_ang, c) + np.cross(w, np.cross(w, c)) - ps._gravity
-        offset = (d, spin, w_col, np.linalg.norm(J, axis=0), float(np.linalg.norm(kappa)))
-        for m_a, m_b in itertools.pairwise(mass_edges):
-            cell = _cell(M, N, X, nb, hw, push, J, kappa, m_a, m_b, offset)
-            if cell is None:
-                return OneTorqueTerms(N, h, ())
-            out.append(cell)
-    return OneTorqueTerms(N, h, tuple(out))
+    c = np.stack(np.meshgrid(*axis, indexing="ij"), axis=-1).reshape(-1, 3) @ R.T  # the centres, world-aligned
+    # J_v - [c]x J_w and alpha(c) - g per centre; then each centre once per mass cell (the masses inner)
+    J = J6[None, :3] - np.cross(c[:, :, None], Jw[None], axis=1)
+    kappa = acc_lin + np.cross(acc_ang, c) + np.cross(w, np.cross(w, c)) - ps._gravity
+    k_m = len(mass_edges) - 1
+    J, kappa = np.repeat(J, k_m, axis=0), np.repeat(kappa, k_m, axis=0)
+    m_a, m_b = np.tile(mass_edges[:-1], len(c)), np.tile(mass_edges[1:], len(c))
+    offset = (d, spin, w_col, np.linalg.norm(J, axis=1), np.linalg.norm(kappa, axis=1))
+    return _terms(N, h, _cells(M, N, np.hstack([X_s, Jw.T]), nb, hw, push, J, kappa, m_a, m_b, offset))
 
 
-def _cell(
+def _terms(N: FloatArray, h: FloatArray, stack: Cell | None) -> OneTorqueTerms:
+    """The terms from the stacked cells (none: the bound does not close)."""
+    if stack is None:
+        return OneTorqueTerms(N, h, ())
+    return OneTorqueTerms(N, h, tuple(Cell(*x) for x in zip(*stack, strict=True)), stack)
+
+
+def _cells(
     M: FloatArray, N: FloatArray, X: FloatArray, nb: int, hw: float, push: FloatArray, J: FloatArray, kappa: FloatArray,
-    m_a: float, m_b: float, offset: tuple[float, float, FloatArray, FloatArray, float] | None,
+    m_a: FloatArray, m_b: FloatArray, offset: tuple[float, float, FloatArray, FloatArray, FloatArray] | None,
 ) -> Cell | None:  # fmt: skip
-    r"""A cell from its reference point (``J``, ``kappa``) and masses :math:`[m_a, m_b]`; ``X`` stacks the bodies'
-        :math:`h_l`, :math:`M_l`, the identity and (with a payload) :math:`J_\omega^T`, each bounded through the
-        reference's inverse; ``offset`` is :math:`(d, \mathrm{spin}, |\omega_k|, |J_{i,k}|, |\kappa|)`. None where
-        :math:`
-    ho(K) \ge 1`."""
-    n = len(N)
+    r"""The cells from their reference points (``J`` (k, 3, n), ``kappa`` (k, 3)) and masses
+    :math:`[m_a, m_b]` (k each), all at once; ``X`` stacks the bodies' :math:`h_l`, :math:`M_l`, the identity and
+    (with a payload) :math:`J_\omega^T`, each bounded through the reference's inverse; ``offset`` is
+    :math:`(d, \mathrm{spin}, |\omega_k|, |J_{i,k}|, |\kappa_i|)`. One :class:`Cell` of stacked
+    arrays; None where :math:`\rho(K) \ge 1` in some cell."""
+    n, k = len(N), len(J)
     GV, V, lam = mass_directions(M, J)
-    phi_a, phi_b = m_a / (1.0 + m_a * lam), m_b / (1.0 + m_b * lam)
-    corners = _corners(phi_a, phi_b)
+    phi_a, phi_b = m_a[:, None] / (1.0 + m_a[:, None] * lam), m_b[:, None] / (1.0 + m_b[:, None] * lam)
     # (M + m J^T J)^{-1} X = N X - GV diag(phi(m)) GV^T X, affine in each phi_l in [phi_a,l, phi_b,l]: its entries'
     # largest magnitude is at a corner of that box
-    NX, GX = N @ X, GV.T @ X
-    B = np.max(np.abs([NX - (GV * p) @ GX for p in corners]), axis=0)
-    B_h, B_M, B_I = B[:, :nb], B[:, nb : nb + n * nb].reshape(n, n, nb), B[:, nb + n * nb : nb + n * nb + n]
-    beta = hw * B_h.sum(axis=1) + B_I @ push  # the links' bias (exact in each s_l) and the push
-    K = hw * B_M.sum(axis=2)  # the links' inertia times |a|
+    pick = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)  # the 8 corners
+    corners = np.where(pick[None], phi_b[:, None], phi_a[:, None])  # (k, 8, 3)
+    NX = N @ X
+    B = np.empty((k, n, X.shape[1]))
+    F = np.zeros((k, n))
+    for s in range(0, k, _CHUNK):  # (chunk, 8, n, columns) at a time
+        GVp = GV[s : s + _CHUNK, None] * corners[s : s + _CHUNK, :, None, :]  # (chunk, 8, n, 3)
+        GX = np.swapaxes(GV[s : s + _CHUNK], 1, 2) @ X  # (chunk, 3, columns)
+        B[s : s + _CHUNK] = np.abs(NX - GVp @ GX[:, None]).max(axis=1)
+        if offset is not None:  # m M^-1 J^T, rows
+            Vt = np.swapaxes(V[s : s + _CHUNK], 1, 2)[:, None]
+            F[s : s + _CHUNK] = np.linalg.norm(np.abs(GVp @ Vt).max(axis=1), axis=2)
+    B_h, B_M, B_I = B[:, :, :nb], B[:, :, nb : nb + n * nb].reshape(k, n, n, nb), B[:, :, nb + n * nb : nb + n * nb + n]
+    beta = hw * B_h.sum(axis=2) + B_I @ push  # the links' bias (exact in each s_l) and the push
+    K = hw * B_M.sum(axis=3)  # the links' inertia times |a|
     if offset is not None:  # the payload at c = c_i + delta, |delta| <= d (docs/theory.md, Lemma 10)
         d, spin, w_col, j_col, k_norm = offset
-        F = np.linalg.norm(np.max(np.abs([(GV * p) @ V.T for p in corners]), axis=0), axis=1)  # m M^-1 J^T, rows
-        B_w = np.linalg.norm(B[:, -3:], axis=1)  # M^-1 J_w^T, rows
-        beta += d * spin * F + m_b * d * B_w * (k_norm + d * spin)
-        K += d * np.outer(F, w_col) + m_b * d * np.outer(B_w, j_col + d * w_col)
-    W, ok = neumann_inverse(np.ascontiguousarray(K))
-    if not ok:
-        return None
-    return Cell(J, kappa, GV, V, phi_a, phi_b, W @ K, W @ beta)
+        B_w = np.linalg.norm(B[:, :, -3:], axis=2)  # M^-1 J_w^T, rows
+        beta += d * spin * F + (m_b * d)[:, None] * B_w * (k_norm + d * spin)[:, None]
+        K += (
+            d * F[:, :, None] * w_col[None, None, :]
+            + (m_b * d)[:, None, None] * B_w[:, :, None] * (j_col + d * w_col)[:, None, :]
+        )
+    W = np.empty((k, n, n))
+    for i in range(k):
+        W[i], ok = neumann_inverse(np.ascontiguousarray(K[i]))
+        if not ok:
+            return None
+    return Cell(J, kappa, GV, V, phi_a, phi_b, W @ K, np.einsum("kji,ki->kj", W, beta))
 
 
-def _corners(a: FloatArray, b: FloatArray) -> list[FloatArray]:
-    """The 8 corners of the box [a, b] in R³ (an entry of the inverse is affine in each phi_l: its extremes are at
-    corners)."""
-    return [np.where([(k >> i) & 1 for i in range(3)], b, a) for k in range(8)]
-
-
-def _skew(c: FloatArray) -> FloatArray:
-    return np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-
-
-def _reference(terms: OneTorqueTerms, cell: Cell, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Lemma 9 in the cell: the reference's bounds over the cell's masses."""
-    a_s = terms.N @ (tau - terms.h)
-    w = cell.GV * (cell.V.T @ (cell.J @ a_s + cell.kappa))[None, :]
-    base = a_s - w @ cell.phi_a
-    spread = w * (cell.phi_b - cell.phi_a)[None, :]
-    return base - np.maximum(spread, 0).sum(axis=1), base + np.maximum(-spread, 0).sum(axis=1), a_s
+_CHUNK = 64  # cells per batch in _cells: (64, 8, n, columns) floats, 13 MB on a 7-joint arm
 
 
 def torque_interval(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -170,15 +183,17 @@ def torque_interval(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, 
 
 
 def cell_intervals(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """Lemma 10's bounds cell by cell, (cells, n) each: :func:`torque_interval` is their envelope."""
+    """Lemma 10's bounds cell by cell, (cells, n) each: :func:`torque_interval` is their envelope (Lemma 9 in each cell
+    for the reference's bounds over the cell's masses, every cell at once)."""
     t = np.asarray(tau, dtype=float)
-    out = []
-    for cell in terms.cells:
-        lo_r, hi_r, _ = _reference(terms, cell, t)
-        err = cell.C @ np.maximum(np.abs(lo_r), np.abs(hi_r)) + cell.c0
-        out.append((lo_r - err, hi_r + err))
-    lo, hi = zip(*out, strict=True)
-    return np.array(lo), np.array(hi)
+    J, kappa, GV, V, phi_a, phi_b, C, c0 = _stacked(terms)
+    a_s = terms.N @ (t - terms.h)
+    w = GV * np.einsum("kil,ki->kl", V, np.einsum("kin,n->ki", J, a_s) + kappa)[:, None, :]
+    base = a_s - np.einsum("kjl,kl->kj", w, phi_a)
+    spread = w * (phi_b - phi_a)[:, None, :]
+    lo_r, hi_r = base - np.maximum(spread, 0).sum(axis=2), base + np.maximum(-spread, 0).sum(axis=2)
+    err = np.einsum("kji,ki->kj", C, np.maximum(np.abs(lo_r), np.abs(hi_r))) + c0
+    return lo_r - err, hi_r + err
 
 
 class BrakingTorque(NamedTuple):
@@ -221,34 +236,34 @@ class _Rows:
         return A.tocsr(), np.concatenate(self.b)
 
 
-def _program(terms: OneTorqueTerms, first: int, rows: _Rows) -> list[tuple[_Form, _Form]]:
+def _program(terms: OneTorqueTerms, first: int, rows: _Rows) -> tuple[_Form, _Form]:
     r"""Lemma 10's interval as linear constraints in :math:`\tau` (columns 0..n-1), with each cell's variables from
     column ``first`` on: :math:`P^\pm_{jl}` above the spread's positive and negative parts and :math:`A_j` above
-    :math:`|a_{ref,j}|`. Returns per cell, per joint, the affine forms (parts, constant) of the upper end
-    :math:`\mathrm{hi}_j` and of :math:`-\mathrm{lo}_j`."""
-    n = len(terms.h)
+    :math:`|a_{ref,j}|`. Returns the affine forms (parts, constant) of the upper end :math:`\mathrm{hi}_j` and of
+    :math:`-\mathrm{lo}_j`, a row per cell and joint (cell-major), every cell's rows in one block."""
+    n, k = len(terms.h), len(terms.cells)
     N, h = terms.N, terms.h
-    tau_cols = np.broadcast_to(np.arange(n), (n, n))
-    out = []
-    for i, cell in enumerate(terms.cells):
-        base = first + i * 7 * n
-        plus = base + np.arange(3 * n).reshape(n, 3)
-        minus = plus + 3 * n
-        amax = base + 6 * n + np.arange(n)
-        VB, Vb = cell.V.T @ cell.J @ N, cell.V.T @ (cell.kappa - cell.J @ N @ h)  # V^T u = VB tau + Vb
-        Aff, aff0 = N - (cell.GV * cell.phi_a) @ VB, -N @ h - (cell.GV * cell.phi_a) @ Vb  # the reference's base
-        coef = cell.GV * (cell.phi_b - cell.phi_a)[None, :]  # spread_jl = coef_jl (V^T u)_l
-        S, s0 = (coef[:, :, None] * VB[None, :, :]).reshape(3 * n, n), (coef * Vb[None, :]).ravel()
-        wide = np.broadcast_to(np.arange(n), (3 * n, n))
-        for sgn, var in ((1.0, plus), (-1.0, minus)):  # P+ >= spread, P- >= -spread
-            rows.add([(wide, sgn * S), (var.reshape(-1, 1), -1.0)], -sgn * s0)
-        for sgn, var in ((1.0, minus), (-1.0, plus)):  # aff + sum P- <= A, -aff + sum P+ <= A
-            rows.add([(tau_cols, sgn * Aff), (var, 1.0), (amax.reshape(-1, 1), -1.0)], -sgn * aff0)
-        amax_cols = np.broadcast_to(amax, (n, n))
-        upper = ([(tau_cols, Aff), (minus, 1.0), (amax_cols, cell.C)], aff0 + cell.c0)
-        neg_lower = ([(tau_cols, -Aff), (plus, 1.0), (amax_cols, cell.C)], -aff0 + cell.c0)
-        out.append((upper, neg_lower))
-    return out
+    J, kappa, GV, V, phi_a, phi_b, C, c0 = _stacked(terms)
+    base = first + 7 * n * np.arange(k)
+    plus = base[:, None, None] + np.arange(3 * n).reshape(n, 3)  # (k, n, 3)
+    minus = plus + 3 * n
+    amax = base[:, None] + 6 * n + np.arange(n)  # (k, n)
+    VtJ = np.einsum("kil,kin->kln", V, J)
+    VB, Vb = VtJ @ N, np.einsum("kil,ki->kl", V, kappa) - VtJ @ (N @ h)  # V^T u = VB tau + Vb
+    GVa = GV * phi_a[:, None, :]
+    Aff, aff0 = (N - GVa @ VB).reshape(k * n, n), (-(N @ h) - np.einsum("kjl,kl->kj", GVa, Vb)).ravel()  # the base
+    coef = GV * (phi_b - phi_a)[:, None, :]  # spread_jl = coef_jl (V^T u)_l
+    S, s0 = (coef[..., None] * VB[:, None]).reshape(k * 3 * n, n), (coef * Vb[:, None, :]).ravel()
+    wide, tau_cols = np.broadcast_to(np.arange(n), (k * 3 * n, n)), np.broadcast_to(np.arange(n), (k * n, n))
+    amax_row, amax_cols = amax.reshape(-1, 1), np.repeat(amax, n, axis=0)
+    for sgn, var in ((1.0, plus), (-1.0, minus)):  # P+ >= spread, P- >= -spread
+        rows.add([(wide, sgn * S), (var.reshape(-1, 1), -1.0)], -sgn * s0)
+    for sgn, var in ((1.0, minus), (-1.0, plus)):  # aff + sum P- <= A, -aff + sum P+ <= A
+        rows.add([(tau_cols, sgn * Aff), (var.reshape(k * n, 3), 1.0), (amax_row, -1.0)], -sgn * aff0)
+    C_rows, c0_rows = C.reshape(k * n, n), c0.ravel()
+    upper = ([(tau_cols, Aff), (minus.reshape(k * n, 3), 1.0), (amax_cols, C_rows)], aff0 + c0_rows)
+    neg_lower = ([(tau_cols, -Aff), (plus.reshape(k * n, 3), 1.0), (amax_cols, C_rows)], -aff0 + c0_rows)
+    return upper, neg_lower
 
 
 def _effort_bounds(effort: ArrayLike) -> list[tuple[float | None, float | None]]:
@@ -260,9 +275,10 @@ def _envelope(terms: OneTorqueTerms, rows: _Rows, first: int) -> tuple[Any, Any,
     constraints: every cell's upper end below ``hi``, its ``-lo`` below ``-lo``, and both below ``a_bar``."""
     n = len(terms.h)
     hi_c, nlo_c, a_c = (first + k * n + np.arange(n).reshape(-1, 1) for k in range(3))
-    for upper, neg_lower in _program(terms, first + 3 * n, rows):
-        for (parts, const), col in ((upper, hi_c), (neg_lower, nlo_c)):
-            rows.add([*parts, (col, -1.0)], -const)
+    upper, neg_lower = _program(terms, first + 3 * n, rows)
+    k = len(terms.cells)
+    for (parts, const), col in ((upper, hi_c), (neg_lower, nlo_c)):
+        rows.add([*parts, (np.tile(col, (k, 1)), -1.0)], -const)
     for col in (hi_c, nlo_c):
         rows.add([(col, 1.0), (a_c, -1.0)], np.zeros(n))
     return hi_c, nlo_c, a_c
@@ -329,7 +345,7 @@ def braking_torque(
     best: BrakingTorque = BrakingTorque(None, -np.inf)
     best_t = -np.inf
     for _ in range(CUT_ROUNDS):
-        sub = terms._replace(cells=tuple(terms.cells[i] for i in active))
+        sub = _subset(terms, active)
         tau = _braking_program(sub, v, effort, drift, window, value=True)
         if not isinstance(tau, tuple):
             return best if best.torque is not None else BrakingTorque(None, tau)

@@ -59,8 +59,10 @@ def payload_mass_interval(M_s: ArrayLike, J: ArrayLike, b: ArrayLike, c: ArrayLi
 
 def mass_directions(M_s: FloatArray, J: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     r"""Lemma 9's directions: :math:`GV` (n × 3), :math:`V` (3 × 3) and :math:`\lambda \ge 0`, with
-    :math:`G = M_s^{-1}J^T` and :math:`JG = V\mathrm{diag}(\lambda)V^T`."""
-    G = np.linalg.solve(M_s, J.T)  # n × 3
-    lam, V = np.linalg.eigh(0.5 * (J @ G + (J @ G).T))  # JM_s^{-1}J^T >= 0
+    :math:`G = M_s^{-1}J^T` and :math:`JG = V\mathrm{diag}(\lambda)V^T`; for a stack of points' ``J`` (k, 3, n), a
+    stack of each."""
+    G = np.linalg.solve(M_s, np.swapaxes(J, -1, -2))  # n × 3
+    JG = J @ G
+    lam, V = np.linalg.eigh(0.5 * (JG + np.swapaxes(JG, -1, -2)))  # JM_s^{-1}J^T >= 0
     lam = np.maximum(lam, 0.0)  # the true lambda is >= 0, and 0 gives phi its widest range (m_max)
     return G @ V, V, lam
