@@ -144,8 +144,11 @@ def test_cutting_planes_find_the_full_programs_optimum_and_fine_cells_close_a_li
     design states (the payload dominates the wrist), and with 8 cells per axis (1024) one torque brakes every
     sampled plant. With more than CUT_ABOVE cells braking_torque works by cutting planes: its deceleration is the
     program's over every cell (at 128 cells, against the full program solved at once), within the solver's
-    tolerance, and is Lemma 10's at its torque."""
-    from pinbarrier.safety.one_torque import CUT_ABOVE, _braking_program
+    tolerance, and is Lemma 10's at its torque. The filter's second route takes the finer cuts there too (the
+    design's margins rest on them): from a zero nominal torque it finds one whose interval lies in limits around
+    the braking torque's, and every sampled plant's acceleration lies in that interval."""
+    from pinbarrier.safety.design import no_structure, packed
+    from pinbarrier.safety.one_torque import CUT_ABOVE, _braking_program, one_torque_step
 
     r = pb.Robot.from_example("ur3")
     b = pb.JointBounds.from_robot(r, margin=0.05)
@@ -177,6 +180,16 @@ def test_cutting_planes_find_the_full_programs_optimum_and_fine_cells_close_a_li
             M_p, h_p = ps.model(tp, th)
             a = np.linalg.solve(M_p, bt.torque - h_p)
             assert (-np.where(v >= 0, 1.0, -1.0) * a >= bt.deceleration - 1e-9).all()
+        n, zero = r.nv, np.zeros(r.nv)
+        G_q, G_v = packed(np.zeros((n, n)), no_structure(n)), np.zeros((n, n))  # no drift: Lemma 10 alone
+        L, U = lo - 0.1 * (hi - lo) - 1.0, hi + 0.1 * (hi - lo) + 1.0
+        step = one_torque_step(ps, q, v, L, U, G_q, G_v, zero, zero, 1e-3, np.ones(n), zero)
+        assert step is not None and (np.abs(step.tau) <= r.effort_limit * (1 + 1e-9)).all()
+        assert (step.lower >= L).all() and (step.upper <= U).all()
+        for th in thetas:
+            M_p, h_p = ps.model(tp, th)
+            a = np.linalg.solve(M_p, step.tau - h_p)
+            assert (a >= step.lower - 1e-9).all() and (a <= step.upper + 1e-9).all()
 
 
 def _ur5_set(fraction: float = 0.1) -> tuple[pb.Robot, pb.JointBounds, Uncertainty]:

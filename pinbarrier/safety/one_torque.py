@@ -335,13 +335,8 @@ def braking_torque(
         t = np.minimum(-side - eta, W - 0.5 * (hi_e - lo_e) - eta)
         return float(t.min()), float(-side.max()), lo, hi
 
-    def setting(lo: FloatArray, hi: FloatArray) -> set[int]:
-        """The cells that set some joint's braking side, upper end or lower end."""
-        side = np.where(v >= 0, hi, -lo)
-        return {int(i) for x in (side, hi, -lo) for i in np.argmax(x, axis=0)}
-
     _, _, lo, hi = score(np.zeros(n))
-    active = sorted(setting(lo, hi))
+    active = sorted(_setting(lo, hi))
     best: BrakingTorque = BrakingTorque(None, -np.inf)
     best_t = -np.inf
     for _ in range(CUT_ROUNDS):
@@ -353,7 +348,7 @@ def braking_torque(
         t, brake, lo, hi = score(tau)
         if t > best_t:
             best, best_t = BrakingTorque(tau, brake), t
-        new = setting(lo, hi) - set(active)
+        new = _setting(lo, hi) - set(active)
         if not new or value - t <= 1e-6 * (1.0 + abs(t)):
             break
         active = sorted(set(active) | new)
@@ -361,7 +356,14 @@ def braking_torque(
 
 
 CUT_ABOVE, CUT_ROUNDS = 64, 12
-""":func:`braking_torque` solves its program over every cell up to ``CUT_ABOVE`` cells, by cutting planes above."""
+""":func:`braking_torque` and the second route solve their programs over every cell up to ``CUT_ABOVE`` cells, by
+cutting planes above."""
+
+
+def _setting(lo: FloatArray, hi: FloatArray) -> set[int]:
+    """The cells (rows of :func:`cell_intervals`) that set some joint's upper or lower end (a braking side is one of
+    them)."""
+    return {int(i) for x in (hi, -lo) for i in np.argmax(x, axis=0)}
 
 
 def _braking_program(
@@ -487,25 +489,57 @@ def one_torque_step(
     between it and the nominal one. Then one linear program (:func:`torque_within`): Lemma 10's interval within
     ``[L + eta, U - eta]`` with Lemma 4's drift :math:`\eta` linear in the program's bound on :math:`|a|`
     (:func:`drift_slope`; sensor errors ``eps_q, eps_v``), and its torque checked like the others. ``A`` (the
-    design box) is not used by the program. None if nothing is certified."""
-    terms = one_torque_terms(plant_set, q, dq, CELLS, MASS_CELLS)
-    if not terms.cells:
-        return None
+    design box) is not used by the program. All this with the payload's cells of :data:`CELLS` first, then, where they
+    certify no torque, with each of :data:`DESIGN_CELLS`' finer cuts in turn: the design's margins may rest on them
+    (:func:`braking_margin`), and the route must find there what the design counted on. None if nothing is
+    certified."""
     Lb, Ub, v = (np.asarray(x, dtype=float) for x in (L, U, dq))
     v = np.ascontiguousarray(v)
     effort = plant_set.robot.effort_limit
     drift = (G_q, G_v, v, eps_q, eps_v, float(H))
+    slope = drift_slope(G_q, G_v, v, eps_q, eps_v, float(H))
     tau_n = np.minimum(np.maximum(np.asarray(tau_nominal, dtype=float), -effort), effort)
     candidates = [tau_n]
     if tau_previous is not None:
         tp = np.asarray(tau_previous, dtype=float)
         candidates += [tp + f * (tau_n - tp) for f in (0.5, 0.25, 0.0)]
-    for tau in candidates:
-        step = _certified(terms, tau, Lb, Ub, drift)
+    for cells, mass_cells in ((CELLS, MASS_CELLS), *DESIGN_CELLS):
+        terms = one_torque_terms(plant_set, q, v, cells, mass_cells)
+        if not terms.cells:
+            continue
+        for tau in candidates:
+            step = _certified(terms, tau, Lb, Ub, drift)
+            if step is not None:
+                return step
+        step = _within(terms, Lb, Ub, effort, tau_n, slope, drift)
         if step is not None:
             return step
-    tau_lp = torque_within(terms, Lb, Ub, effort, tau_n, drift_slope(G_q, G_v, v, eps_q, eps_v, float(H)))
-    return None if tau_lp is None else _certified(terms, tau_lp, Lb, Ub, drift)
+    return None
+
+
+def _within(
+    terms: OneTorqueTerms, L: FloatArray, U: FloatArray, effort: FloatArray, tau_n: FloatArray,
+    slope: tuple[FloatArray, FloatArray], drift: tuple[Any, ...],
+) -> OneTorqueStep | None:  # fmt: skip
+    """:func:`torque_within`'s torque, checked (:func:`_certified`); above :data:`CUT_ABOVE` cells, its program over
+    a subset of them grown by cutting planes (the cells that set some joint's end at the torque found join it),
+    each torque checked over every cell."""
+    if len(terms.cells) <= CUT_ABOVE:
+        tau = torque_within(terms, L, U, effort, tau_n, slope)
+        return None if tau is None else _certified(terms, tau, L, U, drift)
+    active = _setting(*cell_intervals(terms, tau_n))
+    for _ in range(CUT_ROUNDS):
+        tau = torque_within(_subset(terms, sorted(active)), L, U, effort, tau_n, slope)
+        if tau is None:
+            return None
+        step = _certified(terms, tau, L, U, drift)
+        if step is not None:
+            return step
+        new = _setting(*cell_intervals(terms, tau)) - active
+        if not new:
+            return None
+        active |= new
+    return None
 
 
 def _certified(
@@ -538,8 +572,8 @@ def braking_margin(
 
     The payload's cells are those of the filter's second route (:data:`CELLS`, :data:`MASS_CELLS`) first, then the
     finer cuts of :data:`DESIGN_CELLS` while the margin stays below ``enough`` (rad/s²; a light wrist under a
-    payload needs them for the bound to close); the best margin is returned. The filter's route keeps the coarse
-    cut: a fine one costs 0.1-1 s a sample."""
+    payload needs them for the bound to close); the best margin is returned. The filter's route
+    (:func:`one_torque_step`) takes the same cuts in turn where a coarser one certifies no torque."""
     v = np.asarray(dq, dtype=float)
     best = np.full(len(v), -np.inf)
     for cells, mass_cells in ((CELLS, MASS_CELLS), *DESIGN_CELLS):
