@@ -4,6 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 OUT ?= out
+TEST_WORKERS ?= 2
 
 .PHONY: venv install test demo lint format typecheck campaign perf clean
 
@@ -18,7 +19,7 @@ venv install: $(STAMP)
 test: $(STAMP)
 	-$(BIN)/python tests/fetch_pybullet_data.py  # pybullet_data arms for tests/test_all_arms.py; never fails the build
 	MPLBACKEND=Agg $(BIN)/python tests/warm_kernels.py  # compile numba's kernels in one process first (docstring)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -n $(TEST_WORKERS)  # pytest-xdist; tests/conftest.py gives each worker its own kernel cache
 
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python examples/two_link.py --out $(OUT)/two_link

@@ -3,12 +3,39 @@
 from __future__ import annotations
 
 import functools
+import os
+import shutil
 from pathlib import Path
 
-import numpy as np
-import pytest
 
-import pinbarrier as pb
+def _own_kernel_cache(worker: str) -> None:
+    """Give this pytest-xdist worker (and the processes its tests start) a copy of the kernel cache that
+    tests/warm_kernels.py filled. Two processes that compile new signatures of one function into one cache can
+    leave its index naming the other's data file (numba numbers the data files before writing them): each worker
+    writes its own copy instead. The current version's folder is the newest: every import of pinbarrier touches
+    it, the controller's (which imported this file first) last."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    shared = base / "pinbarrier" / "numba"
+    mine = base / "pinbarrier-test-workers" / worker
+    shutil.rmtree(mine, ignore_errors=True)
+    folders = [p for p in shared.iterdir() if p.is_dir()] if shared.is_dir() else []
+    if folders:
+        newest = max(folders, key=lambda p: p.stat().st_mtime)
+        shutil.copytree(newest, mine / "pinbarrier" / "numba" / newest.name)
+    (mine / "pinbarrier" / "numba").mkdir(parents=True, exist_ok=True)
+    os.environ["XDG_CACHE_HOME"] = str(mine)  # read when pinbarrier.kernels is imported, just below
+
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # a core per worker, not a pool each
+        os.environ.setdefault(_var, "1")
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        _own_kernel_cache(os.environ["PYTEST_XDIST_WORKER"])
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import pinbarrier as pb  # noqa: E402
 
 # Serial arms of example-robot-data that the library names (pinbarrier.assets.EXAMPLE_ARMS).
 EXAMPLE_ARMS = tuple(pb.assets.EXAMPLE_ARMS)
