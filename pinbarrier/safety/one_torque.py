@@ -138,8 +138,7 @@ def _cells(
     phi_a, phi_b = m_a[:, None] / (1.0 + m_a[:, None] * lam), m_b[:, None] / (1.0 + m_b[:, None] * lam)
     # (M + m J^T J)^{-1} X = N X - GV diag(phi(m)) GV^T X, affine in each phi_l in [phi_a,l, phi_b,l]: its entries'
     # largest magnitude is at a corner of that box
-    pick = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)  # the 8 corners
-    corners = np.where(pick[None], phi_b[:, None], phi_a[:, None])  # (k, 8, 3)
+    corners = np.where(_CORNERS[None], phi_b[:, None], phi_a[:, None])  # (k, 8, 3)
     NX = N @ X
     B = np.empty((k, n, X.shape[1]))
     F = np.zeros((k, n))
@@ -170,6 +169,7 @@ def _cells(
 
 
 _CHUNK = 64  # cells per batch in _cells: (64, 8, n, columns) floats, 13 MB on a 7-joint arm
+_CORNERS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)  # the box's 8 corners, per axis
 
 
 def torque_interval(terms: OneTorqueTerms, tau: ArrayLike) -> tuple[FloatArray, FloatArray]:
