@@ -5,8 +5,11 @@
 
 For each arm: the certified law's ``Controller.step`` and ``SafetyFilter.step`` alone, each as a multiple of one
 ``pinocchio.computeJointTorqueRegressor`` call timed in the same process (``benchmarks/perf.py``'s states,
-declared set and interleaved best-of-7 timing). With ``--against``, the two checkouts run in alternating
-processes, ``--rounds`` times each, and the table gives every round (the machine's load moves both alike).
+declared set and interleaved best-of-7 timing). Then "loop": ``SafetyFilter.step`` on the inputs it had along
+``perf.py``'s certified Panda motion (1 s of ``pb.track``, recorded and replayed in order, with their
+``successor`` flags), the samples of a loop rather than random states. With ``--against``, the two checkouts run
+in alternating processes, ``--rounds`` times each, and the table gives every round (the machine's load moves both
+alike).
 """
 
 from __future__ import annotations
@@ -19,8 +22,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 ARMS = ("two_link", "ur5", "panda")
+COLUMNS = (*ARMS, "loop")
 
 
 def measure() -> dict[str, dict[str, float]]:
@@ -54,7 +60,49 @@ def measure() -> dict[str, dict[str, float]]:
             7,
         )
         out[name] = {"law": t["law"] / t["floor"], "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
+    out["loop"] = loop_step()
     return out
+
+
+def loop_step() -> dict[str, float]:
+    """``SafetyFilter.step`` replayed on its inputs along perf.py's certified Panda motion (see the docstring)."""
+    import pinocchio as pin
+    from perf import best_times, certified_set, robot
+
+    import pinbarrier as pb
+    from pinbarrier.safety import SafetyFilter
+
+    r = robot("panda")
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    half = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, r.joint_names)
+    u = certified_set(r)
+    inputs, step = [], SafetyFilter.step
+
+    def record(self, q, dq, a_star=None, theta_hat=None, *, tau_nominal=None, successor=False):  # type: ignore[no-untyped-def]
+        inputs.append((np.array(q), np.array(dq), np.array(tau_nominal), successor))
+        return step(self, q, dq, a_star, theta_hat, tau_nominal=tau_nominal, successor=successor)
+
+    SafetyFilter.step = record  # type: ignore[method-assign]
+    try:
+        res = pb.track(r, pb.SumOfSines.within(half, 0.8, 0.5), duration=1.0, controller="certified", bounds=half,
+                       plant=r.with_payload(u.payload_mass), uncertainty=u)  # fmt: skip
+    finally:
+        SafetyFilter.step = step  # type: ignore[method-assign]
+    loop = [x for x in inputs if x[2].shape == (r.nv,)]  # the law's samples (the certificate's give a* instead)
+    assert res.meta["certified"] and len(loop) >= 900, (res.meta["certified"], len(loop))
+    sf = SafetyFilter(r, half, u, 1e-3)  # the design the run used (choose_design keeps it)
+    pool = itertools.cycle(loop)
+
+    def filter_step():  # type: ignore[no-untyped-def]
+        q, dq, tau, succ = next(pool)
+        return sf.step(q, dq, tau_nominal=tau, successor=succ)
+
+    q, dq = loop[0][0], loop[0][1]
+    z = np.zeros(r.nv)
+    t = best_times(
+        {"floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, z), "filter": filter_step}, 1000, 7
+    )
+    return {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
 
 
 def run_in(checkout: Path) -> dict[str, dict[str, float]]:
@@ -80,12 +128,14 @@ def main() -> None:
             subprocess.run(["git", "worktree", "add", "-f", str(other), args.against], cwd=ROOT, check=True,
                            capture_output=True)  # fmt: skip
         sides.insert(0, (args.against, other))
-    print("| code | round | " + " | ".join(f"{a}: law step / call, filter step / call (µs)" for a in ARMS) + " |")
-    print("|" + "---|" * (2 + len(ARMS)))
+    print("| code | round | " + " | ".join(f"{a}: law step / call, filter step / call (µs)" for a in ARMS)
+          + " | Panda loop: filter step / call (µs) |")  # fmt: skip
+    print("|" + "---|" * (2 + len(COLUMNS)))
     for k in range(args.rounds):
         for label, path in sides:
             t = run_in(path)
             cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in ARMS]
+            cells.append(f"{t['loop']['filter']:.1f} ({t['loop']['filter_us']:.0f})")
             print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -6,6 +6,7 @@ import functools
 import itertools
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -1161,7 +1162,9 @@ def test_filter_step_is_its_pieces(name: str) -> None:
         a = rng.normal(0.0, 2.0, r.nv)
         st = sf.step(q, dq, a)
         ms = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
-        iv = sf.search(ms, dq, sf.true_limits(q, dq), a)
+        quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a)
+        assert st.quick == (quick is not None)
+        iv = quick if quick is not None else sf.search(ms, dq, sf.true_limits(q, dq), a)
         assert st.certified == (iv.ok and bool((np.abs(ms.M_hat @ st.a_cmd + ms.h_hat) <= r.effort_limit).all()))
         np.testing.assert_array_equal(st.box.lower, iv.lower)
         np.testing.assert_array_equal(st.box.upper, iv.upper)
@@ -1171,6 +1174,83 @@ def test_filter_step_is_its_pieces(name: str) -> None:
             np.testing.assert_array_equal(st.a_cmd, np.minimum(np.maximum(a, iv.lower), iv.upper))
             np.testing.assert_allclose(st.tau, ms.M_hat @ st.a_cmd + ms.h_hat, rtol=1e-13, atol=1e-12)
     assert certified >= 10  # the comparison covered certified samples, not only refusals
+
+
+class _TwinFilter(SafetyFilter):
+    """The default filter (quick path on), stepping a twin without the quick path at every sample it steps."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.twin = SafetyFilter(*args, **{**kwargs, "design": self.design, "quick": False})
+        self.pairs: list[tuple[Any, Any, np.ndarray, np.ndarray]] = []
+
+    def step(self, q: Any, dq: Any, a_star: Any = None, theta_hat: Any = None, **kw: Any) -> Any:  # type: ignore[override]
+        out = super().step(q, dq, a_star, theta_hat, **kw)
+        self.pairs.append((out, self.twin.step(q, dq, a_star, theta_hat, **kw), np.array(q), np.array(dq)))
+        return out
+
+
+@pytest.mark.parametrize(
+    ("name", "w", "frac", "push"),
+    [
+        ("two_link", 0.05, 0.1, 0.002),
+        ("ur5", 0.05, 0.1, 0.002),
+        ("panda", 0.02, 0.01, 0.0),
+        ("random", 0.02, 0.05, 0.0),
+    ],
+)
+def test_quick_path_keeps_the_torque_and_every_plant_inside(name: str, w: float, frac: float, push: float) -> None:
+    """The quick path (Lemma 2 alone on the nominal command's own box, §8.5), along a certified loop: where it
+    decides, the command is the nominal one, and the torque is the full search's bit for bit wherever that search
+    keeps the command too; elsewhere the two filters agree. Under the quick path's torque every sampled plant of the
+    set (corners, payload anywhere in its box, pushes at the bound) accelerates within Lemma 2's bound of the
+    command, so within Theorem 1's limits less the drift."""
+    if name == "random":
+        import tempfile
+
+        from pinbarrier.campaign.arms import random_arm_urdf
+
+        rng0 = np.random.default_rng(11)
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(random_arm_urdf(rng0, 5, kinds=("revolute",)))
+        r = pb.Robot.from_urdf(f.name)
+    else:
+        r = robot(name)
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), push=push * r.effort_limit,
+                              com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, q_error=1e-4, dq_error=1e-3)  # fmt: skip
+    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
+    assert cert.ok, cert.format()
+    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design)
+    plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
+    res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
+    assert res.crossings == 0 and res.uncertified == 0
+    rng = np.random.default_rng(7)
+    decided = 0
+    for k, (st_q, st_f, q, dq) in enumerate(layer.pairs):
+        assert not st_f.quick
+        if not st_q.quick:
+            np.testing.assert_array_equal(st_q.tau, st_f.tau)  # the same search as without the quick path
+            continue
+        decided += 1
+        assert st_q.certified and not st_q.clipped
+        np.testing.assert_array_equal(st_q.a_cmd, st_q.a_nominal)
+        if st_f.certified and not st_f.clipped:
+            np.testing.assert_array_equal(st_q.tau, st_f.tau)
+        if k % 20:
+            continue
+        b = st_q.box  # Theorem 1's limits on the true acceleration
+        lo = np.maximum.reduce([b.position_lower, b.velocity_lower, b.viability_lower])
+        hi = np.minimum.reduce([b.position_upper, b.velocity_upper, b.viability_upper])
+        for i in range(6):
+            p = r.with_parameters(u.sample_plant(r, rng, corner=i % 2 == 0))
+            acc = p.forward_dynamics(q, dq, st_q.tau + u.push * rng.choice([-1.0, 1.0], r.nv))
+            tol = 1e-9 * (1 + np.abs(acc))
+            assert (np.abs(acc - st_q.a_cmd) <= st_q.eps_model + tol).all()
+            assert (acc <= hi - st_q.drift + tol).all() and (acc >= lo + st_q.drift - tol).all()
+    assert decided >= 0.5 * len(layer.pairs), (decided, len(layer.pairs))  # the quick path was exercised
 
 
 def test_brake_fraction_is_validated() -> None:

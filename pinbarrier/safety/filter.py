@@ -2,6 +2,9 @@ r"""The certified safety layer: a filter on the nominal law's commanded accelera
 
 At each sample, from the measured state and the estimate :math:`\hat\theta`:
 
+0. the quick path (:func:`quick_interval`; not with a declared delay or ``use_estimate``): if the nominal
+   command's own box :math:`m = |a^*_{nom}|` is certified with Lemma 2's bound alone and holds the command, the
+   command goes out as it is (``FilterStep.quick``) and the steps below are skipped;
 1. for each candidate model (the set's centre :math:`\theta_c`; with ``use_estimate`` also the estimate
    :math:`\hat\theta`), the
    effort-feasible box :math:`\bar A = cA`, the acceleration error bound
@@ -43,15 +46,17 @@ from .plant_set import (
     PlantSet,
     StateTerms,
     drift_box,
-    model_at_state,
+    model_lemma2,
     model_terms,
     ms_effort_scale,
     ms_fits_effort,
+    ms_lemma2,
     ms_over_period,
     payload_force,
     pc_command_limits,
     state_terms,
     with_payload_force,
+    with_preconditioning,
 )
 from .uncertainty import Uncertainty
 from .viability import AccelerationBox, box_rows
@@ -78,6 +83,7 @@ class FilterStep(NamedTuple):
     certified: bool
     clipped: bool
     drift_proved: bool | None = None  # Lemma 8's bound <= the drift allowed for (no A2 needed); None: not checked
+    quick: bool = False  # decided by the quick path (Lemma 2 alone on the design box; §8.5)
 
 
 class Interval(NamedTuple):
@@ -117,6 +123,9 @@ class SafetyFilter:
         box_route: certify with the box of commands first (default). False: every sample by the second route
             alone (one torque, Lemma 10; a linear program of 10-50 ms a sample on a 6-joint arm), e.g. to see what
             that route does in a loop: along the campaign's motions the box certifies every sample it can.
+        quick: try the quick path first (default): the design box with Lemma 2's bound alone, which certifies the
+            nominal command as it is at most samples of a run and costs half the full search (§8.5). Off with a
+            declared ``delay`` (its wider bounds would widen the next sample's start).
     """
 
     def __init__(
@@ -132,6 +141,7 @@ class SafetyFilter:
         check_drift: bool = False,
         box_route: bool = True,
         drift: str = "constant",
+        quick: bool = True,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -152,6 +162,7 @@ class SafetyFilter:
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)
         self.box_route = bool(box_route)
+        self.quick = bool(quick) and self.delay == 0
         self.max_iterations = 30
         self.last: FilterStep | None = None
         n = robot.nv
@@ -226,6 +237,16 @@ class SafetyFilter:
         eq, ev = self._start_errors(offsets)
         return Interval(*search_box(ms, ms.pf, limits, dq, a_nom, A, G_q, G_v, eq, ev, self.H, self.max_iterations))
 
+    def quick_path(
+        self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray
+    ) -> Interval | None:
+        """The quick path (§8.5): the design box's interval with Lemma 2's bound alone (``ms`` of the centre model:
+        its Lemmas 3, 5 and 6 are left out), if it certifies ``a_nom`` as it is; else None (then :meth:`search`)."""
+        _, G_q, G_v = self._design_args
+        dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
+        iv, inside = quick_interval(ms_lemma2(ms), limits, dq, a_nom, G_q, G_v, self._eq, self._ev, self.H)
+        return Interval(*iv) if inside else None
+
     # ------------------------------------------------------------------ the filter
     def step(
         self,
@@ -287,10 +308,10 @@ class SafetyFilter:
         b, e_a, a_max, e_v, e_p = self._box_err
         err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
-        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped = filter_kernel(
+        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, quick = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
-            theta_e is not self.theta_center, self._eff_tol,
+            theta_e is not self.theta_center, self._eff_tol, self.quick,
         )  # fmt: skip
         if not finite:  # the kernel's one flag for q, dq, a* and the torque: the message is found only then
             for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
@@ -315,7 +336,7 @@ class SafetyFilter:
             proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, ("estimate", "center")[model], certified,
-            clipped, proved,
+            clipped, proved, quick,
         )  # fmt: skip
         self.last = step
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
@@ -518,15 +539,27 @@ def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterati
 
 
 @jit
-def _candidate(Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, theta_c, armature, s_lo, s_hi, push,  # type: ignore[no-untyped-def]
-               m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
-               max_iterations):  # fmt: skip
-    r""":meth:`PlantSet.at` for the model ``theta`` (Lemma 6 too for the set's centre) and its :func:`search_box`:
-    the interval and the model's :math:`\hat M, \hat h`."""
-    ms = model_at_state(
-        Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma,
-        effort, gravity, d,
-    )  # fmt: skip
+def quick_interval(ms2, lim, dq, a_nom, G_q, G_v, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
+    r"""The quick path (§8.5): the interval of the nominal command's own box :math:`m = |a^*_{nom}|` (the least box
+    that holds it: every bound grows with :math:`m`) with Lemma 2's bounds alone (``ms2``,
+    :func:`~.plant_set.model_lemma2`), and whether it certifies the nominal command as it is (certified, and
+    :math:`\ell \le a^*_{nom} \le u`)."""
+    iv = certified_interval(ms2, None, lim, dq, np.abs(a_nom), G_q, G_v, eps_q, eps_v, T)
+    inside = iv[7]
+    for j in range(a_nom.shape[0]):
+        inside = inside and iv[0][j] <= a_nom[j] <= iv[1][j]
+    return iv, inside
+
+
+@jit
+def _candidate(ms2, Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta, theta_c, armature, s_lo,  # type: ignore[no-untyped-def]
+               s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q,
+               eps_v, H, max_iterations):  # fmt: skip
+    r""":meth:`PlantSet.at` for the model ``theta`` (Lemma 6 too for the set's centre), from its Lemma 2 part ``ms2``
+    (:func:`~.plant_set.model_lemma2`), and its :func:`search_box`: the interval and the model's :math:`\hat M, \hat h`."""
+    ms = with_preconditioning(
+        ms2, Y0, Js, YM_L, h_link, M_link, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi
+    )
     if m_pay > 0 and (theta == theta_c).all():  # Lemma 6 takes the torque to be the set centre's
         pf, ok = payload_force(
             h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo,
@@ -544,28 +577,37 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
                   theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
-                  effort_tol):  # fmt: skip
+                  effort_tol, quick):  # fmt: skip
     """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
     state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
-    set's centre; the first certified one with the least score), the command and its torque. Returns
-    ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped``; ``model`` 0 is the estimate, 1 the
-    centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the nominal one."""
+    set's centre; the first certified one with the least score), the command and its torque; with ``quick`` (and
+    the centre alone) the quick path first (:func:`quick_interval`). Returns ``tau, a_cmd, a_nom, rows, interval,
+    model, certified, finite, clipped, quick``; ``model`` 0 is the estimate, 1 the centre; ``finite``: q, dq, a* and
+    the torque are finite; ``clipped``: the command is not the nominal one; ``quick``: the quick path decided."""
     YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
         Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity
     )
     a_nom = N @ (tau_n - h_link.sum(axis=1)) if from_tau else a_in  # the URDF model's a* of the nominal torque
     rows = box_rows(q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable)
     lim = AccelerationBox(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7])
-    iv, M_hat, h_hat = _candidate(
-        Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, theta_c, armature, s_lo, s_hi, push, m_pay,
-        L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations,
-    )  # fmt: skip
+    model_args = (s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d)
+    ms2 = model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta_c, theta_c, armature, *model_args)
+    took_quick = False
+    if quick and not use_estimate:
+        iv, took_quick = quick_interval(ms2, lim, dq, a_nom, G_q, G_v, eps_q, eps_v, H)
+    if took_quick:
+        M_hat, h_hat = ms2.M_hat, ms2.h_hat
+    else:
+        iv, M_hat, h_hat = _candidate(
+            ms2, Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_c, theta_c, armature,
+            *model_args, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations,
+        )  # fmt: skip
     model = 1
     if use_estimate:
+        ms2_e = model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta_e, theta_c, armature, *model_args)
         iv_e, M_e, h_e = _candidate(
-            Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_e, theta_c, armature, s_lo, s_hi, push,
-            m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H,
-            max_iterations,
+            ms2_e, Y0, Js, YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin, theta_e, theta_c, armature,
+            *model_args, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations,
         )  # fmt: skip
         # ranked by (not certified, sum of (ε + η)/m); ties keep the estimate (it comes first)
         s_c, s_e = np.sum((iv[5] + iv[6]) / iv[4]), np.sum((iv_e[5] + iv_e[6]) / iv_e[4])
@@ -589,4 +631,4 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     tau = np.minimum(np.maximum(tau, -effort), effort)
     finite = np.isfinite(tau).all() and np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(a_nom).all()
     rows[0], rows[1] = lower, upper
-    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any())
+    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any()), took_quick

@@ -818,17 +818,54 @@ def payload_force_terms(h_link, M_link, N, armature, J0, Jw, s_lo, s_hi, push, d
 
 
 @jit
+def no_preconditioning(n):  # type: ignore[no-untyped-def]
+    """A :class:`Preconditioned` that bounds nothing (``invertible`` False: Lemmas 3 and 5 give :math:`+\\infty`, their
+    command limits are empty): with it a :class:`ModelAtState` holds Lemma 2's bounds alone (the quick path, §8.5)."""
+    z, v = np.zeros((n, n)), np.zeros(n)
+    return Preconditioned(z, z, z, z, z, z, v, v, v, n < 0)  # n < 0: a bool value (a literal False is another type)
+
+
+@jit
+def model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
+                 phi_lo, phi_hi, sigma, effort, gravity, d):  # fmt: skip
+    """The :class:`ModelAtState` of the model ``theta`` with Lemma 2's bounds alone (:func:`no_preconditioning`, no
+    Lemma 6): :math:`\\hat M, \\hat h` and the torque box, what :func:`with_preconditioning` completes."""
+    M_hat, h_hat = model_terms(Js, Y0, theta, armature)
+    rho_h, W = torque_box(Y0, YM_L, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi)
+    pc = no_preconditioning(Y0.shape[0])
+    return ModelAtState(M_hat, h_hat, rho_h, W, N, sigma, max(s_hi, 1.0) + kappa, effort, pc, None)
+
+
+@jit
+def ms_lemma2(ms):  # type: ignore[no-untyped-def]
+    """``ms`` with Lemma 2's bounds alone (as :func:`model_lemma2` builds it)."""
+    pc = no_preconditioning(ms.M_hat.shape[0])
+    return ModelAtState(ms.M_hat, ms.h_hat, ms.rho_h, ms.W, ms.N, ms.sigma, ms.upper, ms.effort, pc, None)
+
+
+@jit
+def with_preconditioning(ms, Y0, Js, YM_L, h_link, M_link, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
+                         phi_lo, phi_hi):  # fmt: skip
+    """``ms`` (:func:`model_lemma2` of ``theta``) with Lemmas 3 and 5 (:func:`preconditioned_terms`)."""
+    M_c = ms.M_hat if (theta == theta_c).all() else model_terms(Js, Y0, theta_c, armature)[0]
+    t = preconditioned_terms(
+        YM_L, Y0, h_link, M_link, M_c, armature, ms.M_hat, ms.h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+    )
+    pc = Preconditioned(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9])
+    return ModelAtState(ms.M_hat, ms.h_hat, ms.rho_h, ms.W, ms.N, ms.sigma, ms.upper, ms.effort, pc, None)
+
+
+@jit
 def model_at_state(Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L,  # type: ignore[no-untyped-def]
                    phi_lo, phi_hi, sigma, effort, gravity, d):  # fmt: skip
     """:meth:`PlantSet.at` without Lemma 6 (``pf`` None): the :class:`ModelAtState` of the model ``theta``."""
-    M_hat, h_hat = model_terms(Js, Y0, theta, armature)
-    M_c = M_hat if (theta == theta_c).all() else model_terms(Js, Y0, theta_c, armature)[0]
-    rho_h, W = torque_box(Y0, YM_L, h_link, M_link, M_hat, h_hat, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi)
-    t = preconditioned_terms(
-        YM_L, Y0, h_link, M_link, M_c, armature, M_hat, h_hat, s_lo, s_hi, m_pay, L, phi_lo, phi_hi, push
+    ms = model_lemma2(
+        Y0, Js, YM_L, h_link, M_link, N, kappa, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi,
+        sigma, effort, gravity, d,
+    )  # fmt: skip
+    return with_preconditioning(
+        ms, Y0, Js, YM_L, h_link, M_link, theta, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi
     )
-    pc = Preconditioned(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9])
-    return ModelAtState(M_hat, h_hat, rho_h, W, N, sigma, max(s_hi, 1.0) + kappa, effort, pc, None)
 
 
 @jit
