@@ -3,13 +3,13 @@
     python benchmarks/filter_step.py                      # this checkout only
     python benchmarks/filter_step.py --against REV        # alternate with REV (a git worktree is made in /tmp)
 
-For each arm: the certified law's ``Controller.step`` and ``SafetyFilter.step`` alone, each as a multiple of one
-``pinocchio.computeJointTorqueRegressor`` call timed in the same process (``benchmarks/perf.py``'s states,
-declared set and interleaved best-of-7 timing). Then "loop": ``SafetyFilter.step`` on the inputs it had along
-``perf.py``'s certified Panda motion (1 s of ``pb.track``, recorded and replayed in order, with their
-``successor`` flags), the samples of a loop rather than random states. With ``--against``, the two checkouts run
-in alternating processes, ``--rounds`` times each, and the table gives every round (the machine's load moves both
-alike).
+"Panda loop": ``SafetyFilter.step`` on the inputs it had along ``perf.py``'s certified Panda motion (1 s of
+``pb.track``, recorded and replayed in order, with their ``successor`` flags), as a multiple of one
+``pinocchio.computeJointTorqueRegressor`` call timed in the same process (interleaved best-of-7 timing, as
+``benchmarks/perf.py``). With ``--states``, first for each arm the certified law's ``Controller.step`` and
+``SafetyFilter.step`` alone at ``perf.py``'s random states and declared set (see :func:`measure`). With
+``--against``, the two checkouts run in alternating processes, ``--rounds`` times each, and the table gives every
+round (the machine's load moves both alike).
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 ARMS = ("two_link", "ur5", "panda")
-COLUMNS = (*ARMS, "loop")
 
 
-def measure() -> dict[str, dict[str, float]]:
-    """This checkout's ratios (run inside the checkout's own process)."""
+def measure(at_states: bool = False) -> dict[str, dict[str, float]]:
+    """This checkout's ratios (run inside the checkout's own process); ``at_states``: also at perf.py's random states
+    (most of them not certified: where the box certifies none, the filter's second route solves a linear program
+    of milliseconds, since v12, so these columns then time that route)."""
     import pinocchio as pin
     from perf import best_times, certified_set, cycling_step, robot, states
 
@@ -38,7 +39,7 @@ def measure() -> dict[str, dict[str, float]]:
     from pinbarrier.controllers import make_controller
 
     out = {}
-    for name in ARMS:
+    for name in ARMS if at_states else ():
         r = robot(name)
         bounds = pb.JointBounds.from_robot(r, margin=0.05)
         xs = states(bounds, 64, seed=1)
@@ -105,10 +106,10 @@ def loop_step() -> dict[str, float]:
     return {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
 
 
-def run_in(checkout: Path) -> dict[str, dict[str, float]]:
+def run_in(checkout: Path, at_states: bool) -> dict[str, dict[str, float]]:
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     code = f"import sys; sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import filter_step, json; "
-    code += "print(json.dumps(filter_step.measure()))"
+    code += f"print(json.dumps(filter_step.measure({at_states})))"
     res = subprocess.run(
         [sys.executable, "-c", code], cwd=checkout, env=env, capture_output=True, text=True, check=True
     )
@@ -119,6 +120,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--against", help="a git revision to compare with")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--states", action="store_true", help="also time the steps at perf.py's random states")
     args = ap.parse_args()
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
     sides = [(f"this checkout ({head.strip()})", ROOT)]
@@ -128,13 +130,14 @@ def main() -> None:
             subprocess.run(["git", "worktree", "add", "-f", str(other), args.against], cwd=ROOT, check=True,
                            capture_output=True)  # fmt: skip
         sides.insert(0, (args.against, other))
-    print("| code | round | " + " | ".join(f"{a}: law step / call, filter step / call (µs)" for a in ARMS)
-          + " | Panda loop: filter step / call (µs) |")  # fmt: skip
-    print("|" + "---|" * (2 + len(COLUMNS)))
+    arms = ARMS if args.states else ()
+    print("| code | round | " + "".join(f"{a}: law step / call, filter step / call (µs) | " for a in arms)
+          + "Panda loop: filter step / call (µs) |")  # fmt: skip
+    print("|" + "---|" * (3 + len(arms)))
     for k in range(args.rounds):
         for label, path in sides:
-            t = run_in(path)
-            cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in ARMS]
+            t = run_in(path, args.states)
+            cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in arms]
             cells.append(f"{t['loop']['filter']:.1f} ({t['loop']['filter_us']:.0f})")
             print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
 
