@@ -7,6 +7,12 @@ at every sample the default filter (quick path on) steps, and a twin filter with
 ``quick=False`` steps on the same inputs. Per arm: samples, the share the quick path decided, the samples whose
 torques differ (bit for bit), and those where the full search clipped a command the quick path let through. The
 certificate's own samples along the desired path count too.
+
+With ``--outcomes``, each trial instead runs twice, as the campaign runs it (``run_trial``) and with the quick path
+off, and the table compares the certified law's outcomes: crossings, runs with an uncertified sample, and the
+median ratio of the tracking RMS (on / off).
+
+    python benchmarks/quick_path.py --sets .cache/certified_v15.sets.json --arms kinova so100 --trials 30 --outcomes
 """
 
 from __future__ import annotations
@@ -31,8 +37,12 @@ def main() -> None:
     ap.add_argument("--sets", type=Path, required=True, help="a campaign's .sets.json")
     ap.add_argument("--arms", nargs="+", required=True)
     ap.add_argument("--trials", type=int, default=4)
+    ap.add_argument("--outcomes", action="store_true", help="compare whole runs with the quick path on and off")
     args = ap.parse_args()
     sets = json.loads(args.sets.read_text())
+    if args.outcomes:
+        outcomes(sets, args.arms, args.trials)
+        return
     stats: Counter[str] = Counter()
     step, twins = SafetyFilter.step, {}
 
@@ -66,6 +76,38 @@ def main() -> None:
               f"| {args.trials} | {n} | {stats['quick']} ({100 * stats['quick'] / max(n, 1):.0f} %) "
               f"| {stats['differ']} | {stats['clipped by the search only']} "
               f"| {stats['certified: quick on / off']} / {stats['certified off']} |", flush=True)  # fmt: skip
+
+
+def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
+    """Each trial with the quick path on (the default) and off: the certified law's outcomes side by side."""
+    init = SafetyFilter.__init__
+
+    def quick_off(self: SafetyFilter, *a: Any, **kw: Any) -> None:
+        init(self, *a, **{**kw, "quick": False})
+
+    print("| arm | declared set | trials accepted | crossed (on / off) | runs with an uncertified sample (on / off) "
+          "| clipped samples (on / off) | RMS on / off (median, range) |")  # fmt: skip
+    print("|" + "---|" * 7)
+    for arm in arms:
+        s = sets[arm]
+        rows: list[tuple[dict[str, Any], dict[str, Any]]] = []
+        for i in range(trials):
+            job = (arm, s["w"], s["frac"], s["push"], i, 0, 1.0)
+            on = cc.run_trial(job)
+            SafetyFilter.__init__ = quick_off  # type: ignore[method-assign]
+            try:
+                off = cc.run_trial(job)
+            finally:
+                SafetyFilter.__init__ = init  # type: ignore[method-assign]
+            if on["accepted"]:
+                rows.append((on["certified"], off["certified"]))
+        ratio = [a["rms"] / b["rms"] for a, b in rows if a["rms"] and b["rms"]]
+        cnt = [[sum(bool(r[k][f] if f != "uncertified" else r[k][f] > 0) for r in rows) for k in (0, 1)]
+               for f in ("crossed", "uncertified")]  # fmt: skip
+        clip = [sum(r[k]["clipped"] for r in rows) for k in (0, 1)]
+        print(f"| {arm} | ±{100 * s['w']:.0f} %, {100 * s['frac']:.1f} % | {len(rows)} of {trials} "
+              f"| {cnt[0][0]} / {cnt[0][1]} | {cnt[1][0]} / {cnt[1][1]} | {clip[0]} / {clip[1]} "
+              f"| {np.median(ratio):.3f} ({min(ratio):.3f}–{max(ratio):.3f}) |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
