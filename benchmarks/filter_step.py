@@ -4,7 +4,8 @@
     python benchmarks/filter_step.py --against REV        # alternate with REV (a git worktree is made in /tmp)
 
 "Panda loop": ``SafetyFilter.step`` on the inputs it had along ``perf.py``'s certified Panda motion (1 s of
-``pb.track``, recorded and replayed in order, with their ``successor`` flags), as a multiple of one
+``pb.track``, recorded and replayed in order, with their ``successor`` flags), with the quick path off (the
+default) and on (``quick=True``, where the checkout has it), as a multiple of one
 ``pinocchio.computeJointTorqueRegressor`` call timed in the same process (interleaved best-of-7 timing, as
 ``benchmarks/perf.py``). With ``--states``, first for each arm the certified law's ``Controller.step`` and
 ``SafetyFilter.step`` alone at ``perf.py``'s random states and declared set (see :func:`measure`). With
@@ -15,12 +16,14 @@ round (the machine's load moves both alike).
 from __future__ import annotations
 
 import argparse
+import inspect
 import itertools
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,19 +94,28 @@ def loop_step() -> dict[str, float]:
         SafetyFilter.step = step  # type: ignore[method-assign]
     loop = [x for x in inputs if x[2].shape == (r.nv,)]  # the law's samples (the certificate's give a* instead)
     assert res.meta["certified"] and len(loop) >= 900, (res.meta["certified"], len(loop))
-    sf = SafetyFilter(r, half, u, 1e-3)  # the design the run used (choose_design keeps it)
-    pool = itertools.cycle(loop)
+    filters = {"filter": SafetyFilter(r, half, u, 1e-3)}  # the design the run used (choose_design keeps it)
+    if "quick" in inspect.signature(SafetyFilter).parameters:  # the quick path (opt-in) where the checkout has it
+        filters["quick"] = SafetyFilter(r, half, u, 1e-3, quick=True)
 
-    def filter_step():  # type: ignore[no-untyped-def]
-        q, dq, tau, succ = next(pool)
-        return sf.step(q, dq, tau_nominal=tau, successor=succ)
+    def cycling(sf: Any) -> Any:
+        pool = itertools.cycle(loop)
+
+        def filter_step():  # type: ignore[no-untyped-def]
+            q, dq, tau, succ = next(pool)
+            return sf.step(q, dq, tau_nominal=tau, successor=succ)
+
+        return filter_step
 
     q, dq = loop[0][0], loop[0][1]
     z = np.zeros(r.nv)
-    t = best_times(
-        {"floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, z), "filter": filter_step}, 1000, 7
-    )
-    return {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
+    cands = {"floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, z)}
+    cands.update({k: cycling(sf) for k, sf in filters.items()})
+    t = best_times(cands, 1000, 7)
+    out = {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
+    out["quick"] = t["quick"] / t["floor"] if "quick" in t else float("nan")
+    out["quick_us"] = 1e6 * t["quick"] if "quick" in t else float("nan")
+    return out
 
 
 def run_in(checkout: Path, at_states: bool) -> dict[str, dict[str, float]]:
@@ -132,13 +144,14 @@ def main() -> None:
         sides.insert(0, (args.against, other))
     arms = ARMS if args.states else ()
     print("| code | round | " + "".join(f"{a}: law step / call, filter step / call (µs) | " for a in arms)
-          + "Panda loop: filter step / call (µs) |")  # fmt: skip
-    print("|" + "---|" * (3 + len(arms)))
+          + "Panda loop: filter step / call (µs) | the same, quick path on |")  # fmt: skip
+    print("|" + "---|" * (4 + len(arms)))
     for k in range(args.rounds):
         for label, path in sides:
             t = run_in(path, args.states)
             cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in arms]
             cells.append(f"{t['loop']['filter']:.1f} ({t['loop']['filter_us']:.0f})")
+            cells.append(f"{t['loop']['quick']:.1f} ({t['loop']['quick_us']:.0f})")
             print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -2,14 +2,14 @@
 
     python benchmarks/quick_path.py --sets .cache/certified_v15.sets.json --arms ur5 random:4 --trials 4
 
-Every trial of ``certified_campaign.run_trial`` (the arm's declared set from ``--sets``) runs as in the campaign;
-at every sample the default filter (quick path on) steps, and a twin filter with the same design and
-``quick=False`` steps on the same inputs. Per arm: samples, the share the quick path decided, the samples whose
+Every trial of ``certified_campaign.run_trial`` (the arm's declared set from ``--sets``) runs as in the campaign but
+with the quick path on (``SafetyFilter(quick=True)``, opt-in); at every sample a twin filter with the same design
+and the quick path off (the default) steps on the same inputs. Per arm: samples, the share the quick path decided, the samples whose
 torques differ (bit for bit), and those where the full search clipped a command the quick path let through. The
 certificate's own samples along the desired path count too.
 
-With ``--outcomes``, each trial instead runs twice, as the campaign runs it (``run_trial``) and with the quick path
-off, and the table compares the certified law's outcomes: crossings, runs with an uncertified sample, and the
+With ``--outcomes``, each trial instead runs twice, with the quick path on and as the campaign runs it (off), and
+the table compares the certified law's outcomes: crossings, runs with an uncertified sample, and the
 median ratio of the tracking RMS (on / off).
 
     python benchmarks/quick_path.py --sets .cache/certified_v15.sets.json --arms kinova so100 --trials 30 --outcomes
@@ -63,6 +63,7 @@ def main() -> None:
         return out
 
     SafetyFilter.step = twin_step  # type: ignore[method-assign]
+    SafetyFilter.__init__ = _quick_by_default(SafetyFilter.__init__)  # type: ignore[method-assign]
     print("| arm | declared set | trials | samples | quick path | torques differ | clipped by the search only "
           "| certified (quick on / off) |")  # fmt: skip
     print("|" + "---|" * 8)
@@ -78,12 +79,19 @@ def main() -> None:
               f"| {stats['certified: quick on / off']} / {stats['certified off']} |", flush=True)  # fmt: skip
 
 
-def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
-    """Each trial with the quick path on (the default) and off: the certified law's outcomes side by side."""
-    init = SafetyFilter.__init__
+def _quick_by_default(init: Any) -> Any:
+    """``SafetyFilter.__init__`` with ``quick=True`` unless the caller says otherwise (the campaign's filters are
+    built inside ``certify``)."""
 
-    def quick_off(self: SafetyFilter, *a: Any, **kw: Any) -> None:
-        init(self, *a, **{**kw, "quick": False})
+    def quick_on(self: SafetyFilter, *a: Any, **kw: Any) -> None:
+        init(self, *a, **{"quick": True, **kw})
+
+    return quick_on
+
+
+def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
+    """Each trial with the quick path on and off (the default): the certified law's outcomes side by side."""
+    init = SafetyFilter.__init__
 
     print("| arm | declared set | trials accepted | crossed (on / off) | runs with an uncertified sample (on / off) "
           "| clipped samples (on / off) | RMS on / off (median, range) |")  # fmt: skip
@@ -93,12 +101,12 @@ def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
         rows: list[tuple[dict[str, Any], dict[str, Any]]] = []
         for i in range(trials):
             job = (arm, s["w"], s["frac"], s["push"], i, 0, 1.0)
-            on = cc.run_trial(job)
-            SafetyFilter.__init__ = quick_off  # type: ignore[method-assign]
+            SafetyFilter.__init__ = _quick_by_default(init)  # type: ignore[method-assign]
             try:
-                off = cc.run_trial(job)
+                on = cc.run_trial(job)
             finally:
                 SafetyFilter.__init__ = init  # type: ignore[method-assign]
+            off = cc.run_trial(job)
             if on["accepted"]:
                 rows.append((on["certified"], off["certified"]))
         ratio = [a["rms"] / b["rms"] for a, b in rows if a["rms"] and b["rms"]]

@@ -407,6 +407,7 @@ def track(
     uncertainty: Uncertainty | None = None,
     allow_uncertified: bool = False,
     allow_wider_bounds: bool = False,
+    quick_path: bool = False,
 ) -> TrackingResult:
     """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -432,6 +433,8 @@ def track(
             ``"certified"`` law: the barrier law behind the safety filter (theory §8). The result's
             ``meta["certified"]`` records the outcome (False when no certificate was asked for).
         allow_uncertified: run even where the certificate says no (recorded as not certified).
+        quick_path: with ``uncertainty``, the safety filter tries its quick path first (docs/theory.md §8.5: cheaper
+            per sample and fewer clipped commands; opt-in, see :class:`~pinbarrier.safety.SafetyFilter`).
         allow_wider_bounds: accept ``bounds`` wider than the URDF limits (refused otherwise: the
             URDF's limits are the robot's own).
     """
@@ -479,7 +482,7 @@ def track(
             certificate = require_certificate(
                 robot, bounds, uncertainty, desired, d0[0] if q0 is None else q0, d0[1] if dq0 is None else dq0,
                 control_period, duration=duration, allow_uncertified=allow_uncertified,
-                allow_wider_bounds=allow_wider_bounds,
+                allow_wider_bounds=allow_wider_bounds, quick_path=quick_path,
             )  # fmt: skip
             options["safety_filter"] = certificate.safety_filter  # its design is reused, not recomputed
         law = CONTROLLERS.get(controller) if isinstance(controller, str) else None

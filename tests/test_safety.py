@@ -1147,13 +1147,15 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5"])
-def test_filter_step_is_its_pieces(name: str) -> None:
+@pytest.mark.parametrize("quick", [False, True])
+def test_filter_step_is_its_pieces(name: str, quick: bool) -> None:
     """SafetyFilter.step runs one compiled kernel per sample; it must decide as its documented pieces do
-    (PlantSet.terms/at, true_limits, search, then the clip and the torque of the centre model)."""
+    (PlantSet.terms/at, true_limits, the quick path if asked for, search, then the clip and the torque of the
+    centre model)."""
     r = robot(name)
     bounds = slow_bounds(r, 0.5)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
-    sf = SafetyFilter(r, bounds, u, T)
+    sf = SafetyFilter(r, bounds, u, T, quick=quick)
     rng = np.random.default_rng(3)
     certified = 0
     for _ in range(30):
@@ -1162,7 +1164,7 @@ def test_filter_step_is_its_pieces(name: str) -> None:
         a = rng.normal(0.0, 2.0, r.nv)
         st = sf.step(q, dq, a)
         ms = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
-        quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a)
+        quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a) if sf.quick else None
         assert st.quick == (quick is not None)
         iv = quick if quick is not None else sf.search(ms, dq, sf.true_limits(q, dq), a)
         assert st.certified == (iv.ok and bool((np.abs(ms.M_hat @ st.a_cmd + ms.h_hat) <= r.effort_limit).all()))
@@ -1223,7 +1225,7 @@ def test_quick_path_keeps_the_torque_and_every_plant_inside(name: str, w: float,
     q0, dq0, _ = des(0.0)
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
     assert cert.ok, cert.format()
-    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design)
+    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design, quick=True)
     plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
     res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
     assert res.crossings == 0 and res.uncertified == 0
@@ -1251,6 +1253,35 @@ def test_quick_path_keeps_the_torque_and_every_plant_inside(name: str, w: float,
             assert (np.abs(acc - st_q.a_cmd) <= st_q.eps_model + tol).all()
             assert (acc <= hi - st_q.drift + tol).all() and (acc >= lo + st_q.drift - tol).all()
     assert decided >= 0.5 * len(layer.pairs), (decided, len(layer.pairs))  # the quick path was exercised
+
+
+def test_quick_path_is_opt_in_through_certify_and_track() -> None:
+    """The quick path is off unless asked for (it trades recursive feasibility for fewer clipped commands, §8.5);
+    certify and track pass the request to the filter they build."""
+    r = robot("two_link")
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
+    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
+    q0, dq0, _ = des(0.0)
+    assert not SafetyFilter(r, bounds, u, T).quick
+    assert not certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False).safety_filter.quick
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False, quick_path=True)
+    assert cert.ok and cert.safety_filter.quick
+    assert not SafetyFilter(r, bounds, replace(u, delay=0.5 * T), T, quick=True).quick  # never with a delay
+    seen: list[bool] = []
+    step = SafetyFilter.step
+
+    def spy(self: SafetyFilter, *a: Any, **kw: Any) -> Any:
+        out = step(self, *a, **kw)
+        seen.append(out.quick)
+        return out
+
+    SafetyFilter.step = spy  # type: ignore[method-assign]
+    try:
+        res = pb.track(r, des, duration=0.2, controller="certified", bounds=bounds, uncertainty=u, quick_path=True)
+    finally:
+        SafetyFilter.step = step  # type: ignore[method-assign]
+    assert res.meta["certified"] and sum(seen) > 0.5 * len(seen)
 
 
 def test_brake_fraction_is_validated() -> None:

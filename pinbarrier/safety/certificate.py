@@ -130,8 +130,11 @@ def certify(
     design: Design | None = None,
     remedies: bool = True,
     check_drift: bool = False,
+    quick_path: bool = False,
 ) -> Certificate:
-    """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter."""
+    """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter;
+    ``quick_path``: the filter (the certificate's and the run's) tries the quick path first
+    (:class:`~.filter.SafetyFilter`'s ``quick``, docs/theory.md §8.5)."""
     t_start = time.perf_counter()
     bounds = bounds if bounds is not None else JointBounds.from_robot(robot)
     names = robot.joint_names
@@ -186,7 +189,7 @@ def certify(
             causes.append(found[0])
             notes.append(found[1])
     # 3. braking (design)
-    sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift)
+    sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift, quick=quick_path)
     d = sf.design
     unlimited = [names[j] for j in range(robot.nv) if not np.isfinite(eff[j])]
     for j in range(robot.nv):
@@ -295,7 +298,8 @@ def certify(
             uu = replace(u, late=f * u.late, delay=f * u.delay)
             again = certify(robot, bounds, uu, desired, q0, dq0, control_period, duration=duration,
                             check_every=check_every, allow_wider_bounds=allow_wider_bounds,
-                            effort_margin=effort_margin, remedies=False, check_drift=check_drift)  # fmt: skip
+                            effort_margin=effort_margin, remedies=False, check_drift=check_drift,
+                            quick_path=quick_path)  # fmt: skip
             if again.ok:
                 notes.append(f"a loop with samples at most {uu.late:.3g} s late and torques delayed at most "
                              f"{uu.delay:.3g} s would pass this certificate")  # fmt: skip

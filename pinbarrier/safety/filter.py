@@ -2,7 +2,7 @@ r"""The certified safety layer: a filter on the nominal law's commanded accelera
 
 At each sample, from the measured state and the estimate :math:`\hat\theta`:
 
-0. the quick path (:func:`quick_interval`; not with a declared delay or ``use_estimate``): if the nominal
+0. with ``quick=True``, the quick path (:func:`quick_interval`; not with a declared delay or ``use_estimate``): if the nominal
    command's own box :math:`m = |a^*_{nom}|` is certified with Lemma 2's bound alone and holds the command, the
    command goes out as it is (``FilterStep.quick``) and the steps below are skipped;
 1. for each candidate model (the set's centre :math:`\theta_c`; with ``use_estimate`` also the estimate
@@ -123,9 +123,12 @@ class SafetyFilter:
         box_route: certify with the box of commands first (default). False: every sample by the second route
             alone (one torque, Lemma 10; a linear program of 10-50 ms a sample on a 6-joint arm), e.g. to see what
             that route does in a loop: along the campaign's motions the box certifies every sample it can.
-        quick: try the quick path first (default): the design box with Lemma 2's bound alone, which certifies the
-            nominal command as it is at most samples of a run and costs half the full search (§8.5). Off with a
-            declared ``delay`` (its wider bounds would widen the next sample's start).
+        quick: try the quick path first (default False): the nominal command's own box with Lemma 2's bound
+            alone, which certifies the command as it is at most samples of a certified run and costs less than the
+            full search (§8.5). Each sample it decides is certified as any other, but it keeps commands that the
+            search would clip, and the loop can then reach states that no box certifies (recursive feasibility, not
+            proved either way: UR10 in docs/benchmarks.md, "Run v15"), so it is opt-in. Off with a declared
+            ``delay`` (its wider bounds would widen the next sample's start).
     """
 
     def __init__(
@@ -141,7 +144,7 @@ class SafetyFilter:
         check_drift: bool = False,
         box_route: bool = True,
         drift: str = "constant",
-        quick: bool = True,
+        quick: bool = False,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
