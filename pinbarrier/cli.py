@@ -3,12 +3,12 @@
 ::
 
     pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed|FILE.csv] [--duration S]
-                     [--controller LAW] [--config FILE.toml]
+                     [--controller LAW] [--config FILE.toml] [--quick-path]
                      [--out run.npz] [--plot DIR] [--html run.html] [--view]
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
     pinbarrier demo two-link|panda [--out DIR] [--duration S]
-    pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] ...  (exit 4: not certified)
+    pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] [--quick-path] ...  (exit 4: not certified)
     pinbarrier ros URDF|ARM [--lock J ...] [--controller LAW] [--config FILE.toml]
     pinbarrier ros-sim URDF|ARM [--payload KG] [--rate HZ]
 
@@ -115,7 +115,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
-    cfg = load_config(args.config, {k: getattr(args, k) for k in ("controller", "trajectory", "duration")})
+    keys = ("controller", "trajectory", "duration", "quick_path")
+    cfg = load_config(args.config, {k: getattr(args, k) for k in keys})
     robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
     result = run(robot, cfg, progress)
@@ -258,6 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
+    p.add_argument(
+        "--quick-path", action="store_true", default=None,
+        help="with an [uncertainty] table: the filter tries its quick path first (opt-in; docs/theory.md §8.5)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")
     p.add_argument("--html", type=Path, metavar="RUN.html", help="write a standalone HTML replay")

@@ -20,6 +20,7 @@ Configuration file (TOML), every key optional::
 
     allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
     allow_uncertified = false     # true: run even where the certificate says no ([uncertainty] below)
+    quick_path = false            # true: the safety filter tries its quick path first (docs/theory.md §8.5)
 
     [uncertainty]                 # given: the run is certified first (pb.Uncertainty.from_dict keys)
     scale = [0.8, 1.2]
@@ -60,6 +61,7 @@ _TOP = {
     "joints": dict,
     "allow_wider_bounds": bool,
     "allow_uncertified": bool,
+    "quick_path": bool,
     "uncertainty": dict,
 }
 _GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
@@ -86,6 +88,8 @@ class Config:
     joints: dict[str, dict[str, float]] = field(default_factory=dict)
     allow_wider_bounds: bool = False
     allow_uncertified: bool = False
+    quick_path: bool = False
+    """With ``[uncertainty]``: the filter tries its quick path first (opt-in; docs/theory.md §8.5 says why)."""
     uncertainty: dict[str, Any] | None = None
     """The ``[uncertainty]`` table (read by :meth:`pinbarrier.Uncertainty.from_dict` once the robot is
     known): given, ``run`` certifies the run before it starts."""
@@ -262,4 +266,5 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         allow_wider_bounds=cfg.allow_wider_bounds,
         uncertainty=uncertainty,
         allow_uncertified=cfg.allow_uncertified,
+        quick_path=cfg.quick_path,
     )

@@ -511,6 +511,7 @@ def track(
     result.meta["certified"] = bool(certificate is not None and certificate.ok)
     if certificate is not None:
         result.meta["uncertified_samples"] = int(getattr(ctrl, "uncertified_samples", 0))
+        result.meta["quick_path"] = bool(certificate.safety_filter is not None and certificate.safety_filter.quick)
     return result
 
 

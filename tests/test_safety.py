@@ -788,6 +788,47 @@ def test_cli_track_reads_the_uncertainty_table_and_certifies(tmp_path: Path) -> 
     assert main(["track", "panda", "--config", str(bad), "--quiet"]) != EXIT_NOT_CERTIFIED
 
 
+def test_cli_takes_the_quick_path_from_the_flag_or_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``check --quick-path``, ``track --quick-path`` and the config's ``quick_path = true`` reach the filter (off
+    without them); ``check`` says so; a non-boolean value is refused naming the key."""
+    import pinbarrier.safety.certificate as certificate
+    from pinbarrier.cli import EXIT_INPUT, EXIT_OK, main
+
+    asked: list[bool] = []
+    real = certificate.certify
+
+    def spy(*a: Any, **kw: Any) -> Any:
+        asked.append(bool(kw.get("quick_path", False)))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(certificate, "certify", spy)
+    base = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
+    assert main(base) == 0 and "quick path" not in capsys.readouterr().out
+    assert main([*base, "--quick-path"]) == 0 and "the filter's quick path on" in capsys.readouterr().out
+    cfg = tmp_path / "quick.toml"
+    cfg.write_text("quick_path = true\n")
+    assert main([*base, "--config", str(cfg)]) == 0
+    assert asked == [False, True, True]
+    toml = (
+        "duration = 0.2\nmargin = 0.05\nfraction = 0.3\n[joints.joint1]\nvelocity = 2.0\n[joints.joint2]\nvelocity = 2.0\n"
+        "[uncertainty]\nscale = [0.98, 1.02]\npayload_mass = 0.03\n"
+    )
+    plain, quick = tmp_path / "plain.toml", tmp_path / "quick_track.toml"
+    plain.write_text(toml)
+    quick.write_text("quick_path = true\n" + toml)
+    metas = []
+    for argv in (["--config", str(plain)], ["--config", str(plain), "--quick-path"], ["--config", str(quick)]):
+        out = tmp_path / f"run{len(metas)}.npz"
+        assert main(["track", "two_link", *argv, "--quiet", "--out", str(out)]) == EXIT_OK
+        metas.append(pb.TrackingResult.load(out).meta["quick_path"])
+    assert metas == [False, True, True]
+    cfg.write_text('quick_path = "yes"\n')
+    assert main([*base, "--config", str(cfg)]) == EXIT_INPUT
+    assert "quick_path must be true or false" in capsys.readouterr().err
+
+
 def test_track_with_uncertainty_and_a_ready_controller_is_refused_clearly() -> None:
     robot = pb.Robot.load("two_link")
     with pytest.raises(pb.ConfigError, match="not with a Controller you built"):

@@ -44,6 +44,10 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--fraction", type=float, default=None, help="sine amplitude, fraction of each half-range")
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
     p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
+    p.add_argument(
+        "--quick-path", action="store_true",
+        help="the filter tries its quick path first (more nominal commands kept; opt-in, docs/theory.md §8.5)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
     p.add_argument(
         "--largest-payload", action="store_true",
@@ -126,11 +130,13 @@ def cmd_check(args: argparse.Namespace) -> int:
         duration=duration,
         allow_wider_bounds=args.allow_wider_bounds,
         check_drift=args.check_drift,
+        quick_path=args.quick_path or cfg.quick_path,
     )
     found = None
     if args.largest_payload:  # the exit status stays the declared set's
         found = largest_certified_payload(robot, bounds, u, desired, q0, dq0, period, duration=duration,
-                                          allow_wider_bounds=args.allow_wider_bounds)  # fmt: skip
+                                          allow_wider_bounds=args.allow_wider_bounds,
+                                          quick_path=args.quick_path or cfg.quick_path)  # fmt: skip
     if args.json:  # one JSON document on stdout, for scripts (the exit status as without it)
         import json
 
@@ -141,7 +147,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                                       "certified": found.certificate.ok}  # fmt: skip
         print(json.dumps(doc, indent=2))
         return 0 if cert.ok else EXIT_NOT_CERTIFIED
-    print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}")
+    quick = "; the filter's quick path on" if args.quick_path or cfg.quick_path else ""
+    print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}{quick}")
     armature = np.asarray(robot.model.armature, dtype=float)
     if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)
         names = zip(robot.joint_names, armature, strict=True)
