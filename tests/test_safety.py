@@ -1309,6 +1309,8 @@ def test_quick_path_is_opt_in_through_certify_and_track() -> None:
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False, quick_path=True)
     assert cert.ok and cert.safety_filter.quick
     assert not SafetyFilter(r, bounds, replace(u, delay=0.5 * T), T, quick=True).quick  # never with a delay
+    law = pb.make_controller("certified", r, bounds, uncertainty=u, control_period=T, quick_path=True)
+    assert law.safety.quick and not pb.make_controller("certified", r, bounds, uncertainty=u).safety.quick
     seen: list[bool] = []
     step = SafetyFilter.step
 

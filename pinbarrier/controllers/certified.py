@@ -27,6 +27,7 @@ class CertifiedBarrier(BarrierLaw):
         safety_filter: a ready filter (e.g. ``certify(...).safety_filter``, whose design is then reused).
         check_drift: the filter it builds also checks Lemma 8's proved drift at each sample
             (:attr:`drift_proved_samples` counts the samples whose guarantee does not rest on Assumption A2).
+        quick_path: the filter it builds tries its quick path first (opt-in, docs/theory.md §8.5).
     """
 
     name = "certified"
@@ -37,12 +38,15 @@ class CertifiedBarrier(BarrierLaw):
         uncertainty: Uncertainty | None = None,
         safety_filter: SafetyFilter | None = None,
         check_drift: bool = False,
+        quick_path: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
         if safety_filter is None:
             u = uncertainty if uncertainty is not None else Uncertainty.for_robot(self.robot)
-            safety_filter = SafetyFilter(self.robot, self.bounds, u, self.control_period, check_drift=check_drift)
+            safety_filter = SafetyFilter(
+                self.robot, self.bounds, u, self.control_period, check_drift=check_drift, quick=quick_path
+            )
         self.safety = safety_filter
         self.uncertified_samples = 0
         self.drift_proved_samples = 0

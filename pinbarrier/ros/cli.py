@@ -36,6 +36,8 @@ def cmd_ros(args: argparse.Namespace) -> int:
             if value is not None:
                 unc[key] = value
         gains["uncertainty"] = Uncertainty.from_dict(robot, unc)
+        if cfg.quick_path:
+            gains["quick_path"] = True
     elif args.late is not None or args.delay is not None:
         raise ConfigError("--late and --delay declare the certified law's timing: use them with --controller certified")
     _check_ros()
