@@ -60,72 +60,15 @@ def record(seconds: float = 1.0) -> tuple[pb.Robot, Any, list[tuple[Any, ...]], 
     return r, sf, calls, [(a[21], a[22]) for a in calls]
 
 
-# each piece in a compiled loop: k calls, a sum of one output so that nothing is left out
+# each piece in a compiled loop: k calls of the compiled function f (numba compiles one loop per function)
 @njit
-def _loop_kernel(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
+def _loop(k, f, a):  # type: ignore[no-untyped-def]
     for _ in range(k):
-        s += F.filter_kernel(*a)[0][0]
-    return s
+        f(*a)
+    return k
 
 
-@njit
-def _loop_state_terms(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += state_terms(*a)[3][0, 0]
-    return s
-
-
-@njit
-def _loop_box_rows(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += box_rows(*a)[0][0]
-    return s
-
-
-@njit
-def _loop_lemma2(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += model_lemma2(*a).M_hat[0, 0]
-    return s
-
-
-@njit
-def _loop_precond(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += with_preconditioning(*a).M_hat[0, 0]
-    return s
-
-
-@njit
-def _loop_payload_force(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += payload_force(*a)[1]
-    return s
-
-
-@njit
-def _loop_search(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += F.search_box(*a)[4][0]
-    return s
-
-
-@njit
-def _loop_interval(k, a):  # type: ignore[no-untyped-def]
-    s = 0.0
-    for _ in range(k):
-        s += F.certified_interval(*a)[4][0]
-    return s
-
-
-def pieces(a: tuple[Any, ...]) -> dict[str, tuple[Callable[..., float], tuple[Any, ...]]]:
+def pieces(a: tuple[Any, ...]) -> dict[str, tuple[Callable[..., Any], tuple[Any, ...]]]:
     """``filter_kernel``'s pieces at one sample, in its order (the full search's route, the centre model), each
     with its compiled loop and its arguments."""
     (Y0, Js, R, a_gf, v, tb, corners, c0, theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma,
@@ -164,13 +107,13 @@ def pieces(a: tuple[Any, ...]) -> dict[str, tuple[Callable[..., float], tuple[An
     sb_args = (ms_pf, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, H, max_iterations)
     m = F.search_box(*sb_args)[4]
     return {
-        "state's terms (state_terms)": (_loop_state_terms, st_args),
-        "Theorem 1's limits (box_rows)": (_loop_box_rows, rows_args),
-        "Lemma 2's bounds (model_lemma2)": (_loop_lemma2, l2_args),
-        "Lemmas 3, 5 (with_preconditioning)": (_loop_precond, pc_args),
-        "Lemma 6's payload force (payload_force)": (_loop_payload_force, pf_args),
-        "the box search (search_box)": (_loop_search, sb_args),
-        "one interval (certified_interval)": (_loop_interval, (ms_pf, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, H)),
+        "state's terms (state_terms)": (state_terms, st_args),
+        "Theorem 1's limits (box_rows)": (box_rows, rows_args),
+        "Lemma 2's bounds (model_lemma2)": (model_lemma2, l2_args),
+        "Lemmas 3, 5 (with_preconditioning)": (with_preconditioning, pc_args),
+        "Lemma 6's payload force (payload_force)": (payload_force, pf_args),
+        "the box search (search_box)": (F.search_box, sb_args),
+        "one interval (certified_interval)": (F.certified_interval, (ms_pf, pf, lim, dq, m, G_q, G_v, eps_q, eps_v, H)),
     }
 
 
@@ -199,14 +142,14 @@ def main(argv: list[str] | None = None) -> int:
         return float(np.mean([best(lambda q=q, a=a: pin.computeJointTorqueRegressor(r.model, r.data, q, a[22], zero))
                               for q, a in zip(qc, sel, strict=True)]))  # fmt: skip
 
-    def compiled(loop: Callable[..., float], inputs: list[tuple[Any, ...]]) -> float:
+    def compiled(loop: Callable[..., Any], inputs: list[tuple[Any, ...]]) -> float:
         total = 0.0
         for x in inputs:
-            loop(1, x)
+            _loop(1, loop, x)
             t = np.inf
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                loop(args.calls, x)
+                _loop(args.calls, loop, x)
                 t = min(t, (time.perf_counter() - t0) / args.calls)
             total += t
         return 1e6 * total / len(inputs)
@@ -217,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in parts[0]:
         loop = parts[0][name][0]
         rows.append((f"- {name}", compiled(loop, [p[name][1] for p in parts])))
-    rows.insert(0, ("filter_kernel, in a compiled loop", compiled(_loop_kernel, sel)))
+    rows.insert(0, ("filter_kernel, in a compiled loop", compiled(F.filter_kernel, sel)))
     kernel = F.filter_kernel
     rows.insert(1, ("filter_kernel, called from Python", float(np.mean([best(lambda a=a: kernel(*a)) for a in sel]))))
     ps = sf.plant_set
