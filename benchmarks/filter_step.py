@@ -4,8 +4,9 @@
     python benchmarks/filter_step.py --against REV        # alternate with REV (a git worktree is made in /tmp)
 
 "Panda loop": ``SafetyFilter.step`` on the inputs it had along ``perf.py``'s certified Panda motion (1 s of
-``pb.track``, recorded and replayed in order, with their ``successor`` flags), with the quick path off (the
-default) and on (``quick=True``, where the checkout has it), as a multiple of one
+``pb.track``, recorded and replayed in order, with their ``successor`` flags), the default filter, the search
+alone (``shortcut=False``, where the checkout has the search's shortcut: the default filter before it) and the
+quick path (``quick=True``, where the checkout has it), as a multiple of one
 ``pinocchio.computeJointTorqueRegressor`` call timed in the same process (interleaved best-of-7 timing, as
 ``benchmarks/perf.py``). With ``--states``, first for each arm the certified law's ``Controller.step`` and
 ``SafetyFilter.step`` alone at ``perf.py``'s random states and declared set (see :func:`measure`). With
@@ -95,7 +96,10 @@ def loop_step() -> dict[str, float]:
     loop = [x for x in inputs if x[2].shape == (r.nv,)]  # the law's samples (the certificate's give a* instead)
     assert res.meta["certified"] and len(loop) >= 900, (res.meta["certified"], len(loop))
     filters = {"filter": SafetyFilter(r, half, u, 1e-3)}  # the design the run used (choose_design keeps it)
-    if "quick" in inspect.signature(SafetyFilter).parameters:  # the quick path (opt-in) where the checkout has it
+    params = inspect.signature(SafetyFilter).parameters
+    if "shortcut" in params:  # the search alone, where the checkout has the shortcut (then the default)
+        filters["search"] = SafetyFilter(r, half, u, 1e-3, shortcut=False)
+    if "quick" in params:  # the quick path (opt-in) where the checkout has it
         filters["quick"] = SafetyFilter(r, half, u, 1e-3, quick=True)
 
     def cycling(sf: Any) -> Any:
@@ -113,8 +117,9 @@ def loop_step() -> dict[str, float]:
     cands.update({k: cycling(sf) for k, sf in filters.items()})
     t = best_times(cands, 1000, 7)
     out = {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
-    out["quick"] = t["quick"] / t["floor"] if "quick" in t else float("nan")
-    out["quick_us"] = 1e6 * t["quick"] if "quick" in t else float("nan")
+    for k in ("search", "quick"):
+        out[k] = t[k] / t["floor"] if k in t else float("nan")
+        out[f"{k}_us"] = 1e6 * t[k] if k in t else float("nan")
     return out
 
 
@@ -144,14 +149,15 @@ def main() -> None:
         sides.insert(0, (args.against, other))
     arms = ARMS if args.states else ()
     print("| code | round | " + "".join(f"{a}: law step / call, filter step / call (µs) | " for a in arms)
-          + "Panda loop: filter step / call (µs) | the same, quick path on |")  # fmt: skip
-    print("|" + "---|" * (4 + len(arms)))
+          + "Panda loop: filter step / call (µs) | the same, search alone | the same, quick path on |")  # fmt: skip
+    print("|" + "---|" * (5 + len(arms)))
     for k in range(args.rounds):
         for label, path in sides:
             t = run_in(path, args.states)
             cells = [f"{t[a]['law']:.1f}, {t[a]['filter']:.1f} ({t[a]['filter_us']:.0f})" for a in arms]
             cells.append(f"{t['loop']['filter']:.1f} ({t['loop']['filter_us']:.0f})")
-            cells.append(f"{t['loop']['quick']:.1f} ({t['loop']['quick_us']:.0f})")
+            for col in ("search", "quick"):
+                cells.append(f"{t['loop'][col]:.1f} ({t['loop'][col + '_us']:.0f})")
             print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -1188,15 +1188,16 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5"])
-@pytest.mark.parametrize("quick", [False, True])
-def test_filter_step_is_its_pieces(name: str, quick: bool) -> None:
+@pytest.mark.parametrize("mode", ["search", "shortcut", "quick"])
+def test_filter_step_is_its_pieces(name: str, mode: str) -> None:
     """SafetyFilter.step runs one compiled kernel per sample; it must decide as its documented pieces do
-    (PlantSet.terms/at, true_limits, the quick path if asked for, search, then the clip and the torque of the
-    centre model)."""
+    (PlantSet.terms/at, true_limits, the quick path or the search's shortcut if on, search, then the clip and the
+    torque of the centre model)."""
     r = robot(name)
     bounds = slow_bounds(r, 0.5)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
-    sf = SafetyFilter(r, bounds, u, T, quick=quick)
+    sf = SafetyFilter(r, bounds, u, T, quick=mode == "quick", shortcut=mode == "shortcut", shortcut_backoff=0)
+    assert (sf.quick, sf.shortcut) == (mode == "quick", mode == "shortcut")
     rng = np.random.default_rng(3)
     certified = 0
     for _ in range(30):
@@ -1205,8 +1206,11 @@ def test_filter_step_is_its_pieces(name: str, quick: bool) -> None:
         a = rng.normal(0.0, 2.0, r.nv)
         st = sf.step(q, dq, a)
         ms = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
-        quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a) if sf.quick else None
-        assert st.quick == (quick is not None)
+        quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a) if mode != "search" else None
+        assert (st.quick, st.shortcut) == (
+            mode == "quick" and quick is not None,
+            mode == "shortcut" and quick is not None,
+        )
         iv = quick if quick is not None else sf.search(ms, dq, sf.true_limits(q, dq), a)
         assert st.certified == (iv.ok and bool((np.abs(ms.M_hat @ st.a_cmd + ms.h_hat) <= r.effort_limit).all()))
         np.testing.assert_array_equal(st.box.lower, iv.lower)
@@ -1220,11 +1224,12 @@ def test_filter_step_is_its_pieces(name: str, quick: bool) -> None:
 
 
 class _TwinFilter(SafetyFilter):
-    """The default filter (quick path on), stepping a twin without the quick path at every sample it steps."""
+    """A filter stepping a twin at every sample it steps: the twin runs the search alone (no quick path, no
+    shortcut)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.twin = SafetyFilter(*args, **{**kwargs, "design": self.design, "quick": False})
+        self.twin = SafetyFilter(*args, **{**kwargs, "design": self.design, "quick": False, "shortcut": False})
         self.pairs: list[tuple[Any, Any, np.ndarray, np.ndarray]] = []
 
     def step(self, q: Any, dq: Any, a_star: Any = None, theta_hat: Any = None, **kw: Any) -> Any:  # type: ignore[override]
@@ -1294,6 +1299,56 @@ def test_quick_path_keeps_the_torque_and_every_plant_inside(name: str, w: float,
             assert (np.abs(acc - st_q.a_cmd) <= st_q.eps_model + tol).all()
             assert (acc <= hi - st_q.drift + tol).all() and (acc >= lo + st_q.drift - tol).all()
     assert decided >= 0.5 * len(layer.pairs), (decided, len(layer.pairs))  # the quick path was exercised
+
+
+@pytest.mark.parametrize(
+    ("name", "w", "frac", "push", "decides"),
+    [
+        ("two_link", 0.05, 0.2, 0.002, True),
+        ("ur5", 0.05, 0.2, 0.002, True),
+        ("panda", 0.02, 0.02, 0.0, True),
+        ("ur10", 0.02, 0.015, 0.0, False),  # the search clips here: the shortcut must stay out of its way
+        ("random", 0.02, 0.05, 0.0, True),
+    ],
+)
+def test_shortcut_gives_the_search_torque_along_a_loop(
+    name: str, w: float, frac: float, push: float, decides: bool
+) -> None:
+    """The search's shortcut (the default, §8.5: Lemma 2 alone on max(cA, |a*|)) along a certified loop on the
+    campaign's sets: at every sample the torque is bit for bit that of a twin filter running the search alone, so
+    the loop is the search's loop; where the shortcut decides, the sample is certified and the command kept."""
+    if name == "random":
+        import tempfile
+
+        from pinbarrier.campaign.arms import random_arm_urdf
+
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(random_arm_urdf(np.random.default_rng(11), 5, kinds=("revolute",)))
+        r = pb.Robot.from_urdf(f.name)
+    else:
+        r = robot(name)
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), push=push * r.effort_limit,
+                              com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, q_error=1e-4, dq_error=1e-3)  # fmt: skip
+    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
+    assert cert.ok, cert.format()
+    assert cert.safety_filter.shortcut  # the default
+    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design)
+    plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
+    res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
+    assert res.crossings == 0 and res.uncertified == 0
+    decided = 0
+    for st_s, st_f, _q, _dq in layer.pairs:
+        assert not st_f.shortcut and not st_f.quick and not st_s.quick
+        np.testing.assert_array_equal(st_s.tau, st_f.tau)
+        assert st_s.certified == st_f.certified
+        if st_s.shortcut:
+            decided += 1
+            assert st_s.certified and not st_s.clipped
+    if decides:
+        assert decided > 0, "the shortcut never decided: the comparison did not cover it"
 
 
 def test_quick_path_is_opt_in_through_certify_and_track() -> None:

@@ -2,9 +2,11 @@ r"""The certified safety layer: a filter on the nominal law's commanded accelera
 
 At each sample, from the measured state and the estimate :math:`\hat\theta`:
 
-0. with ``quick=True``, the quick path (:func:`quick_interval`; not with a declared delay or ``use_estimate``): if the nominal
-   command's own box :math:`m = |a^*_{nom}|` is certified with Lemma 2's bound alone and holds the command, the
-   command goes out as it is (``FilterStep.quick``) and the steps below are skipped;
+0. the search's shortcut (default; not with a declared delay or ``use_estimate``): if the box
+   :math:`m = \max(cA, |a^*_{nom}|)`, at least the search's first box, is certified with Lemma 2's bound alone and
+   holds the command, the command goes out as it is (``FilterStep.shortcut``) and the steps below are skipped. With
+   ``quick=True`` the quick path instead, the same test on the nominal command's own box :math:`m = |a^*_{nom}|`
+   (``FilterStep.quick``; both :func:`lemma2_interval`);
 1. for each candidate model (the set's centre :math:`\theta_c`; with ``use_estimate`` also the estimate
    :math:`\hat\theta`), the
    effort-feasible box :math:`\bar A = cA`, the acceleration error bound
@@ -83,7 +85,8 @@ class FilterStep(NamedTuple):
     certified: bool
     clipped: bool
     drift_proved: bool | None = None  # Lemma 8's bound <= the drift allowed for (no A2 needed); None: not checked
-    quick: bool = False  # decided by the quick path (Lemma 2 alone on the design box; §8.5)
+    quick: bool = False  # decided by the quick path (Lemma 2 alone on the command's own box; §8.5)
+    shortcut: bool = False  # decided by the search's shortcut (Lemma 2 alone on max(cA, |a*|); §8.5)
 
 
 class Interval(NamedTuple):
@@ -129,6 +132,18 @@ class SafetyFilter:
             search would clip, and the loop can then reach states that no box certifies (recursive feasibility, not
             proved either way: UR10 in docs/benchmarks.md, "Run v15"), so it is opt-in. Off with a declared
             ``delay`` (its wider bounds would widen the next sample's start).
+        shortcut: before the search, try Lemma 2's bound alone on the box :math:`\\max(cA, |a^*_{nom}|)` (default
+            True; §8.5). Where it certifies the command as it is, the command goes out and the search is skipped.
+            Its box is at least the search's first and Lemma 2's bound at least the search's, so its interval is
+            (but for Lemma 4's raise of an inconsistent drift) within the search's, and where it decides, the
+            search keeps the command too: measured along campaign loops on 10 arms, and along certified loops in
+            ``tests/test_safety.py`` (the torques bit for bit); not proved. False: the search at every sample (the
+            filter as in runs v13-v17). Off with a declared ``delay``, with ``quick`` and with ``check_drift``
+            (Lemma 8's drift, computed for the interval's larger bound on :math:`|a|`, would prove fewer samples).
+        shortcut_backoff: after a sample where the shortcut does not decide, the search alone runs for this many
+            samples (default 8): on an arm where Lemma 2's bound is rarely enough (SO-100's light wrist) the
+            shortcut's interval would otherwise cost about a tenth of a step at every sample for nothing
+            (``benchmarks/shortcut.py``). 0: try it at every sample. Only the cost depends on it.
     """
 
     def __init__(
@@ -145,6 +160,8 @@ class SafetyFilter:
         box_route: bool = True,
         drift: str = "constant",
         quick: bool = False,
+        shortcut: bool = True,
+        shortcut_backoff: int = 8,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -166,6 +183,14 @@ class SafetyFilter:
         self.use_estimate = bool(use_estimate)
         self.box_route = bool(box_route)
         self.quick = bool(quick) and self.delay == 0
+        # the shortcut's interval (Lemma 2's) would also set a delayed run's next start, so it is off there too
+        # off with check_drift too: Lemma 8's proved drift grows with the interval's bound on |a|, which is Lemma
+        # 2's (larger) on the shortcut's samples, and would leave samples unproved that the search's interval proves
+        self.shortcut = bool(shortcut) and not self.quick and self.delay == 0 and not check_drift
+        if not (isinstance(shortcut_backoff, int) and shortcut_backoff >= 0):
+            raise ConfigError(f"shortcut_backoff must be an integer >= 0 (samples), got {shortcut_backoff!r}")
+        self.shortcut_backoff = shortcut_backoff
+        self._shortcut_wait = 0  # samples left before the shortcut is tried again
         self.max_iterations = 30
         self.last: FilterStep | None = None
         n = robot.nv
@@ -243,11 +268,15 @@ class SafetyFilter:
     def quick_path(
         self, ms: ModelAtState, dq: FloatArray, limits: AccelerationBox, a_nom: FloatArray
     ) -> Interval | None:
-        """The quick path (§8.5): the design box's interval with Lemma 2's bound alone (``ms`` of the centre model:
-        its Lemmas 3, 5 and 6 are left out), if it certifies ``a_nom`` as it is; else None (then :meth:`search`)."""
-        _, G_q, G_v = self._design_args
+        """The quick path (§8.5) or, if that is off, the search's shortcut: the interval of the box
+        :math:`|a^*_{nom}|` (quick path) or :math:`\\max(cA, |a^*_{nom}|)` (shortcut) with Lemma 2's bound alone
+        (``ms`` of the centre model: its Lemmas 3, 5 and 6 are left out), if it certifies ``a_nom`` as it is; else
+        None (then :meth:`search`)."""
+        A, G_q, G_v = self._design_args
         dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
-        iv, inside = quick_interval(ms_lemma2(ms), limits, dq, a_nom, G_q, G_v, self._eq, self._ev, self.H)
+        ms2 = ms_lemma2(ms)
+        m = lemma2_box(ms2, a_nom, A, self.quick)
+        iv, inside = lemma2_interval(ms2, limits, dq, a_nom, m, G_q, G_v, self._eq, self._ev, self.H)
         return Interval(*iv) if inside else None
 
     # ------------------------------------------------------------------ the filter
@@ -311,11 +340,16 @@ class SafetyFilter:
         b, e_a, a_max, e_v, e_p = self._box_err
         err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
+        try_shortcut = self.shortcut and self._shortcut_wait == 0
         tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, quick = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
-            theta_e is not self.theta_center, self._eff_tol, self.quick,
+            theta_e is not self.theta_center, self._eff_tol, self.quick, try_shortcut,
         )  # fmt: skip
+        if try_shortcut and not quick:
+            self._shortcut_wait = self.shortcut_backoff
+        elif not try_shortcut and self._shortcut_wait > 0:
+            self._shortcut_wait -= 1
         if not finite:  # the kernel's one flag for q, dq, a* and the torque: the message is found only then
             for name, x in (("q", q), ("dq", dq), ("a_star", a_nom)):
                 if not np.isfinite(x).all():
@@ -339,7 +373,7 @@ class SafetyFilter:
             proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, ("estimate", "center")[model], certified,
-            clipped, proved, quick,
+            clipped, proved, quick and self.quick, quick and not self.quick,
         )  # fmt: skip
         self.last = step
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
@@ -542,12 +576,21 @@ def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterati
 
 
 @jit
-def quick_interval(ms2, lim, dq, a_nom, G_q, G_v, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
-    r"""The quick path (§8.5): the interval of the nominal command's own box :math:`m = |a^*_{nom}|` (the least box
-    that holds it: every bound grows with :math:`m`) with Lemma 2's bounds alone (``ms2``,
-    :func:`~.plant_set.model_lemma2`), and whether it certifies the nominal command as it is (certified, and
-    :math:`\ell \le a^*_{nom} \le u`)."""
-    iv = certified_interval(ms2, None, lim, dq, np.abs(a_nom), G_q, G_v, eps_q, eps_v, T)
+def lemma2_box(ms2, a_nom, A, own):  # type: ignore[no-untyped-def]
+    r"""The box of the quick path (``own``: the nominal command's own box :math:`|a^*_{nom}|`, the least that holds
+    it) or of the search's shortcut (:math:`\max(cA, |a^*_{nom}|)`, at least the search's first box :math:`cA`
+    of Proposition 5, §8.5)."""
+    if own:
+        return np.abs(a_nom)
+    return np.maximum(ms_effort_scale(ms2, A) * A, np.abs(a_nom))
+
+
+@jit
+def lemma2_interval(ms2, lim, dq, a_nom, m, G_q, G_v, eps_q, eps_v, T):  # type: ignore[no-untyped-def]
+    r"""The quick path and the search's shortcut (§8.5): the interval of the box ``m`` (:func:`lemma2_box`, which
+    holds :math:`a^*_{nom}`) with Lemma 2's bounds alone (``ms2``, :func:`~.plant_set.model_lemma2`), and whether
+    it certifies the nominal command as it is (certified, and :math:`\ell \le a^*_{nom} \le u`)."""
+    iv = certified_interval(ms2, None, lim, dq, m, G_q, G_v, eps_q, eps_v, T)
     inside = iv[7]
     for j in range(a_nom.shape[0]):
         inside = inside and iv[0][j] <= a_nom[j] <= iv[1][j]
@@ -580,13 +623,14 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
                   theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
-                  effort_tol, quick):  # fmt: skip
+                  effort_tol, quick, shortcut):  # fmt: skip
     """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
     state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
-    set's centre; the first certified one with the least score), the command and its torque; with ``quick`` (and
-    the centre alone) the quick path first (:func:`quick_interval`). Returns ``tau, a_cmd, a_nom, rows, interval,
-    model, certified, finite, clipped, quick``; ``model`` 0 is the estimate, 1 the centre; ``finite``: q, dq, a* and
-    the torque are finite; ``clipped``: the command is not the nominal one; ``quick``: the quick path decided."""
+    set's centre; the first certified one with the least score), the command and its torque; with ``quick`` or
+    ``shortcut`` (and the centre alone) the quick path or the search's shortcut first (:func:`lemma2_interval`).
+    Returns ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped, lemma2``; ``model`` 0 is the
+    estimate, 1 the centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the
+    nominal one; ``lemma2``: the quick path or the shortcut decided."""
     YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
         Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity
     )
@@ -596,8 +640,9 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     model_args = (s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d)
     ms2 = model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta_c, theta_c, armature, *model_args)
     took_quick = False
-    if quick and not use_estimate:
-        iv, took_quick = quick_interval(ms2, lim, dq, a_nom, G_q, G_v, eps_q, eps_v, H)
+    if (quick or shortcut) and not use_estimate:
+        m_q = lemma2_box(ms2, a_nom, A, quick)
+        iv, took_quick = lemma2_interval(ms2, lim, dq, a_nom, m_q, G_q, G_v, eps_q, eps_v, H)
     if took_quick:
         M_hat, h_hat = ms2.M_hat, ms2.h_hat
     else:
