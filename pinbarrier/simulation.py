@@ -512,6 +512,8 @@ def track(
     if certificate is not None:
         result.meta["uncertified_samples"] = int(getattr(ctrl, "uncertified_samples", 0))
         result.meta["quick_path"] = bool(certificate.safety_filter is not None and certificate.safety_filter.quick)
+        # the search's shortcut (the default unless the quick path, a delay or check_drift turns it off; §8.5)
+        result.meta["shortcut"] = bool(certificate.safety_filter is not None and certificate.safety_filter.shortcut)
     return result
 
 

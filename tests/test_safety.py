@@ -822,8 +822,9 @@ def test_cli_takes_the_quick_path_from_the_flag_or_the_config(
     for argv in (["--config", str(plain)], ["--config", str(plain), "--quick-path"], ["--config", str(quick)]):
         out = tmp_path / f"run{len(metas)}.npz"
         assert main(["track", "two_link", *argv, "--quiet", "--out", str(out)]) == EXIT_OK
-        metas.append(pb.TrackingResult.load(out).meta["quick_path"])
-    assert metas == [False, True, True]
+        meta = pb.TrackingResult.load(out).meta
+        metas.append((meta["quick_path"], meta["shortcut"]))
+    assert metas == [(False, True), (True, False), (True, False)]
     cfg.write_text('quick_path = "yes"\n')
     assert main([*base, "--config", str(cfg)]) == EXIT_INPUT
     assert "quick_path must be true or false" in capsys.readouterr().err
