@@ -1239,6 +1239,35 @@ class _TwinFilter(SafetyFilter):
         return out
 
 
+def _twin_loop(name: str, w: float, frac: float, push: float, quick: bool) -> tuple[pb.Robot, Uncertainty, _TwinFilter]:
+    """A certified 0.3 s loop of the barrier law on ``name`` (``"random"``: a generated 5-joint arm) with the set
+    (links ±w, payload frac of the moving mass, push), through a :class:`_TwinFilter` with the certificate's
+    design: the default filter, or the quick path with ``quick``."""
+    if name == "random":
+        import tempfile
+
+        from pinbarrier.campaign.arms import random_arm_urdf
+
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(random_arm_urdf(np.random.default_rng(11), 5, kinds=("revolute",)))
+        r = pb.Robot.from_urdf(f.name)
+    else:
+        r = robot(name)
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), push=push * r.effort_limit,
+                              com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, q_error=1e-4, dq_error=1e-3)  # fmt: skip
+    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
+    q0, dq0, _ = des(0.0)
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
+    assert cert.ok, cert.format()
+    assert cert.safety_filter.shortcut  # the default
+    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design, quick=quick)
+    plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
+    res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
+    assert res.crossings == 0 and res.uncertified == 0
+    return r, u, layer
+
+
 @pytest.mark.parametrize(
     ("name", "w", "frac", "push"),
     [
@@ -1254,28 +1283,7 @@ def test_quick_path_keeps_the_torque_and_every_plant_inside(name: str, w: float,
     keeps the command too; elsewhere the two filters agree. Under the quick path's torque every sampled plant of the
     set (corners, payload anywhere in its box, pushes at the bound) accelerates within Lemma 2's bound of the
     command, so within Theorem 1's limits less the drift."""
-    if name == "random":
-        import tempfile
-
-        from pinbarrier.campaign.arms import random_arm_urdf
-
-        rng0 = np.random.default_rng(11)
-        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
-            f.write(random_arm_urdf(rng0, 5, kinds=("revolute",)))
-        r = pb.Robot.from_urdf(f.name)
-    else:
-        r = robot(name)
-    bounds = slow_bounds(r, 0.5)
-    u = Uncertainty.for_robot(r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), push=push * r.effort_limit,
-                              com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, q_error=1e-4, dq_error=1e-3)  # fmt: skip
-    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
-    q0, dq0, _ = des(0.0)
-    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
-    assert cert.ok, cert.format()
-    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design, quick=True)
-    plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
-    res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
-    assert res.crossings == 0 and res.uncertified == 0
+    r, u, layer = _twin_loop(name, w, frac, push, quick=True)
     rng = np.random.default_rng(7)
     decided = 0
     for k, (st_q, st_f, q, dq) in enumerate(layer.pairs):
@@ -1318,28 +1326,7 @@ def test_shortcut_gives_the_search_torque_along_a_loop(
     """The search's shortcut (the default, §8.5: Lemma 2 alone on max(cA, |a*|)) along a certified loop on the
     campaign's sets: at every sample the torque is bit for bit that of a twin filter running the search alone, so
     the loop is the search's loop; where the shortcut decides, the sample is certified and the command kept."""
-    if name == "random":
-        import tempfile
-
-        from pinbarrier.campaign.arms import random_arm_urdf
-
-        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
-            f.write(random_arm_urdf(np.random.default_rng(11), 5, kinds=("revolute",)))
-        r = pb.Robot.from_urdf(f.name)
-    else:
-        r = robot(name)
-    bounds = slow_bounds(r, 0.5)
-    u = Uncertainty.for_robot(r, scale=(1 - w, 1 + w), payload_mass=frac * moving_mass(r), push=push * r.effort_limit,
-                              com_lower=(-0.02,) * 3, com_upper=(0.02,) * 3, q_error=1e-4, dq_error=1e-3)  # fmt: skip
-    des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
-    q0, dq0, _ = des(0.0)
-    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
-    assert cert.ok, cert.format()
-    assert cert.safety_filter.shortcut  # the default
-    layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design)
-    plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
-    res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
-    assert res.crossings == 0 and res.uncertified == 0
+    _, _, layer = _twin_loop(name, w, frac, push, quick=False)
     decided = 0
     for st_s, st_f, _q, _dq in layer.pairs:
         assert not st_f.shortcut and not st_f.quick and not st_s.quick
