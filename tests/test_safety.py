@@ -1189,7 +1189,7 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
 
 
 @pytest.mark.parametrize("name", ["two_link", "ur5"])
-@pytest.mark.parametrize("mode", ["search", "shortcut", "quick"])
+@pytest.mark.parametrize("mode", ["search", "shortcut", "quick", "quick_floor"])
 def test_filter_step_is_its_pieces(name: str, mode: str) -> None:
     """SafetyFilter.step runs one compiled kernel per sample; it must decide as its documented pieces do
     (PlantSet.terms/at, true_limits, the quick path or the search's shortcut if on, search, then the clip and the
@@ -1197,8 +1197,10 @@ def test_filter_step_is_its_pieces(name: str, mode: str) -> None:
     r = robot(name)
     bounds = slow_bounds(r, 0.5)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
-    sf = SafetyFilter(r, bounds, u, T, quick=mode == "quick", shortcut=mode == "shortcut", shortcut_backoff=0)
-    assert (sf.quick, sf.shortcut) == (mode == "quick", mode == "shortcut")
+    quick_mode = mode.startswith("quick")
+    sf = SafetyFilter(r, bounds, u, T, quick=quick_mode, shortcut=mode == "shortcut", shortcut_backoff=0,
+                      quick_floor=0.5 if mode == "quick_floor" else 0.0)  # fmt: skip
+    assert (sf.quick, sf.shortcut) == (quick_mode, mode == "shortcut")
     rng = np.random.default_rng(3)
     certified = 0
     for _ in range(30):
@@ -1209,7 +1211,7 @@ def test_filter_step_is_its_pieces(name: str, mode: str) -> None:
         ms = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
         quick = sf.quick_path(ms, dq, sf.true_limits(q, dq), a) if mode != "search" else None
         assert (st.quick, st.shortcut) == (
-            mode == "quick" and quick is not None,
+            quick_mode and quick is not None,
             mode == "shortcut" and quick is not None,
         )
         iv = quick if quick is not None else sf.search(ms, dq, sf.true_limits(q, dq), a)
@@ -1337,6 +1339,27 @@ def test_shortcut_gives_the_search_torque_along_a_loop(
             assert st_s.certified and not st_s.clipped
     if decides:
         assert decided > 0, "the shortcut never decided: the comparison did not cover it"
+
+
+def test_quick_floor_is_validated_and_widens_the_box() -> None:
+    """The quick path's floor kappa: in [0, 1], else a ConfigError that says what it is; the box it tests is
+    max(|a*|, kappa cA), so it grows with kappa from the command's own box (0) to the shortcut's (1)."""
+    r = robot("two_link")
+    bounds = slow_bounds(r, 0.5)
+    u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
+    for bad in (-0.1, 1.5, float("nan"), "half"):
+        with pytest.raises(pb.ConfigError, match="quick_floor"):
+            SafetyFilter(r, bounds, u, T, quick=True, quick_floor=bad)  # type: ignore[arg-type]
+    from pinbarrier.safety.filter import lemma2_box
+
+    sf = SafetyFilter(r, bounds, u, T, quick=True)
+    q, dq, a = np.zeros(r.nv), np.zeros(r.nv), np.array([0.1, -0.2])
+    ms2 = sf.plant_set.at(sf.plant_set.terms(q, dq), sf.theta_center)
+    A = sf._design_args[0]
+    boxes = [lemma2_box(ms2, a, A, k) for k in (0.0, 0.5, 1.0)]
+    np.testing.assert_array_equal(boxes[0], np.abs(a))
+    assert (boxes[0] <= boxes[1]).all() and (boxes[1] <= boxes[2]).all() and (boxes[2] >= np.abs(a)).all()
+    assert (boxes[2] > boxes[0]).any()  # the search's box cA reaches past this small command
 
 
 def test_quick_path_is_opt_in_through_certify_and_track() -> None:

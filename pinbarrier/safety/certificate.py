@@ -131,10 +131,11 @@ def certify(
     remedies: bool = True,
     check_drift: bool = False,
     quick_path: bool = False,
+    quick_floor: float = 0.0,
 ) -> Certificate:
     """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter;
     ``quick_path``: the filter (the certificate's and the run's) tries the quick path first
-    (:class:`~.filter.SafetyFilter`'s ``quick``, docs/theory.md §8.5)."""
+    (:class:`~.filter.SafetyFilter`'s ``quick``, docs/theory.md §8.5), on the box of ``quick_floor``."""
     t_start = time.perf_counter()
     bounds = bounds if bounds is not None else JointBounds.from_robot(robot)
     names = robot.joint_names
@@ -189,7 +190,10 @@ def certify(
             causes.append(found[0])
             notes.append(found[1])
     # 3. braking (design)
-    sf = SafetyFilter(robot, bounds, u, control_period, design=design, check_drift=check_drift, quick=quick_path)
+    sf = SafetyFilter(
+        robot, bounds, u, control_period, design=design, check_drift=check_drift, quick=quick_path,
+        quick_floor=quick_floor,
+    )  # fmt: skip
     d = sf.design
     unlimited = [names[j] for j in range(robot.nv) if not np.isfinite(eff[j])]
     for j in range(robot.nv):

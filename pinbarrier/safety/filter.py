@@ -140,6 +140,12 @@ class SafetyFilter:
             ``tests/test_safety.py`` (the torques bit for bit); not proved. False: the search at every sample (the
             filter as in runs v13-v17). Off with a declared ``delay``, with ``quick`` and with ``check_drift``
             (Lemma 8's drift, computed for the interval's larger bound on :math:`|a|`, would prove fewer samples).
+        quick_floor: with ``quick``, the quick path's box is :math:`\\max(|a^*_{nom}|, \\kappa cA)`, :math:`\\kappa` =
+            ``quick_floor`` in [0, 1] (default 0: the command's own box). A larger :math:`\\kappa` keeps a kept
+            command further from Theorem 1's limits, as the search's clip does, and clips more: on UR10 and kinova
+            (200 campaign trials each) 0.5 left no run with an uncertified sample (0 leaves UR10's trial 26 with
+            43) at a median tracking RMS of 1.74 and 4.91 times the barrier law's (0: 0.99 and 1.01; the search
+            alone: 10.4 and 17.7; docs/benchmarks.md). 1 is the search's shortcut.
         shortcut_backoff: after a sample where the shortcut does not decide, the search alone runs for this many
             samples (default 8): on an arm where Lemma 2's bound is rarely enough (SO-100's light wrist) the
             shortcut's interval would otherwise cost about a tenth of a step at every sample for nothing
@@ -162,6 +168,7 @@ class SafetyFilter:
         quick: bool = False,
         shortcut: bool = True,
         shortcut_backoff: int = 8,
+        quick_floor: float = 0.0,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -190,6 +197,10 @@ class SafetyFilter:
         if not (isinstance(shortcut_backoff, int) and shortcut_backoff >= 0):
             raise ConfigError(f"shortcut_backoff must be an integer >= 0 (samples), got {shortcut_backoff!r}")
         self.shortcut_backoff = shortcut_backoff
+        if not (isinstance(quick_floor, (int, float)) and 0.0 <= quick_floor <= 1.0):
+            raise ConfigError(f"quick_floor must be in [0, 1] (a fraction of the search's box cA), got {quick_floor!r}")
+        self.quick_floor = float(quick_floor)
+        self._floor = self.quick_floor if self.quick else 1.0  # lemma2_box's kappa: the quick path's, or the shortcut's
         self._shortcut_wait = 0  # samples left before the shortcut is tried again
         self.max_iterations = 30
         self.last: FilterStep | None = None
@@ -275,7 +286,7 @@ class SafetyFilter:
         A, G_q, G_v = self._design_args
         dq, a_nom = (np.asarray(x, dtype=np.float64) for x in (dq, a_nom))
         ms2 = ms_lemma2(ms)
-        m = lemma2_box(ms2, a_nom, A, self.quick)
+        m = lemma2_box(ms2, a_nom, A, self._floor)
         iv, inside = lemma2_interval(ms2, limits, dq, a_nom, m, G_q, G_v, self._eq, self._ev, self.H)
         return Interval(*iv) if inside else None
 
@@ -344,7 +355,7 @@ class SafetyFilter:
         tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, quick = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
-            theta_e is not self.theta_center, self._eff_tol, self.quick, try_shortcut,
+            theta_e is not self.theta_center, self._eff_tol, self.quick or try_shortcut, self._floor,
         )  # fmt: skip
         if try_shortcut and not quick:
             self._shortcut_wait = self.shortcut_backoff
@@ -576,13 +587,11 @@ def search_box(ms, pf, lim, dq, a_nom, A, G_q, G_v, eps_q, eps_v, T, max_iterati
 
 
 @jit
-def lemma2_box(ms2, a_nom, A, own):  # type: ignore[no-untyped-def]
-    r"""The box of the quick path (``own``: the nominal command's own box :math:`|a^*_{nom}|`, the least that holds
-    it) or of the search's shortcut (:math:`\max(cA, |a^*_{nom}|)`, at least the search's first box :math:`cA`
-    of Proposition 5, §8.5)."""
-    if own:
-        return np.abs(a_nom)
-    return np.maximum(ms_effort_scale(ms2, A) * A, np.abs(a_nom))
+def lemma2_box(ms2, a_nom, A, floor):  # type: ignore[no-untyped-def]
+    r"""The box :math:`\max(|a^*_{nom}|, \kappa cA)` that holds the nominal command, :math:`cA` the search's first
+    box (Proposition 5), :math:`\kappa` = ``floor``: 1 for the search's shortcut (at least the search's box), the
+    quick path's ``quick_floor`` (0: the command's own box, the least that holds it; §8.5)."""
+    return np.maximum(np.abs(a_nom), floor * (ms_effort_scale(ms2, A) * A))
 
 
 @jit
@@ -623,11 +632,12 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
                   theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
-                  effort_tol, quick, shortcut):  # fmt: skip
+                  effort_tol, lemma2, floor):  # fmt: skip
     """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
     state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
-    set's centre; the first certified one with the least score), the command and its torque; with ``quick`` or
-    ``shortcut`` (and the centre alone) the quick path or the search's shortcut first (:func:`lemma2_interval`).
+    set's centre; the first certified one with the least score), the command and its torque; with ``lemma2`` (and
+    the centre alone) the quick path or the search's shortcut first (:func:`lemma2_interval` on the box
+    :func:`lemma2_box` of ``floor``).
     Returns ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped, lemma2``; ``model`` 0 is the
     estimate, 1 the centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the
     nominal one; ``lemma2``: the quick path or the shortcut decided."""
@@ -640,8 +650,8 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     model_args = (s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d)
     ms2 = model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta_c, theta_c, armature, *model_args)
     took_quick = False
-    if (quick or shortcut) and not use_estimate:
-        m_q = lemma2_box(ms2, a_nom, A, quick)
+    if lemma2 and not use_estimate:
+        m_q = lemma2_box(ms2, a_nom, A, floor)
         iv, took_quick = lemma2_interval(ms2, lim, dq, a_nom, m_q, G_q, G_v, eps_q, eps_v, H)
     if took_quick:
         M_hat, h_hat = ms2.M_hat, ms2.h_hat
