@@ -23,6 +23,8 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +71,41 @@ def measure(at_states: bool = False) -> dict[str, dict[str, float]]:
     return out
 
 
+LoopInput = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # q, dq, tau_nominal, successor
+
+
+@contextmanager
+def recorded_loop_inputs() -> Iterator[list[LoopInput]]:
+    """``SafetyFilter.step``'s inputs from a control loop while the block runs, in order (the certificate's samples,
+    which give a* instead of a nominal torque, are left out)."""
+    from pinbarrier.safety import SafetyFilter
+
+    inputs: list[LoopInput] = []
+    step = SafetyFilter.step
+
+    def spy(self, q, dq, a_star=None, theta_hat=None, *, tau_nominal=None, successor=False):  # type: ignore[no-untyped-def]
+        if tau_nominal is not None:
+            inputs.append((np.array(q), np.array(dq), np.array(tau_nominal), bool(successor)))
+        return step(self, q, dq, a_star, theta_hat, tau_nominal=tau_nominal, successor=successor)
+
+    SafetyFilter.step = spy  # type: ignore[method-assign]
+    try:
+        yield inputs
+    finally:
+        SafetyFilter.step = step  # type: ignore[method-assign]
+
+
+def replaying(sf: Any, loop: list[LoopInput]) -> Callable[[], Any]:
+    """One call of ``sf.step`` per call, on the recorded inputs in turn (cycling)."""
+    pool = itertools.cycle(loop)
+
+    def one() -> Any:
+        q, dq, tau, succ = next(pool)
+        return sf.step(q, dq, tau_nominal=tau, successor=succ)
+
+    return one
+
+
 def loop_step() -> dict[str, float]:
     """``SafetyFilter.step`` replayed on its inputs along perf.py's certified Panda motion (see the docstring)."""
     import pinocchio as pin
@@ -81,19 +118,9 @@ def loop_step() -> dict[str, float]:
     b = pb.JointBounds.from_robot(r, margin=0.05)
     half = pb.JointBounds(b.q_lower, b.q_upper, 0.5 * b.dq_lower, 0.5 * b.dq_upper, r.joint_names)
     u = certified_set(r)
-    inputs, step = [], SafetyFilter.step
-
-    def record(self, q, dq, a_star=None, theta_hat=None, *, tau_nominal=None, successor=False):  # type: ignore[no-untyped-def]
-        inputs.append((np.array(q), np.array(dq), np.array(tau_nominal), successor))
-        return step(self, q, dq, a_star, theta_hat, tau_nominal=tau_nominal, successor=successor)
-
-    SafetyFilter.step = record  # type: ignore[method-assign]
-    try:
+    with recorded_loop_inputs() as loop:
         res = pb.track(r, pb.SumOfSines.within(half, 0.8, 0.5), duration=1.0, controller="certified", bounds=half,
                        plant=r.with_payload(u.payload_mass), uncertainty=u)  # fmt: skip
-    finally:
-        SafetyFilter.step = step  # type: ignore[method-assign]
-    loop = [x for x in inputs if x[2].shape == (r.nv,)]  # the law's samples (the certificate's give a* instead)
     assert res.meta["certified"] and len(loop) >= 900, (res.meta["certified"], len(loop))
     filters = {"filter": SafetyFilter(r, half, u, 1e-3)}  # the design the run used (choose_design keeps it)
     params = inspect.signature(SafetyFilter).parameters
@@ -102,19 +129,10 @@ def loop_step() -> dict[str, float]:
     if "quick" in params:  # the quick path (opt-in) where the checkout has it
         filters["quick"] = SafetyFilter(r, half, u, 1e-3, quick=True)
 
-    def cycling(sf: Any) -> Any:
-        pool = itertools.cycle(loop)
-
-        def filter_step():  # type: ignore[no-untyped-def]
-            q, dq, tau, succ = next(pool)
-            return sf.step(q, dq, tau_nominal=tau, successor=succ)
-
-        return filter_step
-
     q, dq = loop[0][0], loop[0][1]
     z = np.zeros(r.nv)
     cands = {"floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, z)}
-    cands.update({k: cycling(sf) for k, sf in filters.items()})
+    cands.update({k: replaying(sf, loop) for k, sf in filters.items()})
     t = best_times(cands, 1000, 7)
     out = {"law": float("nan"), "filter": t["filter"] / t["floor"], "filter_us": 1e6 * t["filter"]}
     for k in ("search", "quick"):

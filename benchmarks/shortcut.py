@@ -15,16 +15,15 @@ same process (interleaved, best of ``--repeats``; µs in brackets), with their r
 from __future__ import annotations
 
 import argparse
-import itertools
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).parent))
 import certified_campaign as cc
+from filter_step import LoopInput, recorded_loop_inputs, replaying
 from perf import best_times, table
 
 from pinbarrier.safety import SafetyFilter
@@ -45,22 +44,11 @@ SETS = {
 }
 
 
-def record(arm: str, trials: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]]:
+def record(arm: str, trials: int) -> list[LoopInput]:
     """The certified law's filter inputs along the campaign's first ``trials`` runs of ``arm``."""
-    inputs: list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]] = []
-    step = SafetyFilter.step
-
-    def spy(self, q, dq, a_star=None, theta_hat=None, *, tau_nominal=None, successor=False):  # type: ignore[no-untyped-def]
-        if tau_nominal is not None:  # the loop's samples (the certificate's give a* instead)
-            inputs.append((np.array(q), np.array(dq), np.array(tau_nominal), bool(successor)))
-        return step(self, q, dq, a_star, theta_hat, tau_nominal=tau_nominal, successor=successor)
-
-    SafetyFilter.step = spy  # type: ignore[method-assign]
-    try:
+    with recorded_loop_inputs() as inputs:
         for i in range(trials):
             cc.run_trial((arm, *SETS[arm], i, 0, 1.0, "pinocchio"))
-    finally:
-        SafetyFilter.step = step  # type: ignore[method-assign]
     return inputs
 
 
@@ -78,22 +66,13 @@ def measure(arm: str, trials: int, calls: int, repeats: int) -> list[str]:
         decides += a.shortcut
         differs += not np.array_equal(a.tau, b.tau)
 
-    def cycling(sf: SafetyFilter) -> Any:
-        pool = itertools.cycle(loop)
-
-        def one() -> Any:
-            q, dq, tau, succ = next(pool)
-            return sf.step(q, dq, tau_nominal=tau, successor=succ)
-
-        return one
-
     q0, dq0, z = loop[0][0], loop[0][1], np.zeros(r.nv)
     qc = r.configuration(q0)
     t = best_times(
         {
             "floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, qc, dq0, z),
-            "on": cycling(on),
-            "off": cycling(off),
+            "on": replaying(on, loop),
+            "off": replaying(off, loop),
         },
         calls,
         repeats,

@@ -352,12 +352,12 @@ class SafetyFilter:
         err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
         try_shortcut = self.shortcut and self._shortcut_wait == 0
-        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, quick = filter_kernel(
+        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, by_lemma2 = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
             theta_e is not self.theta_center, self._eff_tol, self.quick or try_shortcut, self._floor,
         )  # fmt: skip
-        if try_shortcut and not quick:
+        if try_shortcut and not by_lemma2:
             self._shortcut_wait = self.shortcut_backoff
         elif not try_shortcut and self._shortcut_wait > 0:
             self._shortcut_wait -= 1
@@ -384,7 +384,7 @@ class SafetyFilter:
             proved = bool((self.proved_drift(terms, ms, q, dq, iv, offsets) <= iv.eta).all())
         step = FilterStep(
             tau, a_cmd, a_nom, box, iv.eps + iv.eta, iv.eps, iv.eta, iv.m, ("estimate", "center")[model], certified,
-            clipped, proved, quick and self.quick, quick and not self.quick,
+            clipped, proved, by_lemma2 and self.quick, by_lemma2 and not self.quick,
         )  # fmt: skip
         self.last = step
         if certified and self.delay > 0:  # the true acceleration while this torque acts (Theorem 1's hypothesis),
@@ -649,11 +649,11 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     lim = AccelerationBox(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7])
     model_args = (s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d)
     ms2 = model_lemma2(Y0, Js, YM_L, h_link, M_link, N, kappa, theta_c, theta_c, armature, *model_args)
-    took_quick = False
+    took_lemma2 = False
     if lemma2 and not use_estimate:
         m_q = lemma2_box(ms2, a_nom, A, floor)
-        iv, took_quick = lemma2_interval(ms2, lim, dq, a_nom, m_q, G_q, G_v, eps_q, eps_v, H)
-    if took_quick:
+        iv, took_lemma2 = lemma2_interval(ms2, lim, dq, a_nom, m_q, G_q, G_v, eps_q, eps_v, H)
+    if took_lemma2:
         M_hat, h_hat = ms2.M_hat, ms2.h_hat
     else:
         iv, M_hat, h_hat = _candidate(
@@ -689,4 +689,4 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     tau = np.minimum(np.maximum(tau, -effort), effort)
     finite = np.isfinite(tau).all() and np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(a_nom).all()
     rows[0], rows[1] = lower, upper
-    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any()), took_quick
+    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any()), took_lemma2
