@@ -2,7 +2,7 @@
 arguments are recorded at every sample of perf.py's certified 1 s run (``certified_motion``, the plant carrying the
 set's payload), then replayed. Each compiled piece of the kernel is timed inside a compiled loop (no call overhead),
 the whole kernel both inside a compiled loop and called from Python (its 51 arguments and returned arrays cross the
-boundary), and ``SafetyFilter.step``'s Pinocchio calls (``PlantSet.pinocchio_terms``). Every figure is also given as
+boundary), and ``SafetyFilter.step``'s kinematic terms (``PlantSet.raw_terms``: the compiled chain; and Pinocchio's calls it replaced, ``PlantSet._pinocchio_terms``). Every figure is also given as
 a multiple of one ``computeJointTorqueRegressor`` call timed in the same run (issue 10's unit: ≤ 6 for the whole
 certified step). Best of ``--repeats``; one sample in ``--every``.
 
@@ -164,8 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     kernel = F.filter_kernel
     rows.insert(1, ("filter_kernel, called from Python", float(np.mean([best(lambda a=a: kernel(*a)) for a in sel]))))
     ps = sf.plant_set
-    rows.append(("PlantSet.pinocchio_terms (from Python)", float(np.mean([best(lambda x=x: ps.pinocchio_terms(*x))
-                                                                             for x in xs[:: args.every]]))))  # fmt: skip
+    rows.append(("PlantSet.raw_terms (the chain, from Python)", float(np.mean([best(lambda x=x: ps.raw_terms(*x))
+                                                                                 for x in xs[:: args.every]]))))  # fmt: skip
+    rows.append(("Pinocchio's calls for them (from Python)", float(np.mean([best(lambda x=x: ps._pinocchio_terms(*x))
+                                                                              for x in xs[:: args.every]]))))  # fmt: skip
     reg = min(reg, regressor())  # before and after: the machine's state moves
     print(f"Panda, {len(sel)} samples of a certified 1 s run (of {len(calls)}); one regressor call {reg:.2f} µs\n")
     print(table(["piece", "µs per sample", "/ regressor call"], [[n, f"{t:.1f}", f"{t / reg:.1f}"] for n, t in rows]))

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from .chain import Chain, chain_of
 from .errors import ConfigError, JointError, NonFiniteError, PinbarrierWarning, ShapeError, URDFError
 from .validation import (
     check_joint_names,
@@ -165,6 +166,7 @@ class Robot:
         self._model_nog.gravity.linear[:] = 0.0
         self._data_nog = self._model_nog.createData()
         self._zero = np.zeros(self.nv)
+        self._chain: Chain | bool | None = False  # not built yet (see chain)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -305,6 +307,15 @@ class Robot:
         if name not in self.joint_names:
             raise JointError(f"unknown joint {name!r}; joints are {list(self.joint_names)}")
         return self.joint_names.index(name) + 1
+
+    @property
+    def chain(self) -> Chain | None:
+        """This model's compiled kinematic chain (:mod:`pinbarrier.chain`: the per-sample regressors and Jacobians in
+        one compiled pass), built and checked against Pinocchio on first use; None where they do not agree, and the
+        callers keep Pinocchio's calls. It holds the model's joint placements and gravity as they were then."""
+        if self._chain is False:
+            self._chain = chain_of(self.model)
+        return self._chain  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ parameters
     @property

@@ -310,8 +310,12 @@ class Controller(metaclass=_CompiledAtConstruction):
         qc = q if self._same_q else self.robot.configuration(q)
         if not regressor:
             return self._out, qc
+        return self._regressor(x, qc), qc
+
+    def _regressor(self, x: tuple[FloatArray, ...], qc: FloatArray) -> FloatArray:
+        """The Slotine–Li regressor at the inputs ``x`` (configuration ``qc``) from the terms kernel's rows."""
         rows = self._rows
-        return self.robot.split_regressor(qc, rows[V_PLUS], rows[V_MINUS], rows[DDQ_R]), qc
+        return self.robot.split_regressor(qc, rows[V_PLUS], rows[V_MINUS], rows[DDQ_R])
 
     def _advance(self, Y: FloatArray, dt: float) -> None:
         """Sampled update: one Euler step of ``dt``, clipped to the box (in place)."""

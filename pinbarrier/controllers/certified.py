@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..kernels import DDQ_R, V_MINUS, V_PLUS
 from ..safety.filter import SafetyFilter
 from ..safety.uncertainty import Uncertainty
 from .barrier import BarrierLaw
@@ -55,6 +56,12 @@ class CertifiedBarrier(BarrierLaw):
         self._prev_certified = False
         # stepped once per period along one motion (a simulation or a robot's loop); False for unrelated states
         self.chain_samples = True
+
+    def _regressor(self, x: tuple[FloatArray, ...], qc: FloatArray) -> FloatArray:
+        # one kinematics for the law's regressor and the filter's terms at the measured state (its step takes them)
+        rows = self._rows
+        Y = self.safety.plant_set.law_terms(x[0], rows[V_PLUS], rows[V_MINUS], rows[DDQ_R], x[1])
+        return super()._regressor(x, qc) if Y is None else Y
 
     def _command(self, Y: FloatArray, theta: FloatArray, aux: float, qc: FloatArray) -> tuple[FloatArray, bool]:
         tau, finite = super()._command(Y, theta, aux, qc)

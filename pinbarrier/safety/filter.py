@@ -24,8 +24,9 @@ interval where that is not empty, else the middle of the empty interval, within 
 ``certified = False``; Theorem 1 says nothing about that sample.
 
 The interval of a box (:func:`certified_interval`) and the box search (:func:`search_box`) are compiled
-(numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`. :meth:`SafetyFilter.step` makes
-Pinocchio's calls in Python (:meth:`~.plant_set.PlantSet.pinocchio_terms`) and then one compiled call,
+(numba) over the compiled bounds of :mod:`.plant_set` and :mod:`.viability`. :meth:`SafetyFilter.step` takes the
+state's kinematic terms (:meth:`~.plant_set.PlantSet.step_terms`: the robot's compiled chain, or Pinocchio's calls)
+and then makes one compiled call,
 :func:`filter_kernel`, which runs the same functions as the documented pieces (``PlantSet.terms``/``at``,
 :meth:`SafetyFilter.true_limits`, :meth:`SafetyFilter.search`) without building their Python results.
 """
@@ -68,6 +69,10 @@ if TYPE_CHECKING:
     from ..robot import Robot
 
 FloatArray = NDArray[np.float64]
+
+
+OUT_ROWS = 17
+"""Rows of :func:`filter_kernel`'s ``out``: ``tau, a_cmd, a_nom``, six limits, eight interval arrays."""
 
 
 class FilterStep(NamedTuple):
@@ -320,7 +325,7 @@ class SafetyFilter:
             if x.shape != (n,):
                 raise ShapeError(f"{name} must have shape ({n},), got {x.shape}")
         ps = self.plant_set
-        raw = ps.pinocchio_terms(q, dq)
+        raw = ps.step_terms(q, dq)
         from_tau = a_star is None
         if from_tau:
             tau_n = np.array(tau_nominal, dtype=np.float64)
@@ -352,11 +357,13 @@ class SafetyFilter:
         err = self._corner_errors(offsets)
         eq_s, ev_s = self._start_errors(offsets)
         try_shortcut = self.shortcut and self._shortcut_wait == 0
-        tau, a_cmd, a_nom, rows, iv, model, certified, finite, clipped, by_lemma2 = filter_kernel(
+        out = np.empty((OUT_ROWS, n))  # new each sample: the FilterStep returned holds views of it
+        model, certified, finite, clipped, by_lemma2, ok = filter_kernel(
             *raw, *ps.state_constants, *ps.model_constants, q, dq, *self._box_args, self.H, b, e_a, *err, a_max, e_v,
             e_p, bool(successor), *self._design_args, eq_s, ev_s, self.max_iterations, a_in, tau_n, from_tau, theta_e,
-            theta_e is not self.theta_center, self._eff_tol, self.quick or try_shortcut, self._floor,
+            theta_e is not self.theta_center, self._eff_tol, self.quick or try_shortcut, self._floor, out,
         )  # fmt: skip
+        tau, a_cmd, a_nom, p_up, v_up, via_up, p_lo, v_lo, via_lo, lo, up, lo_f, up_f, m, eps, eta, a_mag = out
         if try_shortcut and not by_lemma2:
             self._shortcut_wait = self.shortcut_backoff
         elif not try_shortcut and self._shortcut_wait > 0:
@@ -367,8 +374,8 @@ class SafetyFilter:
                     j = int(np.flatnonzero(~np.isfinite(x))[0])
                     raise NonFiniteError(f"safety filter: {name} is {x[j]} at joint {self.robot.joint_names[j]!r}")
             raise NonFiniteError(f"safety filter: torque {tau} is not finite at q = {q}, dq = {dq}")
-        iv = Interval(*iv)
-        box = AccelerationBox(*rows)
+        iv = Interval(lo, up, lo_f, up_f, m, eps, eta, ok, a_mag)
+        box = AccelerationBox(lo, up, p_up, v_up, via_up, p_lo, v_lo, via_lo)
         if not self.box_route:  # the box still gives Theorem 1's limits; its certificate is not used (where the
             # second route finds nothing, the box's torque goes out, uncertified)
             certified = False
@@ -632,15 +639,17 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
                   theta_c, armature, s_lo, s_hi, push, m_pay, L, phi_lo, phi_hi, sigma, effort, gravity, d,
                   q, dq, q_lo, q_hi, dq_lo, dq_hi, H, b, e_a, eq_up, eq_dn, ev_up, ev_dn, a_max, e_v, e_p, viable,
                   A, G_q, G_v, eps_q, eps_v, max_iterations, a_in, tau_n, from_tau, theta_e, use_estimate,
-                  effort_tol, lemma2, floor):  # fmt: skip
-    """One sample of :meth:`SafetyFilter.step` after Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`): the
+                  effort_tol, lemma2, floor, out):  # fmt: skip
+    """One sample of :meth:`SafetyFilter.step` after the kinematic terms (:meth:`PlantSet.raw_terms`): the
     state's terms, Theorem 1's limits, each candidate model's interval (the estimate first, if used, then the
     set's centre; the first certified one with the least score), the command and its torque; with ``lemma2`` (and
     the centre alone) the quick path or the search's shortcut first (:func:`lemma2_interval` on the box
     :func:`lemma2_box` of ``floor``).
-    Returns ``tau, a_cmd, a_nom, rows, interval, model, certified, finite, clipped, lemma2``; ``model`` 0 is the
-    estimate, 1 the centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the command is not the
-    nominal one; ``lemma2``: the quick path or the shortcut decided."""
+    Writes ``tau, a_cmd, a_nom``, the limits of Theorem 1 (:class:`AccelerationBox`'s fields after ``lower,
+    upper``) and the interval's arrays (:class:`Interval`'s but ``ok``) into the rows of ``out`` (:data:`OUT_ROWS`
+    by n: one array crosses back to Python, not 17) and returns ``model, certified, finite, clipped, lemma2, ok``;
+    ``model`` 0 is the estimate, 1 the centre; ``finite``: q, dq, a* and the torque are finite; ``clipped``: the
+    command is not the nominal one; ``lemma2``: the quick path or the shortcut decided; ``ok``: the interval's."""
     YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
         Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity
     )
@@ -688,5 +697,10 @@ def filter_kernel(Y0, Js, R, a_gf, v, tb, corners, c0,  # type: ignore[no-untype
     certified = certified and (np.abs(tau) <= effort_tol).all()
     tau = np.minimum(np.maximum(tau, -effort), effort)
     finite = np.isfinite(tau).all() and np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(a_nom).all()
-    rows[0], rows[1] = lower, upper
-    return tau, a_cmd, a_nom, rows, iv, model, certified, finite, bool((a_cmd != a_nom).any()), took_lemma2
+    out[0], out[1], out[2] = tau, a_cmd, a_nom
+    for k in range(6):
+        out[3 + k] = rows[2 + k]
+    out[9], out[10], out[11], out[12], out[13], out[14], out[15], out[16] = (
+        iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6], iv[8]
+    )  # fmt: skip
+    return model, certified, finite, bool((a_cmd != a_nom).any()), took_lemma2, iv[7]

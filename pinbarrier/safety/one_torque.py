@@ -97,7 +97,7 @@ def one_torque_terms(
         zero = np.zeros(1)
         stack = _cells(M, N, X_s, nb, hw, push, np.zeros((1, 3, n)), np.zeros((1, 3)), zero, zero, None)
         return _terms(N, h, stack)
-    raw = ps.pinocchio_terms(qa, va)
+    raw = ps.raw_terms(qa, va)
     J6, acc_lin, acc_ang, w = payload_motion(raw[1][ps.L], raw[2], raw[3], raw[4], ps._gravity)
     R, Jw = raw[2], J6[3:]
     w_col = np.linalg.norm(Jw, axis=0)  # |omega_k|: the body's angular velocity per unit of joint k's rate

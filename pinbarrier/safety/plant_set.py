@@ -18,9 +18,10 @@ and ``pf_*``.
 
 Every bound is one numba-compiled function over float arrays (:func:`pinbarrier.kernels.jit`): the
 NamedTuple methods below call it, and so do the filter's search (:mod:`.filter`) and the design
-(:mod:`.design`), so each is written once. Pinocchio's calls (:meth:`PlantSet.pinocchio_terms`: one regressor call and
+(:mod:`.design`), so each is written once. The kinematic terms (:meth:`PlantSet.raw_terms`: the bias regressor and
 the bodies' Jacobians, from which :func:`body_mass` sums the mass matrix and :func:`body_regressor` gives the
-payload body's share of its regressor) stay in Python.
+payload body's share of its regressor) come from the robot's compiled chain (:mod:`pinbarrier.chain`) in one call,
+or from Pinocchio's where the chain does not reproduce them.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from ..chain import BiasTerms, inertia_times
 from ..kernels import jit
 
 if TYPE_CHECKING:
@@ -439,6 +441,9 @@ class PlantSet:
         self._delta = float(np.linalg.norm(0.5 * (hi - lo)))  # max |c - c0| over the box
         self._gravity = np.array(robot.model.gravity.linear, dtype=float)
         self._no_payload = (np.eye(3), np.zeros(6), np.zeros(6))
+        self.chain = robot.chain
+        self._ws = self.chain.workspace() if self.chain is not None else None  # step_terms' arrays
+        self._ws_state = b""  # the bytes of the float64 (q, dq) whose terms _ws holds
         # state_terms' arguments after Pinocchio's and before the model constants' armature, payload mass and body
         self.state_constants = (np.ascontiguousarray(self.theta_blocks, dtype=float), self._corners, self._c0)
         # model_at_state's and payload_force's arguments after the state's (fixed for the set)
@@ -449,8 +454,8 @@ class PlantSet:
         )  # fmt: skip
 
     def terms(self, q: ArrayLike, dq: ArrayLike) -> StateTerms:
-        """:class:`StateTerms` at the measured state (one regressor call and the bodies' Jacobians: :meth:`pinocchio_terms`)."""
-        raw = self.pinocchio_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
+        """:class:`StateTerms` at the measured state (the bias regressor and the bodies' Jacobians: :meth:`raw_terms`)."""
+        raw = self.raw_terms(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
         YM_L, h_link, M_link, N, kappa, J0, Jw, alpha0, spin = state_terms(
             *raw, *self.state_constants, self.armature, float(self.uncertainty.payload_mass), int(self.L), self._gravity
         )
@@ -459,11 +464,50 @@ class PlantSet:
             kin = PayloadKinematics(J0, Jw, alpha0, spin, self._gravity)
         return StateTerms(raw[0], raw[1], YM_L, h_link, M_link, N, kappa, kin)
 
-    def pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
-        """What :func:`state_terms` takes from Pinocchio at the measured state: the bias regressor ``Y0`` (one
-        regressor call), every body's Jacobian in its own frame ``Js`` (from which :func:`body_mass` sums the mass
-        matrix) and, with a payload, its body's rotation and the regressor pass's
-        spatial velocity and acceleration of that body (:func:`payload_motion`; placeholders without one)."""
+    def raw_terms(self, q: FloatArray, dq: FloatArray, out: BiasTerms | None = None) -> tuple[FloatArray, ...]:
+        """What :func:`state_terms` takes from the kinematics at the measured state (float64 vectors): the bias
+        regressor ``Y0`` (Pinocchio's ``computeJointTorqueRegressor(q, dq, 0)``), every body's Jacobian in its own
+        frame ``Js`` (from which :func:`body_mass` sums the mass matrix) and, with a payload, its body's rotation,
+        spatial acceleration at zero joint acceleration (gravity included) and velocity (placeholders without one).
+        From the robot's compiled chain (into ``out``, new arrays if None), or from Pinocchio's calls where the chain
+        does not reproduce them (:attr:`~pinbarrier.robot.Robot.chain`)."""
+        chain = self.chain
+        if chain is None:
+            return self._pinocchio_terms(q, dq)
+        Y0, Js, R, a, v = chain.bias_terms(q, dq, int(self.L), out)
+        if self.uncertainty.payload_mass == 0:
+            return (Y0, Js, *self._no_payload)
+        return Y0, Js, R, a, v
+
+    def step_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
+        """:meth:`raw_terms` for the filter's step, in arrays reused from sample to sample; taken as they are where
+        :meth:`law_terms` computed them at the same ``(q, dq)`` (one kinematics for the law and its layer)."""
+        ws = self._ws
+        if ws is not None and self._ws_state == q.tobytes() + dq.tobytes():  # the same floats, bit for bit
+            raw: tuple[FloatArray, ...] = tuple(ws)
+        else:
+            raw = self.raw_terms(q, dq, ws)
+        self._ws_state = b""  # used once
+        if self.uncertainty.payload_mass == 0 and self.chain is not None:
+            return (raw[0], raw[1], *self._no_payload)
+        return raw
+
+    def law_terms(
+        self, q: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray, dq: FloatArray
+    ) -> FloatArray | None:
+        r"""The nominal law's Slotine–Li regressor :math:`Y = R(v_+, \ddot q_r) - R_0(v_-, 0)` at ``q`` and, from the
+        same kinematics, this set's :meth:`raw_terms` at ``(q, dq)``, kept for the filter's next :meth:`step_terms`;
+        None without a chain (the law then calls Pinocchio)."""
+        chain, ws = self.chain, self._ws
+        if chain is None or ws is None:
+            return None
+        Y = chain.law_terms(q, v_plus, v_minus, ddq_r, dq, int(self.L), ws)
+        self._ws_state = q.tobytes() + dq.tobytes()
+        return Y
+
+    def _pinocchio_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
+        """:meth:`raw_terms` from Pinocchio's calls: one regressor call, ``computeJointJacobians`` and one
+        ``getJointJacobian`` per body, and the payload body's placement, velocity and acceleration."""
         r, n = self.robot, self.robot.nv
         qc = r.configuration(q)
         Y0 = pin.computeJointTorqueRegressor(r.model, r.data, qc, dq, self._zero)
@@ -543,20 +587,12 @@ def body_mass(J, p):  # type: ignore[no-untyped-def]
     \omega_k\cdot(\bar I\omega_i + mc\times v_i)`, the same sum as :math:`Y_M[k, i, 10b:10b+10]\cdot p`
     (:func:`body_regressor`) taken in another order: a spatial force per column first, n times fewer products."""
     n = J.shape[1]
-    m, cx, cy, cz = p[0], p[1], p[2], p[3]
-    ixx, ixy, iyy, ixz, iyz, izz = p[4], p[5], p[6], p[7], p[8], p[9]
     M = np.zeros((n, n))
     for i in range(n):
         vx, vy, vz, wx, wy, wz = J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i]
         if vx == 0.0 and vy == 0.0 and vz == 0.0 and wx == 0.0 and wy == 0.0 and wz == 0.0:
             continue  # joint i does not move body b
-        # the spatial force I_b (v_i, w_i): linear m v - mc x w, angular I w + mc x v
-        fx = m * vx - (cy * wz - cz * wy)
-        fy = m * vy - (cz * wx - cx * wz)
-        fz = m * vz - (cx * wy - cy * wx)
-        nx = ixx * wx + ixy * wy + ixz * wz + (cy * vz - cz * vy)
-        ny = ixy * wx + iyy * wy + iyz * wz + (cz * vx - cx * vz)
-        nz = ixz * wx + iyz * wy + izz * wz + (cx * vy - cy * vx)
+        fx, fy, fz, nx, ny, nz = inertia_times(p, vx, vy, vz, wx, wy, wz)  # the spatial force I_b (v_i, w_i)
         for k in range(i, n):
             x = J[0, k] * fx + J[1, k] * fy + J[2, k] * fz + J[3, k] * nx + J[4, k] * ny + J[5, k] * nz
             M[i, k] = x
@@ -633,7 +669,7 @@ def payload_motion(J_L, R, a_gf, v, gravity):  # type: ignore[no-untyped-def]
 
 @jit
 def state_terms(Y0, Js, R, a_gf, v, tb, corners, c0, armature, m_pay, L, gravity):  # type: ignore[no-untyped-def]
-    r""":class:`StateTerms`' computed fields from :meth:`PlantSet.pinocchio_terms` (``Y0, Js, R, a_gf, v``) and the
+    r""":class:`StateTerms`' computed fields from :meth:`PlantSet.raw_terms` (``Y0, Js, R, a_gf, v``) and the
     set's constants: the payload body's ``YM_L`` (:func:`body_regressor`), ``h_link, M_link, N``
     (:func:`link_terms`), :math:`\kappa` (Lemma 1), and the payload box centre's ``J0``, the body's angular Jacobian
     ``Jw`` and ``alpha0, spin`` (:func:`payload_motion`, :func:`point_kinematics`; zeros without a payload)."""
