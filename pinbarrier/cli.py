@@ -3,7 +3,7 @@
 ::
 
     pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed|FILE.csv] [--duration S]
-                     [--controller LAW] [--config FILE.toml] [--quick-path]
+                     [--controller LAW] [--config FILE.toml] [--quick-path [--quick-floor KAPPA]]
                      [--out run.npz] [--plot DIR] [--html run.html] [--view]
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
@@ -115,7 +115,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
-    keys = ("controller", "trajectory", "duration", "quick_path")
+    keys = ("controller", "trajectory", "duration", "quick_path", "quick_floor")
     cfg = load_config(args.config, {k: getattr(args, k) for k in keys})
     robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
@@ -262,6 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quick-path", action="store_true", default=None,
         help="with an [uncertainty] table: the filter tries its quick path first (opt-in; docs/theory.md §8.5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--quick-floor", type=float, metavar="KAPPA",
+        help="with --quick-path: its box floor in [0, 1] (0, the default: the command's own box; §8.5)",
     )  # fmt: skip
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")

@@ -21,6 +21,7 @@ Configuration file (TOML), every key optional::
     allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
     allow_uncertified = false     # true: run even where the certificate says no ([uncertainty] below)
     quick_path = false            # true: the safety filter tries its quick path first (docs/theory.md §8.5)
+    quick_floor = 0.0             # with quick_path: its box floor kappa in [0, 1] (docs/theory.md §8.5)
 
     [uncertainty]                 # given: the run is certified first (pb.Uncertainty.from_dict keys)
     scale = [0.8, 1.2]
@@ -62,6 +63,7 @@ _TOP = {
     "allow_wider_bounds": bool,
     "allow_uncertified": bool,
     "quick_path": bool,
+    "quick_floor": float,
     "uncertainty": dict,
 }
 _GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
@@ -90,6 +92,8 @@ class Config:
     allow_uncertified: bool = False
     quick_path: bool = False
     """With ``[uncertainty]``: the filter tries its quick path first (opt-in; docs/theory.md §8.5 says why)."""
+    quick_floor: float = 0.0
+    """With ``quick_path``: the quick path's box floor :math:`\kappa` in [0, 1] (``SafetyFilter(quick_floor=)``)."""
     uncertainty: dict[str, Any] | None = None
     """The ``[uncertainty]`` table (read by :meth:`pinbarrier.Uncertainty.from_dict` once the robot is
     known): given, ``run`` certifies the run before it starts."""
@@ -145,6 +149,14 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             raise ConfigError(f"{where}: {key} must be in ({lo}, {hi}), got {getattr(cfg, key)}")
     if not 0 <= cfg.margin < 1:
         raise ConfigError(f"{where}: margin must be in [0, 1), got {cfg.margin}")
+    if not 0 <= cfg.quick_floor <= 1:
+        raise ConfigError(
+            f"{where}: quick_floor must be in [0, 1] (a fraction of the search's box cA), got {cfg.quick_floor}"
+        )
+    if cfg.quick_floor > 0 and not cfg.quick_path:
+        raise ConfigError(
+            f"{where}: quick_floor = {cfg.quick_floor} is the quick path's box floor: set quick_path = true"
+        )
     if cfg.theta0_scale <= 0 or cfg.payload < 0:
         raise ConfigError(f"{where}: theta0_scale must be > 0 and payload >= 0")
     for key, value in data.get("gains", {}).items():
@@ -267,4 +279,5 @@ def run(robot: Robot, cfg: Config, progress: Callable[[float], None] | None = No
         uncertainty=uncertainty,
         allow_uncertified=cfg.allow_uncertified,
         quick_path=cfg.quick_path,
+        quick_floor=cfg.quick_floor,
     )

@@ -408,6 +408,7 @@ def track(
     allow_uncertified: bool = False,
     allow_wider_bounds: bool = False,
     quick_path: bool = False,
+    quick_floor: float = 0.0,
 ) -> TrackingResult:
     """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -435,6 +436,8 @@ def track(
         allow_uncertified: run even where the certificate says no (recorded as not certified).
         quick_path: with ``uncertainty``, the safety filter tries its quick path first (docs/theory.md §8.5: cheaper
             per sample and fewer clipped commands; opt-in, see :class:`~pinbarrier.safety.SafetyFilter`).
+        quick_floor: with ``quick_path``, the quick path's box floor :math:`\kappa` in [0, 1] (SafetyFilter's
+            ``quick_floor``: 0 the command's own box, larger keeps kept commands further from the limits).
         allow_wider_bounds: accept ``bounds`` wider than the URDF limits (refused otherwise: the
             URDF's limits are the robot's own).
     """
@@ -482,7 +485,7 @@ def track(
             certificate = require_certificate(
                 robot, bounds, uncertainty, desired, d0[0] if q0 is None else q0, d0[1] if dq0 is None else dq0,
                 control_period, duration=duration, allow_uncertified=allow_uncertified,
-                allow_wider_bounds=allow_wider_bounds, quick_path=quick_path,
+                allow_wider_bounds=allow_wider_bounds, quick_path=quick_path, quick_floor=quick_floor,
             )  # fmt: skip
             options["safety_filter"] = certificate.safety_filter  # its design is reused, not recomputed
         law = CONTROLLERS.get(controller) if isinstance(controller, str) else None
@@ -512,6 +515,8 @@ def track(
     if certificate is not None:
         result.meta["uncertified_samples"] = int(getattr(ctrl, "uncertified_samples", 0))
         result.meta["quick_path"] = bool(certificate.safety_filter is not None and certificate.safety_filter.quick)
+        if result.meta["quick_path"]:
+            result.meta["quick_floor"] = certificate.safety_filter.quick_floor  # type: ignore[union-attr]
         # the search's shortcut (the default unless the quick path, a delay or check_drift turns it off; §8.5)
         result.meta["shortcut"] = bool(certificate.safety_filter is not None and certificate.safety_filter.shortcut)
     return result

@@ -830,6 +830,50 @@ def test_cli_takes_the_quick_path_from_the_flag_or_the_config(
     assert "quick_path must be true or false" in capsys.readouterr().err
 
 
+def test_cli_and_config_take_the_quick_floor(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--quick-floor`` (check and track) and the config's ``quick_floor`` reach the filter with the quick path and
+    the run's meta; a floor outside [0, 1], or one without the quick path, is refused before anything runs."""
+    import pinbarrier.safety.certificate as certificate
+    from pinbarrier.cli import EXIT_INPUT, EXIT_OK, main
+
+    asked: list[tuple[bool, float]] = []
+    real = certificate.certify
+
+    def spy(*a: Any, **kw: Any) -> Any:
+        asked.append((bool(kw.get("quick_path", False)), float(kw.get("quick_floor", 0.0))))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(certificate, "certify", spy)
+    base = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
+    assert main([*base, "--quick-path", "--quick-floor", "0.25"]) == 0
+    assert "quick path on (floor 0.25)" in capsys.readouterr().out
+    cfg = tmp_path / "floor.toml"
+    cfg.write_text("quick_path = true\nquick_floor = 0.5\n")
+    assert main([*base, "--config", str(cfg)]) == 0
+    assert asked == [(True, 0.25), (True, 0.5)]
+    for bad, message in (
+        (["--quick-floor", "0.25"], "quick_floor = 0.25 is the quick path's box floor: set quick_path = true"),
+        (["--quick-path", "--quick-floor", "1.5"], "quick_floor must be in [0, 1]"),
+    ):
+        assert main([*base, *bad]) == EXIT_INPUT
+        assert message in capsys.readouterr().err
+    toml = (
+        "duration = 0.2\nmargin = 0.05\nfraction = 0.3\nquick_path = true\nquick_floor = 0.25\n[joints.joint1]\n"
+        "velocity = 2.0\n[joints.joint2]\nvelocity = 2.0\n[uncertainty]\nscale = [0.98, 1.02]\npayload_mass = 0.03\n"
+    )
+    cfg.write_text(toml)
+    out = tmp_path / "run.npz"
+    assert main(["track", "two_link", "--config", str(cfg), "--quiet", "--out", str(out)]) == EXIT_OK
+    meta = pb.TrackingResult.load(out).meta
+    assert (meta["quick_path"], meta["quick_floor"]) == (True, 0.25)
+    assert main(["track", "two_link", "--config", str(cfg), "--quick-floor", "0.75", "--quiet", "--out", str(out)]) == 0
+    assert pb.TrackingResult.load(out).meta["quick_floor"] == 0.75
+    law = pb.make_controller("certified", pb.Robot.load("two_link"), quick_path=True, quick_floor=0.5)
+    assert (law.safety.quick, law.safety.quick_floor) == (True, 0.5)
+
+
 def test_track_with_uncertainty_and_a_ready_controller_is_refused_clearly() -> None:
     robot = pb.Robot.load("two_link")
     with pytest.raises(pb.ConfigError, match="not with a Controller you built"):
@@ -1166,7 +1210,7 @@ def test_mass_regressor_from_jacobians_is_pinocchios(seed: int) -> None:
     for r in arms:
         ps = PlantSet(r, Uncertainty.for_robot(r, payload_mass=0.0))
         q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
-        Js = ps.pinocchio_terms(q, rng.standard_normal(r.nv))[1]
+        Js = ps.raw_terms(q, rng.standard_normal(r.nv))[1]
         YM = np.concatenate([body_regressor(J) for J in Js], axis=2)  # (n_k, n_i, 10 nb)
         qc, eye = r.configuration(q), np.eye(r.nv)
         for k in range(r.nv):
@@ -1446,7 +1490,7 @@ def test_payload_motion_is_pinocchios(name: str) -> None:
     for _ in range(10):
         q = rng.uniform(np.maximum(r.lower, -np.pi), np.minimum(r.upper, np.pi))
         dq = rng.uniform(-2.0, 2.0, r.nv)
-        _, Js, R, a_gf, v = ps.pinocchio_terms(q, dq)
+        _, Js, R, a_gf, v = ps.raw_terms(q, dq)
         J, acc_lin, acc_ang, w = payload_motion(Js[ps.L], R, a_gf, v, ps._gravity)
         m, d = r.model, r.model.createData()
         pin.forwardKinematics(m, d, r.configuration(q), dq, np.zeros(r.nv))

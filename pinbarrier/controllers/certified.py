@@ -29,6 +29,7 @@ class CertifiedBarrier(BarrierLaw):
         check_drift: the filter it builds also checks Lemma 8's proved drift at each sample
             (:attr:`drift_proved_samples` counts the samples whose guarantee does not rest on Assumption A2).
         quick_path: the filter it builds tries its quick path first (opt-in, docs/theory.md §8.5).
+        quick_floor: that quick path's box floor :math:`\kappa` in [0, 1] (:class:`SafetyFilter`'s ``quick_floor``).
     """
 
     name = "certified"
@@ -40,14 +41,16 @@ class CertifiedBarrier(BarrierLaw):
         safety_filter: SafetyFilter | None = None,
         check_drift: bool = False,
         quick_path: bool = False,
+        quick_floor: float = 0.0,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
         if safety_filter is None:
             u = uncertainty if uncertainty is not None else Uncertainty.for_robot(self.robot)
             safety_filter = SafetyFilter(
-                self.robot, self.bounds, u, self.control_period, check_drift=check_drift, quick=quick_path
-            )
+                self.robot, self.bounds, u, self.control_period, check_drift=check_drift, quick=quick_path,
+                quick_floor=quick_floor,
+            )  # fmt: skip
         self.safety = safety_filter
         self.uncertified_samples = 0
         self.drift_proved_samples = 0

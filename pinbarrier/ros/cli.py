@@ -38,6 +38,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
         gains["uncertainty"] = Uncertainty.from_dict(robot, unc)
         if cfg.quick_path:
             gains["quick_path"] = True
+            gains["quick_floor"] = cfg.quick_floor
     elif args.late is not None or args.delay is not None:
         raise ConfigError("--late and --delay declare the certified law's timing: use them with --controller certified")
     _check_ros()

@@ -303,7 +303,7 @@ def certify(
             again = certify(robot, bounds, uu, desired, q0, dq0, control_period, duration=duration,
                             check_every=check_every, allow_wider_bounds=allow_wider_bounds,
                             effort_margin=effort_margin, remedies=False, check_drift=check_drift,
-                            quick_path=quick_path)  # fmt: skip
+                            quick_path=quick_path, quick_floor=quick_floor)  # fmt: skip
             if again.ok:
                 notes.append(f"a loop with samples at most {uu.late:.3g} s late and torques delayed at most "
                              f"{uu.delay:.3g} s would pass this certificate")  # fmt: skip

@@ -48,6 +48,10 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
         "--quick-path", action="store_true",
         help="the filter tries its quick path first (more nominal commands kept; opt-in, docs/theory.md §8.5)",
     )  # fmt: skip
+    p.add_argument(
+        "--quick-floor", type=float, default=None, metavar="KAPPA",
+        help="with --quick-path: its box floor in [0, 1] (0: the command's own box; docs/theory.md §8.5)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
     p.add_argument(
         "--largest-payload", action="store_true",
@@ -81,6 +85,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .uncertainty import Uncertainty
 
     data, unc = _read_toml(args.config)
+    for key, value in (("quick_path", args.quick_path or None), ("quick_floor", args.quick_floor)):
+        if value is not None:  # the command line wins, validated with the file's keys
+            data[key] = value
     cfg = parse_config(data, str(args.config) if args.config else "command line")
     robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     bounds = bounds_for(robot, cfg)
@@ -130,13 +137,14 @@ def cmd_check(args: argparse.Namespace) -> int:
         duration=duration,
         allow_wider_bounds=args.allow_wider_bounds,
         check_drift=args.check_drift,
-        quick_path=args.quick_path or cfg.quick_path,
+        quick_path=cfg.quick_path,
+        quick_floor=cfg.quick_floor,
     )
     found = None
     if args.largest_payload:  # the exit status stays the declared set's
         found = largest_certified_payload(robot, bounds, u, desired, q0, dq0, period, duration=duration,
                                           allow_wider_bounds=args.allow_wider_bounds,
-                                          quick_path=args.quick_path or cfg.quick_path)  # fmt: skip
+                                          quick_path=cfg.quick_path, quick_floor=cfg.quick_floor)  # fmt: skip
     if args.json:  # one JSON document on stdout, for scripts (the exit status as without it)
         import json
 
@@ -147,7 +155,7 @@ def cmd_check(args: argparse.Namespace) -> int:
                                       "certified": found.certificate.ok}  # fmt: skip
         print(json.dumps(doc, indent=2))
         return 0 if cert.ok else EXIT_NOT_CERTIFIED
-    quick = "; the filter's quick path on" if args.quick_path or cfg.quick_path else ""
+    quick = f"; the filter's quick path on (floor {cfg.quick_floor:g})" if cfg.quick_path else ""
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}{quick}")
     armature = np.asarray(robot.model.armature, dtype=float)
     if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)
