@@ -93,7 +93,7 @@ class Config:
     quick_path: bool = False
     """With ``[uncertainty]``: the filter tries its quick path first (opt-in; docs/theory.md §8.5 says why)."""
     quick_floor: float = 0.0
-    """With ``quick_path``: the quick path's box floor :math:`\kappa` in [0, 1] (``SafetyFilter(quick_floor=)``)."""
+    r"""With ``quick_path``: the quick path's box floor :math:`\kappa` in [0, 1] (``SafetyFilter(quick_floor=)``)."""
     uncertainty: dict[str, Any] | None = None
     """The ``[uncertainty]`` table (read by :meth:`pinbarrier.Uncertainty.from_dict` once the robot is
     known): given, ``run`` certifies the run before it starts."""

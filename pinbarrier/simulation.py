@@ -410,7 +410,7 @@ def track(
     quick_path: bool = False,
     quick_floor: float = 0.0,
 ) -> TrackingResult:
-    """Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
+    r"""Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
     Args:
         robot: a :class:`Robot` or a URDF path (then ``locked_joints`` are locked).

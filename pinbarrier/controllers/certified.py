@@ -21,7 +21,7 @@ from .base import FloatArray
 
 
 class CertifiedBarrier(BarrierLaw):
-    """:class:`BarrierLaw` whose torque passes through the certified safety filter.
+    r""":class:`BarrierLaw` whose torque passes through the certified safety filter.
 
     Args (besides :class:`BarrierLaw`'s):
         uncertainty: the declared plant set; default :meth:`Uncertainty.for_robot` (its stated defaults).
