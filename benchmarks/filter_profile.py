@@ -45,8 +45,8 @@ def record(seconds: float = 1.0) -> tuple[pb.Robot, Any, list[tuple[Any, ...]], 
     calls: list[tuple[Any, ...]] = []
     kernel = F.filter_kernel
 
-    def spy(*a: Any) -> Any:
-        calls.append(a)
+    def spy(*a: Any) -> Any:  # copies: the state's terms come in arrays the filter reuses from sample to sample
+        calls.append(tuple(x.copy() if isinstance(x, np.ndarray) else x for x in a))
         return kernel(*a)
 
     F.filter_kernel = spy
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     kernel = F.filter_kernel
     rows.insert(1, ("filter_kernel, called from Python", float(np.mean([best(lambda a=a: kernel(*a)) for a in sel]))))
     ps = sf.plant_set
-    rows.append(("PlantSet.raw_terms (the chain, from Python)", float(np.mean([best(lambda x=x: ps.raw_terms(*x))
+    rows.append(("PlantSet.raw_terms (the chain, from Python)", float(np.mean([best(lambda x=x: ps.raw_terms(*x, ps._ws))
                                                                                  for x in xs[:: args.every]]))))  # fmt: skip
     rows.append(("Pinocchio's calls for them (from Python)", float(np.mean([best(lambda x=x: ps._pinocchio_terms(*x))
                                                                               for x in xs[:: args.every]]))))  # fmt: skip

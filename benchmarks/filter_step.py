@@ -2,6 +2,7 @@
 
     python benchmarks/filter_step.py                      # this checkout only
     python benchmarks/filter_step.py --against REV        # alternate with REV (a git worktree is made in /tmp)
+    python benchmarks/filter_step.py --against REV --law  # also the whole certified law and 10 s runs
 
 "Panda loop": ``SafetyFilter.step`` on the inputs it had along ``perf.py``'s certified Panda motion (1 s of
 ``pb.track``, recorded and replayed in order, with their ``successor`` flags), the default filter, the search
@@ -11,7 +12,9 @@ quick path (``quick=True``, where the checkout has it), as a multiple of one
 ``benchmarks/perf.py``). With ``--states``, first for each arm the certified law's ``Controller.step`` and
 ``SafetyFilter.step`` alone at ``perf.py``'s random states and declared set (see :func:`measure`). With
 ``--against``, the two checkouts run in alternating processes, ``--rounds`` times each, and the table gives every
-round (the machine's load moves both alike).
+round (the machine's load moves both alike). With ``--law``, a second table: the certified law's
+``Controller.step`` at the samples of perf.py's certified run (``loop_states``) and the barrier law's at perf.py's
+random states, per regressor call, and perf.py's 10 s Panda runs of both laws (simulated s per wall s, best of 3).
 """
 
 from __future__ import annotations
@@ -141,10 +144,53 @@ def loop_step() -> dict[str, float]:
     return out
 
 
-def run_in(checkout: Path, at_states: bool) -> dict[str, dict[str, float]]:
+def law_and_runs() -> dict[str, float]:
+    """The certified and the barrier law's steps on the Panda per regressor call (perf.py's states: the samples of
+    its certified run, its random states) and its 10 s runs' speed (perf.py's simulation table's two rows)."""
+    import time
+
+    import pinocchio as pin
+    from perf import best_times, certified_motion, cycling_step, loop_states, robot, states
+
+    import pinbarrier as pb
+    from pinbarrier.controllers import make_controller
+
+    r = robot("panda")
+    half, certifiable, u = certified_motion(r)
+    xs = loop_states(r)
+    b = pb.JointBounds.from_robot(r, margin=0.05)
+    q, dq, z = xs[0][0], xs[0][1], np.zeros(r.nv)
+    t = best_times(
+        {
+            "floor": lambda: pin.computeJointTorqueRegressor(r.model, r.data, q, dq, z),
+            "certified": cycling_step(make_controller("certified", r, half, uncertainty=u), xs),
+            "barrier": cycling_step(make_controller("barrier", r, b), states(b, 64, seed=1)),
+        },
+        1000,
+        5,
+    )
+    out = {"certified": t["certified"] / t["floor"], "barrier": t["barrier"] / t["floor"], "floor_us": 1e6 * t["floor"]}
+    runs = {
+        "certified": (certifiable, {"controller": "certified", "uncertainty": u, "bounds": half,
+                                    "plant": r.with_payload(u.payload_mass)}),
+        "barrier": (pb.SumOfSines.within(b, 0.8), {"controller": "barrier", "bounds": b, "plant": r.with_payload(1.0)}),
+    }  # fmt: skip
+    for law, (desired, kw) in runs.items():
+        pb.track(r, desired, duration=0.05, **kw)  # warm-up (the design is kept for the runs)
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            pb.track(r, desired, duration=10.0, **kw)
+            best = min(best, time.perf_counter() - t0)
+        out[f"{law}_run"] = 10.0 / best
+    return out
+
+
+def run_in(checkout: Path, at_states: bool, law: bool = False) -> dict[str, dict[str, float]]:
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     code = f"import sys; sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import filter_step, json; "
-    code += f"print(json.dumps(filter_step.measure({at_states})))"
+    call = "filter_step.law_and_runs()" if law else f"filter_step.measure({at_states})"
+    code += f"print(json.dumps({call}))"
     res = subprocess.run(
         [sys.executable, "-c", code], cwd=checkout, env=env, capture_output=True, text=True, check=True
     )
@@ -156,6 +202,7 @@ def main() -> None:
     ap.add_argument("--against", help="a git revision to compare with")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--states", action="store_true", help="also time the steps at perf.py's random states")
+    ap.add_argument("--law", action="store_true", help="also the whole certified law's step and 10 s runs")
     args = ap.parse_args()
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
     sides = [(f"this checkout ({head.strip()})", ROOT)]
@@ -177,6 +224,15 @@ def main() -> None:
             for col in ("search", "quick"):
                 cells.append(f"{t['loop'][col]:.1f} ({t['loop'][col + '_us']:.0f})")
             print(f"| {label} | {k + 1} | " + " | ".join(cells) + " |", flush=True)
+    if not args.law:
+        return
+    print("\n| code | round | certified step / call | barrier step / call | certified 10 s run | barrier 10 s run |")
+    print("|---|---|---|---|---|---|")
+    for k in range(args.rounds):
+        for label, path in sides:
+            t = run_in(path, False, law=True)  # type: ignore[assignment]
+            print(f"| {label} | {k + 1} | {t['certified']:.1f} | {t['barrier']:.1f} | {t['certified_run']:.1f}× | "
+                  f"{t['barrier_run']:.1f}× |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
