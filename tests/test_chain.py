@@ -164,8 +164,10 @@ def test_layer_and_law_give_pinocchios_torques_through_the_chain() -> None:
 
 def test_step_terms_are_not_stale() -> None:
     """The filter takes the law's terms only at the state they were computed at: another state is computed anew."""
+    from pinbarrier.safety.plant_set import PlantSet
+
     r = load_robot("ur5")
-    ps = pb.make_controller("certified", r, pb.JointBounds.from_robot(r, margin=0.05)).safety.plant_set
+    ps = PlantSet(r, Uncertainty.for_robot(r, payload_mass=0.01 * moving_mass(r)))
     rng = np.random.default_rng(2)
     q, dq, q2, dq2 = rng.uniform(-1, 1, (4, r.nv))
     ps.law_terms(q, dq, dq, dq, dq)
