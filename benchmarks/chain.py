@@ -14,30 +14,19 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).parent))
+from certified_campaign import load  # the campaign's arms, random:<dof> included
 from perf import best_times, machine, table
 
-import pinbarrier as pb
-from pinbarrier.campaign.arms import random_arm_urdf
 from pinbarrier.safety import Uncertainty, moving_mass
 from pinbarrier.safety.plant_set import PlantSet
 
 ARMS = ("two_link", "ur5", "panda", "kinova", "ur10", "z1", "xarm7", "random:6")
-
-
-def load(name: str) -> pb.Robot:
-    if name.startswith("random:"):
-        with tempfile.TemporaryDirectory() as folder:
-            path = Path(folder) / "arm.urdf"
-            path.write_text(random_arm_urdf(np.random.default_rng(6), int(name.split(":")[1])))
-            return pb.Robot.load(path)
-    return pb.Robot.load(name)
 
 
 def arm_row(name: str, calls: int, repeats: int) -> list[str]:

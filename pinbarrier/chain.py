@@ -133,6 +133,9 @@ def _agrees(chain: Chain, model: pin.Model, samples: int, seed: int) -> bool:
     """The chain's quantities equal Pinocchio's at ``samples`` random states (joint coordinates in ±π)."""
     rng = np.random.default_rng(seed)
     data, n = model.createData(), model.nv
+    nog = model.copy()
+    nog.gravity.linear[:] = 0.0
+    data_nog = nog.createData()
     for _ in range(samples):
         q, dq, ddq = rng.uniform(-np.pi, np.pi, (3, n))
         qc = _configuration(model, q)
@@ -148,12 +151,8 @@ def _agrees(chain: Chain, model: pin.Model, samples: int, seed: int) -> bool:
             checks.append((v, data.v[b + 1].vector.copy()))
         checks.append((Y0, ref))
         Y = chain.split_regressor(q, dq, ddq, ddq)
-        nog = model.copy()
-        nog.gravity.linear[:] = 0.0
         ref = np.asarray(pin.computeJointTorqueRegressor(model, data, qc, dq, ddq)).reshape(n, -1)
-        ref = ref - np.asarray(pin.computeJointTorqueRegressor(nog, nog.createData(), qc, ddq, np.zeros(n))).reshape(
-            n, -1
-        )
+        ref = ref - np.asarray(pin.computeJointTorqueRegressor(nog, data_nog, qc, ddq, np.zeros(n))).reshape(n, -1)
         checks.append((Y, ref))
         for mine, theirs in checks:
             theirs = np.asarray(theirs, dtype=float)
@@ -163,17 +162,23 @@ def _agrees(chain: Chain, model: pin.Model, samples: int, seed: int) -> bool:
     return True
 
 
-def _configuration(model: pin.Model, q: FloatArray) -> FloatArray:
-    """Pinocchio's configuration of joint coordinates ``q`` (a continuous joint as its cosine and sine)."""
-    qc = np.empty(model.nq)
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        x = q[joint.idx_v]
-        if joint.nq == 2:
-            qc[joint.idx_q], qc[joint.idx_q + 1] = np.cos(x), np.sin(x)
+def to_configuration(q: FloatArray, idx_q: IntArray, continuous: NDArray[np.bool_], nq: int) -> FloatArray:
+    """Pinocchio's configuration (nq,) of joint coordinates ``q`` (nv,) of 1-DoF joints, joint ``k`` at
+    configuration index ``idx_q[k]``: a continuous joint as its cosine and sine (:meth:`Robot.configuration`)."""
+    qc = np.empty(nq)
+    for k, (i, cont) in enumerate(zip(idx_q, continuous, strict=True)):
+        if cont:
+            qc[i], qc[i + 1] = np.cos(q[k]), np.sin(q[k])
         else:
-            qc[joint.idx_q] = x
+            qc[i] = q[k]
     return qc
+
+
+def _configuration(model: pin.Model, q: FloatArray) -> FloatArray:
+    """:func:`to_configuration` with the layout of ``model``'s joints (in velocity order)."""
+    joints = sorted((model.joints[j] for j in range(1, model.njoints)), key=lambda joint: joint.idx_v)
+    idx_q = np.array([joint.idx_q for joint in joints], dtype=np.int64)
+    return to_configuration(q, idx_q, np.array([joint.nq == 2 for joint in joints]), model.nq)
 
 
 # ---------------------------------------------------------------------- compiled pieces

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .chain import Chain, chain_of
+from .chain import Chain, chain_of, to_configuration
 from .errors import ConfigError, JointError, NonFiniteError, PinbarrierWarning, ShapeError, URDFError
 from .validation import (
     check_joint_names,
@@ -338,13 +338,7 @@ class Robot:
         q = np.asarray(q, dtype=float)
         if self.nq == self.nv:
             return q
-        qc = np.empty(self.nq)
-        for k, (i, cont) in enumerate(zip(self._idx_q, self.continuous, strict=True)):
-            if cont:
-                qc[i], qc[i + 1] = np.cos(q[k]), np.sin(q[k])
-            else:
-                qc[i] = q[k]
-        return qc
+        return to_configuration(q, self._idx_q, self.continuous, self.nq)
 
     def joint_coordinates(self, qc: ArrayLike) -> FloatArray:
         """Joint coordinates (nv,) of a Pinocchio configuration (nq,)."""

@@ -474,23 +474,22 @@ class PlantSet:
         chain = self.chain
         if chain is None:
             return self._pinocchio_terms(q, dq)
-        Y0, Js, R, a, v = chain.bias_terms(q, dq, int(self.L), out)
+        return self._as_raw(chain.bias_terms(q, dq, int(self.L), out))
+
+    def _as_raw(self, terms: BiasTerms) -> tuple[FloatArray, ...]:
+        """The chain's terms as :meth:`raw_terms` gives them: the payload body's placeholders without a payload."""
         if self.uncertainty.payload_mass == 0:
-            return (Y0, Js, *self._no_payload)
-        return Y0, Js, R, a, v
+            return (terms.Y0, terms.Js, *self._no_payload)
+        return tuple(terms)
 
     def step_terms(self, q: FloatArray, dq: FloatArray) -> tuple[FloatArray, ...]:
         """:meth:`raw_terms` for the filter's step, in arrays reused from sample to sample; taken as they are where
         :meth:`law_terms` computed them at the same ``(q, dq)`` (one kinematics for the law and its layer)."""
-        ws = self._ws
-        if ws is not None and self._ws_state == q.tobytes() + dq.tobytes():  # the same floats, bit for bit
-            raw: tuple[FloatArray, ...] = tuple(ws)
-        else:
-            raw = self.raw_terms(q, dq, ws)
+        ws, kept = self._ws, self._ws_state
         self._ws_state = b""  # used once
-        if self.uncertainty.payload_mass == 0 and self.chain is not None:
-            return (raw[0], raw[1], *self._no_payload)
-        return raw
+        if ws is not None and kept == q.tobytes() + dq.tobytes():  # the same floats, bit for bit
+            return self._as_raw(ws)
+        return self.raw_terms(q, dq, ws)
 
     def law_terms(
         self, q: FloatArray, v_plus: FloatArray, v_minus: FloatArray, ddq_r: FloatArray, dq: FloatArray
