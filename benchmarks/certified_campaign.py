@@ -78,7 +78,8 @@ TIMED = (0.5 * T, 0.5 * T)  # "timed" trials: declared late and delay (Theorem 3
 # A2's form for every design of the run (``--drift``; docs/theory.md §8.3), through the environment so that the
 # spawned workers see it too
 DRIFT = os.environ.get("PINBARRIER_CAMPAIGN_DRIFT", "constant")
-# the quick path's floor for the certified runs (``--quick-floor``; unset: the default filter, no quick path)
+# the quick path's floor for the certified runs (``--quick-floor``; ``off``: the search alone, ``--no-quick-path``;
+# unset: the default filter, which since QUICK_FLOOR takes the quick path with 0.25)
 QUICK_FLOOR = os.environ.get("PINBARRIER_CAMPAIGN_QUICK_FLOOR")
 FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
@@ -231,7 +232,11 @@ def run_trial(job: tuple[Any, ...]) -> dict[str, Any]:
     limit = np.where(np.isfinite(r.effort_limit), r.effort_limit, np.inf)
     row["feasible"] = _feasible([p1, p2] if p2 is not p1 else [p1], des, duration, limit)
     t0 = time.perf_counter()
-    quick = {} if QUICK_FLOOR is None else {"quick_path": True, "quick_floor": float(QUICK_FLOOR)}
+    quick: dict[str, Any] = {}
+    if QUICK_FLOOR == "off":
+        quick = {"quick_path": False}
+    elif QUICK_FLOOR is not None:
+        quick = {"quick_path": True, "quick_floor": float(QUICK_FLOOR)}
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=duration, design=design, remedies=False, **quick)
     row["cert_s"] = time.perf_counter() - t0
     row["accepted"] = bool(cert.ok)
@@ -613,6 +618,8 @@ def main() -> None:
                     help="A2's form for the designs (default: constant; run v14 used torque-free)")  # fmt: skip
     ap.add_argument("--quick-floor", type=float, default=None, metavar="KAPPA",
                     help="certified runs with the quick path on the box max(|a*|, KAPPA cA) (use a new cache)")  # fmt: skip
+    ap.add_argument("--no-quick-path", action="store_true",
+                    help="certified runs with the search alone (the default before QUICK_FLOOR; use a new cache)")  # fmt: skip
     ap.add_argument("--table", action="store_true", help="only print the table from the cache")
     ap.add_argument("--margins", action="store_true", help="only print the braking margins over a grid of sets")
     ap.add_argument("--bounds-demo", action="store_true", help="only compare the error bounds on the 2-link arm")
@@ -627,9 +634,13 @@ def main() -> None:
     if args.drift is not None:  # before any worker starts: they read it at import
         global DRIFT
         DRIFT = os.environ["PINBARRIER_CAMPAIGN_DRIFT"] = args.drift
-    if args.quick_floor is not None:
+    if args.quick_floor is not None or args.no_quick_path:
+        if args.quick_floor is not None and args.no_quick_path:
+            ap.error("--quick-floor is the quick path's floor: not with --no-quick-path")
         global QUICK_FLOOR
-        QUICK_FLOOR = os.environ["PINBARRIER_CAMPAIGN_QUICK_FLOOR"] = str(args.quick_floor)
+        QUICK_FLOOR = os.environ["PINBARRIER_CAMPAIGN_QUICK_FLOOR"] = (
+            "off" if args.no_quick_path else str(args.quick_floor)
+        )
     if args.sampled is not None:
         print(sampled_table(args.arms, args.sampled or [0.05, 0.1]))
         return

@@ -6,8 +6,9 @@
 
 "Panda loop": ``SafetyFilter.step`` on the inputs it had along ``perf.py``'s certified Panda motion (1 s of
 ``pb.track``, recorded and replayed in order, with their ``successor`` flags), the default filter, the search
-alone (``shortcut=False``, where the checkout has the search's shortcut: the default filter before it) and the
-quick path (``quick=True``, where the checkout has it), as a multiple of one
+alone (``shortcut=False`` and ``quick=False``, where the checkout has them: the default filter before the
+shortcut) and the quick path (``quick=True``, where the checkout has it: the default since it has QUICK_FLOOR),
+as a multiple of one
 ``pinocchio.computeJointTorqueRegressor`` call timed in the same process (interleaved best-of-7 timing, as
 ``benchmarks/perf.py``). With ``--states``, first for each arm the certified law's ``Controller.step`` and
 ``SafetyFilter.step`` alone at ``perf.py``'s random states and declared set (see :func:`measure`). With
@@ -127,9 +128,10 @@ def loop_step() -> dict[str, float]:
     assert res.meta["certified"] and len(loop) >= 900, (res.meta["certified"], len(loop))
     filters = {"filter": SafetyFilter(r, half, u, 1e-3)}  # the design the run used (choose_design keeps it)
     params = inspect.signature(SafetyFilter).parameters
-    if "shortcut" in params:  # the search alone, where the checkout has the shortcut (then the default)
-        filters["search"] = SafetyFilter(r, half, u, 1e-3, shortcut=False)
-    if "quick" in params:  # the quick path (opt-in) where the checkout has it
+    if "shortcut" in params:  # the search alone, where the checkout has the shortcut (and the quick path)
+        off = {"quick": False} if "quick" in params else {}
+        filters["search"] = SafetyFilter(r, half, u, 1e-3, shortcut=False, **off)
+    if "quick" in params:  # the quick path (the default since QUICK_FLOOR; opt-in before) where the checkout has it
         filters["quick"] = SafetyFilter(r, half, u, 1e-3, quick=True)
 
     q, dq = loop[0][0], loop[0][1]

@@ -253,9 +253,9 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
         },
         # the same, with the design computed in the run: the other rows reuse the design the warm-up computed
         # (choose_design keeps the last ones in memory, as a campaign that certifies the same arm and set again does)
-        "certified, a certified motion, quick path": {
+        "certified, a certified motion, search alone": {
             "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable,
-            "quick_path": True,
+            "quick_path": False,
         },
         "certified, a certified motion, design not kept": {
             "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
@@ -451,7 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"slotine_li {goal(sim['slotine_li'], 20.0, False)}; certified (issue 10), "
         f"on a certified motion {goal(sim['certified, a certified motion'], 20.0, False)} "
         f"({goal(sim['certified, a certified motion, design not kept'], 20.0, False)} with the design computed in "
-        f"the run; with the quick path {goal(sim['certified, a certified motion, quick path'], 20.0, False)})",
+        f"the run; with the search alone {goal(sim['certified, a certified motion, search alone'], 20.0, False)})",
         f"- speed-up 1 → 2 workers ≥ 1.8: Dask {goal(scale['dask'], 1.8, False)}; "
         f"processes {goal(scale['processes'], 1.8, False)}",
         f"- batch results identical on 1 and 2 workers, both backends: {'yes' if scale['identical'] else '**NO**'}",
@@ -479,8 +479,8 @@ a payload of 1 % of the moving mass), at the samples of a certified 1 s run (`lo
 the plant; for the certified law its declared set's payload, 1 % of the moving mass, since the certificate
 refuses a plant outside the set, on a motion the certificate accepts: velocity bounds halved, 80 % of each range at
 half the speed bound; the other laws' motion is too fast for that set), 10 s at 1 kHz, 2 RK4
-substeps, one core, everything included (the certificate too); best of {sim_repeats} interleaved runs ("quick
-path": `track(..., quick_path=True)`, the filter's opt-in quick path, docs/theory.md §8.5). The certified
+substeps, one core, everything included (the certificate too); best of {sim_repeats} interleaved runs (the certified law's default filter
+takes the quick path, docs/theory.md §8.5; "search alone": `track(..., quick_path=False)`). The certified
 rows reuse the design (§8.6) that the warm-up run computed, which `choose_design` keeps in memory as it does when a
 campaign certifies the same arm and set again; the last row computes it in every run. "Pinocchio floor": the
 same ratio if only the Pinocchio calls of a period (8 ABA + 2 regressor calls) took time.

@@ -3,12 +3,13 @@
     python benchmarks/quick_path.py --sets .cache/certified_v15.sets.json --arms ur5 random:4 --trials 4
 
 Every trial of ``certified_campaign.run_trial`` (the arm's declared set from ``--sets``) runs as in the campaign but
-with the quick path on (``SafetyFilter(quick=True)``, opt-in); at every sample a twin filter with the same design
-and the quick path off (the default) steps on the same inputs. Per arm: samples, the share the quick path decided, the samples whose
+with the quick path on (``SafetyFilter(quick=True)`` with the floor ``--floor``, 0 by default as in the runs of
+docs/benchmarks.md; the filter's own default since QUICK_FLOOR is 0.25); at every sample a twin filter with the same
+design and the quick path off (the search) steps on the same inputs. Per arm: samples, the share the quick path decided, the samples whose
 torques differ (bit for bit), and those where the full search clipped a command the quick path let through. The
 certificate's own samples along the desired path count too.
 
-With ``--outcomes``, each trial instead runs twice, with the quick path on and as the campaign runs it (off), and
+With ``--outcomes``, each trial instead runs twice, with the quick path on and off (the search alone), and
 the table compares the certified law's outcomes: crossings, runs with an uncertified sample, and the
 median ratio of the tracking RMS (on / off).
 
@@ -38,10 +39,11 @@ def main() -> None:
     ap.add_argument("--arms", nargs="+", required=True)
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--outcomes", action="store_true", help="compare whole runs with the quick path on and off")
+    ap.add_argument("--floor", type=float, default=0.0, help="the quick path's floor kappa (default 0)")
     args = ap.parse_args()
     sets = json.loads(args.sets.read_text())
     if args.outcomes:
-        outcomes(sets, args.arms, args.trials)
+        outcomes(sets, args.arms, args.trials, args.floor)
         return
     stats: Counter[str] = Counter()
     step, twins = SafetyFilter.step, {}
@@ -63,7 +65,7 @@ def main() -> None:
         return out
 
     SafetyFilter.step = twin_step  # type: ignore[method-assign]
-    SafetyFilter.__init__ = _quick_by_default(SafetyFilter.__init__)  # type: ignore[method-assign]
+    SafetyFilter.__init__ = _with_quick(SafetyFilter.__init__, True, args.floor)  # type: ignore[method-assign]
     print("| arm | declared set | trials | samples | quick path | torques differ | clipped by the search only "
           "| certified (quick on / off) |")  # fmt: skip
     print("|" + "---|" * 8)
@@ -79,18 +81,20 @@ def main() -> None:
               f"| {stats['certified: quick on / off']} / {stats['certified off']} |", flush=True)  # fmt: skip
 
 
-def _quick_by_default(init: Any) -> Any:
-    """``SafetyFilter.__init__`` with ``quick=True`` unless the caller says otherwise (the campaign's filters are
-    built inside ``certify``)."""
+def _with_quick(init: Any, on: bool, floor: float = 0.0) -> Any:
+    """``SafetyFilter.__init__`` with ``quick=on`` (and ``quick_floor=floor``) unless the caller says otherwise (the
+    campaign's filters are built inside ``certify``, which passes None for both)."""
 
-    def quick_on(self: SafetyFilter, *a: Any, **kw: Any) -> None:
-        init(self, *a, **{"quick": True, **kw})
+    def init_quick(self: SafetyFilter, *a: Any, **kw: Any) -> None:
+        given = {k: v for k, v in kw.items() if v is not None}
+        init(self, *a, **{"quick": on, **({"quick_floor": floor} if on else {}), **given})
 
-    return quick_on
+    return init_quick
 
 
-def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
-    """Each trial with the quick path on and off (the default): the certified law's outcomes side by side."""
+def outcomes(sets: dict[str, Any], arms: list[str], trials: int, floor: float) -> None:
+    """Each trial with the quick path on (floor ``floor``) and off (the search): the certified law's outcomes side by
+    side."""
     init = SafetyFilter.__init__
 
     print("| arm | declared set | trials accepted | crossed (on / off) | runs with an uncertified sample (on / off) "
@@ -101,12 +105,14 @@ def outcomes(sets: dict[str, Any], arms: list[str], trials: int) -> None:
         rows: list[tuple[dict[str, Any], dict[str, Any]]] = []
         for i in range(trials):
             job = (arm, s["w"], s["frac"], s["push"], i, 0, 1.0)
-            SafetyFilter.__init__ = _quick_by_default(init)  # type: ignore[method-assign]
-            try:
-                on = cc.run_trial(job)
-            finally:
-                SafetyFilter.__init__ = init  # type: ignore[method-assign]
-            off = cc.run_trial(job)
+            runs = []
+            for quick in (True, False):
+                SafetyFilter.__init__ = _with_quick(init, quick, floor)  # type: ignore[method-assign]
+                try:
+                    runs.append(cc.run_trial(job))
+                finally:
+                    SafetyFilter.__init__ = init  # type: ignore[method-assign]
+            on, off = runs
             if on["accepted"]:
                 rows.append((on["certified"], off["certified"]))
         ratio = [a["rms"] / b["rms"] for a, b in rows if a["rms"] and b["rms"]]

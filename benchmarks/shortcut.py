@@ -55,8 +55,8 @@ def record(arm: str, trials: int) -> list[LoopInput]:
 def measure(arm: str, trials: int, calls: int, repeats: int) -> list[str]:
     r, bounds, u, design = cc._arm(arm, *SETS[arm], 0.0, 0.0)
     loop = record(arm, trials)
-    on = SafetyFilter(r, bounds, u, cc.T, design=design)
-    off = SafetyFilter(r, bounds, u, cc.T, design=design, shortcut=False)
+    on = SafetyFilter(r, bounds, u, cc.T, design=design, quick=False)  # the shortcut (the default before QUICK_FLOOR)
+    off = SafetyFilter(r, bounds, u, cc.T, design=design, quick=False, shortcut=False)
     assert on.shortcut and not off.shortcut
     keeps = decides = differs = 0
     for q, dq, tau, succ in loop:

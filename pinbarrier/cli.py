@@ -3,12 +3,12 @@
 ::
 
     pinbarrier track URDF|ARM [--lock JOINT ...] [--trajectory sine|seed|FILE.csv] [--duration S]
-                     [--controller LAW] [--config FILE.toml] [--quick-path [--quick-floor KAPPA]]
+                     [--controller LAW] [--config FILE.toml] [--no-quick-path | --quick-floor KAPPA]
                      [--out run.npz] [--plot DIR] [--html run.html] [--view]
     pinbarrier view run.npz [--html run.html] [--seconds S]
     pinbarrier limits URDF|ARM [--lock JOINT ...] [--config FILE.toml]
     pinbarrier demo two-link|panda [--out DIR] [--duration S]
-    pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] [--quick-path] ...  (exit 4: not certified)
+    pinbarrier check URDF|ARM [--scale LO HI] [--payload KG] [--push NM] [--no-quick-path] ...  (exit 4: not certified)
     pinbarrier ros URDF|ARM [--lock J ...] [--controller LAW] [--config FILE.toml]
     pinbarrier ros-sim URDF|ARM [--payload KG] [--rate HZ]
 
@@ -260,12 +260,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
     p.add_argument(
-        "--quick-path", action="store_true", default=None,
-        help="with an [uncertainty] table: the filter tries its quick path first (opt-in; docs/theory.md §8.5)",
+        "--quick-path", action=argparse.BooleanOptionalAction, default=None,
+        help="with an [uncertainty] table: whether the filter tries its quick path first (default on; "
+        "--no-quick-path: the search alone; docs/theory.md §8.5)",
     )  # fmt: skip
     p.add_argument(
         "--quick-floor", type=float, metavar="KAPPA",
-        help="with --quick-path: its box floor in [0, 1] (0, the default: the command's own box; §8.5)",
+        help="the quick path's box floor in [0, 1] (default 0.25; 0: the command's own box; §8.5)",
     )  # fmt: skip
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")

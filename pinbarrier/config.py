@@ -90,10 +90,11 @@ class Config:
     joints: dict[str, dict[str, float]] = field(default_factory=dict)
     allow_wider_bounds: bool = False
     allow_uncertified: bool = False
-    quick_path: bool = False
-    """With ``[uncertainty]``: the filter tries its quick path first (opt-in; docs/theory.md §8.5 says why)."""
-    quick_floor: float = 0.0
-    r"""With ``quick_path``: the quick path's box floor :math:`\kappa` in [0, 1] (``SafetyFilter(quick_floor=)``)."""
+    quick_path: bool | None = None
+    """With ``[uncertainty]``: whether the filter tries its quick path first (unset: on, the filter's default;
+    ``false``: the search alone; docs/theory.md §8.5)."""
+    quick_floor: float | None = None
+    r"""The quick path's box floor :math:`\kappa` in [0, 1] (``SafetyFilter(quick_floor=)``; unset: 0.25)."""
     uncertainty: dict[str, Any] | None = None
     """The ``[uncertainty]`` table (read by :meth:`pinbarrier.Uncertainty.from_dict` once the robot is
     known): given, ``run`` certifies the run before it starts."""
@@ -149,13 +150,14 @@ def parse_config(data: dict[str, Any], where: str = "config") -> Config:
             raise ConfigError(f"{where}: {key} must be in ({lo}, {hi}), got {getattr(cfg, key)}")
     if not 0 <= cfg.margin < 1:
         raise ConfigError(f"{where}: margin must be in [0, 1), got {cfg.margin}")
-    if not 0 <= cfg.quick_floor <= 1:
+    if cfg.quick_floor is not None and not 0 <= cfg.quick_floor <= 1:
         raise ConfigError(
             f"{where}: quick_floor must be in [0, 1] (a fraction of the search's box cA), got {cfg.quick_floor}"
         )
-    if cfg.quick_floor > 0 and not cfg.quick_path:
+    if cfg.quick_floor is not None and cfg.quick_path is False:
         raise ConfigError(
-            f"{where}: quick_floor = {cfg.quick_floor} is the quick path's box floor: set quick_path = true"
+            f"{where}: quick_floor = {cfg.quick_floor} is the quick path's box floor, and quick_path is false: "
+            "leave quick_path out (the quick path is on by default) or drop quick_floor"
         )
     if cfg.theta0_scale <= 0 or cfg.payload < 0:
         raise ConfigError(f"{where}: theta0_scale must be > 0 and payload >= 0")

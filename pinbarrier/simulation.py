@@ -407,8 +407,8 @@ def track(
     uncertainty: Uncertainty | None = None,
     allow_uncertified: bool = False,
     allow_wider_bounds: bool = False,
-    quick_path: bool = False,
-    quick_floor: float = 0.0,
+    quick_path: bool | None = None,
+    quick_floor: float | None = None,
 ) -> TrackingResult:
     r"""Track ``desired`` with an adaptive law while keeping every joint inside ``bounds``.
 
@@ -434,10 +434,11 @@ def track(
             ``"certified"`` law: the barrier law behind the safety filter (theory §8). The result's
             ``meta["certified"]`` records the outcome (False when no certificate was asked for).
         allow_uncertified: run even where the certificate says no (recorded as not certified).
-        quick_path: with ``uncertainty``, the safety filter tries its quick path first (docs/theory.md §8.5: cheaper
-            per sample and fewer clipped commands; opt-in, see :class:`~pinbarrier.safety.SafetyFilter`).
-        quick_floor: with ``quick_path``, the quick path's box floor :math:`\kappa` in [0, 1] (SafetyFilter's
-            ``quick_floor``: 0 the command's own box, larger keeps kept commands further from the limits).
+        quick_path: with ``uncertainty``, whether the safety filter tries its quick path first (docs/theory.md §8.5:
+            cheaper per sample and fewer clipped commands); None: the filter's default (on;
+            :class:`~pinbarrier.safety.SafetyFilter`), False: the search alone.
+        quick_floor: the quick path's box floor :math:`\kappa` in [0, 1] (SafetyFilter's ``quick_floor``; None:
+            0.25; 0 the command's own box, larger keeps kept commands further from the limits).
         allow_wider_bounds: accept ``bounds`` wider than the URDF limits (refused otherwise: the
             URDF's limits are the robot's own).
     """

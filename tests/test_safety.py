@@ -791,40 +791,42 @@ def test_cli_track_reads_the_uncertainty_table_and_certifies(tmp_path: Path) -> 
 def test_cli_takes_the_quick_path_from_the_flag_or_the_config(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """``check --quick-path``, ``track --quick-path`` and the config's ``quick_path = true`` reach the filter (off
-    without them); ``check`` says so; a non-boolean value is refused naming the key."""
+    """The quick path is on unless ``--no-quick-path`` (check and track) or the config's ``quick_path = false`` turns
+    it off; ``check`` says which the filter does, the run's meta records it (the search's shortcut on only without
+    the quick path); a non-boolean value is refused naming the key."""
     import pinbarrier.safety.certificate as certificate
     from pinbarrier.cli import EXIT_INPUT, EXIT_OK, main
 
-    asked: list[bool] = []
+    asked: list[Any] = []
     real = certificate.certify
 
     def spy(*a: Any, **kw: Any) -> Any:
-        asked.append(bool(kw.get("quick_path", False)))
+        asked.append(kw.get("quick_path"))
         return real(*a, **kw)
 
     monkeypatch.setattr(certificate, "certify", spy)
     base = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
-    assert main(base) == 0 and "quick path" not in capsys.readouterr().out
-    assert main([*base, "--quick-path"]) == 0 and "the filter's quick path on" in capsys.readouterr().out
+    assert main(base) == 0 and "the filter's quick path on (floor 0.25)" in capsys.readouterr().out
+    assert main([*base, "--no-quick-path"]) == 0 and "search alone (no quick path)" in capsys.readouterr().out
     cfg = tmp_path / "quick.toml"
-    cfg.write_text("quick_path = true\n")
-    assert main([*base, "--config", str(cfg)]) == 0
-    assert asked == [False, True, True]
+    cfg.write_text("quick_path = false\n")
+    assert main([*base, "--config", str(cfg)]) == 0 and "search alone" in capsys.readouterr().out
+    assert main([*base, "--config", str(cfg), "--quick-path"]) == 0  # the command line wins
+    assert asked == [None, False, False, True]
     toml = (
         "duration = 0.2\nmargin = 0.05\nfraction = 0.3\n[joints.joint1]\nvelocity = 2.0\n[joints.joint2]\nvelocity = 2.0\n"
         "[uncertainty]\nscale = [0.98, 1.02]\npayload_mass = 0.03\n"
     )
-    plain, quick = tmp_path / "plain.toml", tmp_path / "quick_track.toml"
+    plain, off = tmp_path / "plain.toml", tmp_path / "off_track.toml"
     plain.write_text(toml)
-    quick.write_text("quick_path = true\n" + toml)
+    off.write_text("quick_path = false\n" + toml)
     metas = []
-    for argv in (["--config", str(plain)], ["--config", str(plain), "--quick-path"], ["--config", str(quick)]):
+    for argv in (["--config", str(plain)], ["--config", str(plain), "--no-quick-path"], ["--config", str(off)]):
         out = tmp_path / f"run{len(metas)}.npz"
         assert main(["track", "two_link", *argv, "--quiet", "--out", str(out)]) == EXIT_OK
         meta = pb.TrackingResult.load(out).meta
-        metas.append((meta["quick_path"], meta["shortcut"]))
-    assert metas == [(False, True), (True, False), (True, False)]
+        metas.append((meta["quick_path"], meta["shortcut"], meta.get("quick_floor")))
+    assert metas == [(True, False, 0.25), (False, True, None), (False, True, None)]
     cfg.write_text('quick_path = "yes"\n')
     assert main([*base, "--config", str(cfg)]) == EXIT_INPUT
     assert "quick_path must be true or false" in capsys.readouterr().err
@@ -838,25 +840,27 @@ def test_cli_and_config_take_the_quick_floor(
     import pinbarrier.safety.certificate as certificate
     from pinbarrier.cli import EXIT_INPUT, EXIT_OK, main
 
-    asked: list[tuple[bool, float]] = []
+    asked: list[tuple[Any, Any]] = []
     real = certificate.certify
 
     def spy(*a: Any, **kw: Any) -> Any:
-        asked.append((bool(kw.get("quick_path", False)), float(kw.get("quick_floor", 0.0))))
+        asked.append((kw.get("quick_path"), kw.get("quick_floor")))
         return real(*a, **kw)
 
     monkeypatch.setattr(certificate, "certify", spy)
     base = ["check", "two_link", "--velocity-scale", "0.5", "--fraction", "0.5", "--duration", "0.2"]
-    assert main([*base, "--quick-path", "--quick-floor", "0.25"]) == 0
-    assert "quick path on (floor 0.25)" in capsys.readouterr().out
+    assert main([*base, "--quick-floor", "0.1"]) == 0
+    assert "quick path on (floor 0.1)" in capsys.readouterr().out
     cfg = tmp_path / "floor.toml"
     cfg.write_text("quick_path = true\nquick_floor = 0.5\n")
     assert main([*base, "--config", str(cfg)]) == 0
-    assert asked == [(True, 0.25), (True, 0.5)]
+    assert "quick path on (floor 0.5)" in capsys.readouterr().out
+    assert asked == [(None, 0.1), (True, 0.5)]
     for bad, message in (
-        (["--quick-floor", "0.25"], "quick_floor = 0.25 is the quick path's box floor: set quick_path = true"),
-        (["--quick-path", "--quick-floor", "1.5"], "quick_floor must be in [0, 1]"),
-    ):
+        (["--no-quick-path", "--quick-floor", "0.25"], "quick_floor = 0.25 is the quick path's box floor, and "
+         "quick_path is false"),
+        (["--quick-floor", "1.5"], "quick_floor must be in [0, 1]"),
+    ):  # fmt: skip
         assert main([*base, *bad]) == EXIT_INPUT
         assert message in capsys.readouterr().err
     toml = (
@@ -1306,7 +1310,7 @@ def _twin_loop(name: str, w: float, frac: float, push: float, quick: bool) -> tu
     q0, dq0, _ = des(0.0)
     cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
     assert cert.ok, cert.format()
-    assert cert.safety_filter.shortcut  # the default
+    assert cert.safety_filter.quick and not cert.safety_filter.shortcut  # the default
     layer = _TwinFilter(r, bounds, u, T, design=cert.safety_filter.design, quick=quick)
     plant = r.with_parameters(u.sample_plant(r, np.random.default_rng(1), corner=True))
     res = run_loop(pb.make_controller("barrier", r, bounds), layer, lambda t: plant, bounds, des, q0, dq0, 0.3, T)
@@ -1406,21 +1410,33 @@ def test_quick_floor_is_validated_and_widens_the_box() -> None:
     assert (boxes[2] > boxes[0]).any()  # the search's box cA reaches past this small command
 
 
-def test_quick_path_is_opt_in_through_certify_and_track() -> None:
-    """The quick path is off unless asked for (it trades recursive feasibility for fewer clipped commands, §8.5);
-    certify and track pass the request to the filter they build."""
+def test_quick_path_is_the_default_through_certify_and_track() -> None:
+    """The quick path with the floor 0.25 is on unless turned off (quick=False, quick_path=False: the search with its
+    shortcut), and off where it does not apply (a declared delay; check_drift unless asked for); certify,
+    make_controller and track pass the choice to the filter they build."""
+    from pinbarrier.safety.filter import QUICK_FLOOR
+
     r = robot("two_link")
     bounds = slow_bounds(r, 0.5)
     u = Uncertainty.for_robot(r, scale=(0.98, 1.02), payload_mass=0.02 * moving_mass(r))
     des = pb.SumOfSines.within(bounds, 0.6, 0.4, period=2.0)
     q0, dq0, _ = des(0.0)
-    assert not SafetyFilter(r, bounds, u, T).quick
-    assert not certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False).safety_filter.quick
-    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False, quick_path=True)
-    assert cert.ok and cert.safety_filter.quick
-    assert not SafetyFilter(r, bounds, replace(u, delay=0.5 * T), T, quick=True).quick  # never with a delay
-    law = pb.make_controller("certified", r, bounds, uncertainty=u, control_period=T, quick_path=True)
-    assert law.safety.quick and not pb.make_controller("certified", r, bounds, uncertainty=u).safety.quick
+    sf = SafetyFilter(r, bounds, u, T)
+    assert (sf.quick, sf.quick_floor, sf.shortcut, QUICK_FLOOR) == (True, 0.25, False, 0.25)
+    off = SafetyFilter(r, bounds, u, T, design=sf.design, quick=False)
+    assert not off.quick and off.shortcut
+    assert not SafetyFilter(r, bounds, u, T, design=sf.design, check_drift=True).quick
+    assert SafetyFilter(r, bounds, u, T, design=sf.design, check_drift=True, quick=True).quick  # asked for
+    assert not SafetyFilter(r, bounds, replace(u, delay=0.5 * T), T).quick  # never with a delay
+    assert not SafetyFilter(r, bounds, replace(u, delay=0.5 * T), T, quick=True).quick
+    cert = certify(r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False)
+    assert cert.ok and cert.safety_filter.quick and cert.safety_filter.quick_floor == QUICK_FLOOR
+    assert not certify(
+        r, bounds, u, des, q0, dq0, T, duration=0.3, remedies=False, quick_path=False
+    ).safety_filter.quick
+    assert pb.make_controller("certified", r, bounds, uncertainty=u, control_period=T).safety.quick
+    law = pb.make_controller("certified", r, bounds, uncertainty=u, quick_path=False)
+    assert not law.safety.quick and law.safety.shortcut
     seen: list[bool] = []
     step = SafetyFilter.step
 
@@ -1431,10 +1447,10 @@ def test_quick_path_is_opt_in_through_certify_and_track() -> None:
 
     SafetyFilter.step = spy  # type: ignore[method-assign]
     try:
-        res = pb.track(r, des, duration=0.2, controller="certified", bounds=bounds, uncertainty=u, quick_path=True)
+        res = pb.track(r, des, duration=0.2, controller="certified", bounds=bounds, uncertainty=u)
     finally:
         SafetyFilter.step = step  # type: ignore[method-assign]
-    assert res.meta["certified"] and sum(seen) > 0.5 * len(seen)
+    assert res.meta["certified"] and res.meta["quick_path"] and sum(seen) > 0.5 * len(seen)
 
 
 def test_brake_fraction_is_validated() -> None:

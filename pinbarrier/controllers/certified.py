@@ -28,8 +28,10 @@ class CertifiedBarrier(BarrierLaw):
         safety_filter: a ready filter (e.g. ``certify(...).safety_filter``, whose design is then reused).
         check_drift: the filter it builds also checks Lemma 8's proved drift at each sample
             (:attr:`drift_proved_samples` counts the samples whose guarantee does not rest on Assumption A2).
-        quick_path: the filter it builds tries its quick path first (opt-in, docs/theory.md §8.5).
-        quick_floor: that quick path's box floor :math:`\kappa` in [0, 1] (:class:`SafetyFilter`'s ``quick_floor``).
+        quick_path: the filter it builds tries its quick path first (None: :class:`SafetyFilter`'s default, on;
+            docs/theory.md §8.5); False: the search.
+        quick_floor: that quick path's box floor :math:`\kappa` in [0, 1] (:class:`SafetyFilter`'s ``quick_floor``;
+            None: :data:`~pinbarrier.safety.filter.QUICK_FLOOR`).
     """
 
     name = "certified"
@@ -40,8 +42,8 @@ class CertifiedBarrier(BarrierLaw):
         uncertainty: Uncertainty | None = None,
         safety_filter: SafetyFilter | None = None,
         check_drift: bool = False,
-        quick_path: bool = False,
-        quick_floor: float = 0.0,
+        quick_path: bool | None = None,
+        quick_floor: float | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)

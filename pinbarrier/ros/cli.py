@@ -36,9 +36,9 @@ def cmd_ros(args: argparse.Namespace) -> int:
             if value is not None:
                 unc[key] = value
         gains["uncertainty"] = Uncertainty.from_dict(robot, unc)
-        if cfg.quick_path:
-            gains["quick_path"] = True
-            gains["quick_floor"] = cfg.quick_floor
+        for key in ("quick_path", "quick_floor"):  # unset: the filter's defaults
+            if getattr(cfg, key) is not None:
+                gains[key] = getattr(cfg, key)
     elif args.late is not None or args.delay is not None:
         raise ConfigError("--late and --delay declare the certified law's timing: use them with --controller certified")
     _check_ros()

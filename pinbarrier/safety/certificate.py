@@ -130,12 +130,13 @@ def certify(
     design: Design | None = None,
     remedies: bool = True,
     check_drift: bool = False,
-    quick_path: bool = False,
-    quick_floor: float = 0.0,
+    quick_path: bool | None = None,
+    quick_floor: float | None = None,
 ) -> Certificate:
     """Certificate of a run (see the module docstring); ``design`` reuses the constants of an earlier filter;
-    ``quick_path``: the filter (the certificate's and the run's) tries the quick path first
-    (:class:`~.filter.SafetyFilter`'s ``quick``, docs/theory.md §8.5), on the box of ``quick_floor``."""
+    ``quick_path``: whether the filter (the certificate's and the run's) tries the quick path first
+    (:class:`~.filter.SafetyFilter`'s ``quick``, None its default; docs/theory.md §8.5), on the box of
+    ``quick_floor`` (None: :data:`~.filter.QUICK_FLOOR`)."""
     t_start = time.perf_counter()
     bounds = bounds if bounds is not None else JointBounds.from_robot(robot)
     names = robot.joint_names

@@ -45,12 +45,13 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
     p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
     p.add_argument(
-        "--quick-path", action="store_true",
-        help="the filter tries its quick path first (more nominal commands kept; opt-in, docs/theory.md §8.5)",
+        "--quick-path", action=argparse.BooleanOptionalAction, default=None,
+        help="whether the filter tries its quick path first (default on: more nominal commands kept; "
+        "--no-quick-path: the search alone; docs/theory.md §8.5)",
     )  # fmt: skip
     p.add_argument(
         "--quick-floor", type=float, default=None, metavar="KAPPA",
-        help="with --quick-path: its box floor in [0, 1] (0: the command's own box; docs/theory.md §8.5)",
+        help="the quick path's box floor in [0, 1] (default 0.25; 0: the command's own box; docs/theory.md §8.5)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
     p.add_argument(
@@ -85,7 +86,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .uncertainty import Uncertainty
 
     data, unc = _read_toml(args.config)
-    for key, value in (("quick_path", args.quick_path or None), ("quick_floor", args.quick_floor)):
+    for key, value in (("quick_path", args.quick_path), ("quick_floor", args.quick_floor)):
         if value is not None:  # the command line wins, validated with the file's keys
             data[key] = value
     cfg = parse_config(data, str(args.config) if args.config else "command line")
@@ -155,7 +156,12 @@ def cmd_check(args: argparse.Namespace) -> int:
                                       "certified": found.certificate.ok}  # fmt: skip
         print(json.dumps(doc, indent=2))
         return 0 if cert.ok else EXIT_NOT_CERTIFIED
-    quick = f"; the filter's quick path on (floor {cfg.quick_floor:g})" if cfg.quick_path else ""
+    sf = cert.safety_filter  # None when the checks stopped at the bounds
+    quick = (
+        "" if sf is None
+        else f"; the filter's quick path on (floor {sf.quick_floor:g})" if sf.quick
+        else "; the filter's search alone (no quick path)"
+    )  # fmt: skip
     print(f"{robot.name}: {robot.nv} joints, T = {period:g} s, {duration:g} s run; uncertainty {u.as_dict()}{quick}")
     armature = np.asarray(robot.model.armature, dtype=float)
     if armature.any():  # known, not part of the declared set (docs/theory.md §8.1)

@@ -74,6 +74,10 @@ FloatArray = NDArray[np.float64]
 OUT_ROWS = 17
 """Rows of :func:`filter_kernel`'s ``out``: ``tau, a_cmd, a_nom``, six limits, eight interval arrays."""
 
+QUICK_FLOOR = 0.25
+"""The quick path's default box floor :math:`\\kappa` (§8.5): on all 17 campaign arms it left no uncertified sample
+beyond the search's own and tracked at 0.5-1.6 times the barrier law's RMS (docs/benchmarks.md)."""
+
 
 class FilterStep(NamedTuple):
     """What :meth:`SafetyFilter.filter` decided at one sample."""
@@ -131,12 +135,14 @@ class SafetyFilter:
         box_route: certify with the box of commands first (default). False: every sample by the second route
             alone (one torque, Lemma 10; a linear program of 10-50 ms a sample on a 6-joint arm), e.g. to see what
             that route does in a loop: along the campaign's motions the box certifies every sample it can.
-        quick: try the quick path first (default False): the nominal command's own box with Lemma 2's bound
-            alone, which certifies the command as it is at most samples of a certified run and costs less than the
-            full search (§8.5). Each sample it decides is certified as any other, but it keeps commands that the
-            search would clip, and the loop can then reach states that no box certifies (recursive feasibility, not
-            proved either way: UR10 in docs/benchmarks.md, "Run v15"), so it is opt-in. Off with a declared
-            ``delay`` (its wider bounds would widen the next sample's start).
+        quick: try the quick path first (default None: on, but with a declared ``delay`` or ``check_drift``): the
+            box :math:`\\max(|a^*_{nom}|, \\kappa cA)` with Lemma 2's bound alone, which certifies the command as it is
+            at most samples of a certified run and costs less than the full search (§8.5). Each sample it decides is
+            certified as any other. It keeps commands that the search would clip, so the loop could reach states that
+            no box certifies (recursive feasibility, proved for neither): with the floor :math:`\\kappa` = 0.25 the
+            campaign saw that on no arm beyond the search's own (docs/benchmarks.md, "The layer's default"). True:
+            on (but with a ``delay``, whose next start its wider bounds would widen); False: off (the search, with
+            its shortcut).
         shortcut: before the search, try Lemma 2's bound alone on the box :math:`\\max(cA, |a^*_{nom}|)` (default
             True; §8.5). Where it certifies the command as it is, the command goes out and the search is skipped.
             Its box is at least the search's first and Lemma 2's bound at least the search's, so its interval is
@@ -146,11 +152,11 @@ class SafetyFilter:
             filter as in runs v13-v17). Off with a declared ``delay``, with ``quick`` and with ``check_drift``
             (Lemma 8's drift, computed for the interval's larger bound on :math:`|a|`, would prove fewer samples).
         quick_floor: with ``quick``, the quick path's box is :math:`\\max(|a^*_{nom}|, \\kappa cA)`, :math:`\\kappa` =
-            ``quick_floor`` in [0, 1] (default 0: the command's own box). A larger :math:`\\kappa` keeps a kept
-            command further from Theorem 1's limits, as the search's clip does, and clips more: on UR10 and kinova
-            (200 campaign trials each) 0.5 left no run with an uncertified sample (0 leaves UR10's trial 26 with
-            43) at a median tracking RMS of 1.74 and 4.91 times the barrier law's (0: 0.99 and 1.01; the search
-            alone: 10.4 and 17.7; docs/benchmarks.md). 1 is the search's shortcut.
+            ``quick_floor`` in [0, 1] (default None: :data:`QUICK_FLOOR`). A larger :math:`\\kappa` keeps a kept command
+            further from Theorem 1's limits, as the search's clip does, and clips more: on UR10 and kinova (200
+            campaign trials each) 0 left UR10's trial 26 with 43 uncertified samples, 0.25 and 0.5 none, at a median
+            tracking RMS of 1.00 and 1.58 (0.25) and 1.74 and 4.91 (0.5) times the barrier law's (the search alone:
+            10.4 and 17.7; docs/benchmarks.md). 1 is the search's shortcut.
         shortcut_backoff: after a sample where the shortcut does not decide, the search alone runs for this many
             samples (default 8): on an arm where Lemma 2's bound is rarely enough (SO-100's light wrist) the
             shortcut's interval would otherwise cost about a tenth of a step at every sample for nothing
@@ -170,10 +176,10 @@ class SafetyFilter:
         check_drift: bool = False,
         box_route: bool = True,
         drift: str = "constant",
-        quick: bool = False,
+        quick: bool | None = None,
         shortcut: bool = True,
         shortcut_backoff: int = 8,
-        quick_floor: float = 0.0,
+        quick_floor: float | None = None,
     ) -> None:
         if not (np.isfinite(control_period) and control_period > 0):
             raise ConfigError(f"control_period must be finite and > 0 s, got {control_period}")
@@ -194,7 +200,8 @@ class SafetyFilter:
         self.theta_center = self.plant_set.theta_center
         self.use_estimate = bool(use_estimate)
         self.box_route = bool(box_route)
-        self.quick = bool(quick) and self.delay == 0
+        # by default off with check_drift, as the shortcut: Lemma 8's proved drift grows with Lemma 2's larger bound
+        self.quick = (not check_drift if quick is None else bool(quick)) and self.delay == 0
         # the shortcut's interval (Lemma 2's) would also set a delayed run's next start, so it is off there too
         # off with check_drift too: Lemma 8's proved drift grows with the interval's bound on |a|, which is Lemma
         # 2's (larger) on the shortcut's samples, and would leave samples unproved that the search's interval proves
@@ -202,6 +209,7 @@ class SafetyFilter:
         if not (isinstance(shortcut_backoff, int) and shortcut_backoff >= 0):
             raise ConfigError(f"shortcut_backoff must be an integer >= 0 (samples), got {shortcut_backoff!r}")
         self.shortcut_backoff = shortcut_backoff
+        quick_floor = QUICK_FLOOR if quick_floor is None else quick_floor
         if not (isinstance(quick_floor, (int, float)) and 0.0 <= quick_floor <= 1.0):
             raise ConfigError(f"quick_floor must be in [0, 1] (a fraction of the search's box cA), got {quick_floor!r}")
         self.quick_floor = float(quick_floor)
