@@ -152,13 +152,13 @@ def law_and_runs() -> dict[str, float]:
     import time
 
     import pinocchio as pin
-    from perf import best_times, certified_motion, cycling_step, loop_states, robot, states
+    from perf import best_times, certified_motion, cycling_step, loop_states, robot, simulation_runs, states
 
     import pinbarrier as pb
     from pinbarrier.controllers import make_controller
 
     r = robot("panda")
-    half, certifiable, u = certified_motion(r)
+    half, _, u = certified_motion(r)
     xs = loop_states(r)
     b = pb.JointBounds.from_robot(r, margin=0.05)
     q, dq, z = xs[0][0], xs[0][1], np.zeros(r.nv)
@@ -172,11 +172,8 @@ def law_and_runs() -> dict[str, float]:
         5,
     )
     out = {"certified": t["certified"] / t["floor"], "barrier": t["barrier"] / t["floor"], "floor_us": 1e6 * t["floor"]}
-    runs = {
-        "certified": (certifiable, {"controller": "certified", "uncertainty": u, "bounds": half,
-                                    "plant": r.with_payload(u.payload_mass)}),
-        "barrier": (pb.SumOfSines.within(b, 0.8), {"controller": "barrier", "bounds": b, "plant": r.with_payload(1.0)}),
-    }  # fmt: skip
+    table = simulation_runs(r)  # perf.py's runs, their settings in one place
+    runs = {"certified": table["certified, a certified motion"], "barrier": table["barrier"]}
     for law, (desired, kw) in runs.items():
         pb.track(r, desired, duration=0.05, **kw)  # warm-up (the design is kept for the runs)
         best = np.inf

@@ -219,11 +219,32 @@ def control_step_table(calls: int, repeats: int) -> tuple[list[list[str]], dict[
     return rows, facts
 
 
-def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
-    r = robot("panda")
+def simulation_runs(r: pb.Robot) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """The simulation table's 10 s runs of ``r``: row name -> (desired motion, ``pb.track``'s keywords but the
+    duration). The certified law runs on its declared set (:func:`certified_set`), on a plant inside it (the set's
+    payload, centre box), along a motion its certificate accepts (the other laws' motion is too fast for the set:
+    its samples would take the second route, a linear program of milliseconds, and the certificate refuses it)."""
     bounds = pb.JointBounds.from_robot(r, margin=0.05)
     desired = pb.SumOfSines.within(bounds, 0.8)
     plant = r.with_payload(1.0)
+    half, certifiable, u = certified_motion(r)
+    cert = {"controller": "certified", "plant": r.with_payload(u.payload_mass), "uncertainty": u, "bounds": half}
+    return {
+        "slotine_li": (desired, {"controller": "slotine_li", "bounds": bounds, "plant": plant}),
+        "barrier": (desired, {"controller": "barrier", "bounds": bounds, "plant": plant}),
+        "certified, a certified motion": (certifiable, cert),
+        "certified, a certified motion, search alone": (certifiable, {**cert, "quick_path": False}),
+        # the same as the first, with the design computed in the run: the other rows reuse the design the warm-up
+        # computed (choose_design keeps the last ones in memory, as a campaign that certifies the same arm and set
+        # again does)
+        "certified, a certified motion, design not kept": (certifiable, cert),
+    }
+
+
+def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
+    r = robot("panda")
+    runs = simulation_runs(r)
+    bounds, plant = runs["barrier"][1]["bounds"], runs["barrier"][1]["plant"]
     duration, T, substeps = 10.0, 1e-3, 2
     rows, facts = [], {}
     # Pinocchio floor: the calls a period needs, nothing else
@@ -240,45 +261,24 @@ def simulation_table(repeats: int) -> tuple[list[list[str]], dict[str, float]]:
     facts["floor"] = T / per_period
     walls: dict[str, float] = {}
     messages: dict[str, str] = {}
-    # the certified law: its declared set (certified_set), on a plant inside it (the set's payload, centre box), along
-    # a motion its certificate accepts (this one is too fast for the set: its samples would take the second route,
-    # a linear program of milliseconds, and the certificate refuses it)
-    half, certifiable, u = certified_motion(r)
-    cert_plant = r.with_payload(u.payload_mass)
-    kwargs: dict[str, dict[str, Any]] = {
-        "slotine_li": {"plant": plant},
-        "barrier": {"plant": plant},
-        "certified, a certified motion": {
-            "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
-        },
-        # the same, with the design computed in the run: the other rows reuse the design the warm-up computed
-        # (choose_design keeps the last ones in memory, as a campaign that certifies the same arm and set again does)
-        "certified, a certified motion, search alone": {
-            "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable,
-            "quick_path": False,
-        },
-        "certified, a certified motion, design not kept": {
-            "controller": "certified", "plant": cert_plant, "uncertainty": u, "bounds": half, "desired": certifiable
-        },
-    }  # fmt: skip
 
-    def run(law: str, kw: dict[str, Any], seconds: float) -> Any:
+    def run(law: str, seconds: float) -> Any:
         if law.endswith("design not kept"):
             from pinbarrier.safety.design import clear_design_cache  # here: filter_step.py imports this file
 
             clear_design_cache()  # beside checkouts older than the design cache
-        kw = {"controller": law, "bounds": bounds, "desired": desired, **kw}
-        return pb.track(r, kw.pop("desired"), duration=seconds, **kw)
+        desired, kw = runs[law]
+        return pb.track(r, desired, duration=seconds, **kw)
 
-    for law, kw in kwargs.items():  # warm-up: imports, numba's kernel cache, first allocations
-        run(law, kw, 0.05)
+    for law in runs:  # warm-up: imports, numba's kernel cache, first allocations
+        run(law, 0.05)
     for _ in range(repeats):  # interleaved: a burst of load hits every candidate alike
-        for law, kw in kwargs.items():
+        for law in runs:
             t0 = time.perf_counter()
-            res = run(law, kw, duration)
+            res = run(law, duration)
             walls[law] = min(walls.get(law, np.inf), time.perf_counter() - t0)
             messages[law] = res.message
-    for law in kwargs:
+    for law in runs:
         speed = duration / walls[law]
         facts[law] = speed
         rows.append([law, f"**{speed:.1f}×**", f"{facts['floor']:.0f}×", messages[law][:40]])
