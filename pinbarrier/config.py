@@ -66,7 +66,9 @@ _TOP = {
     "quick_floor": float,
     "uncertainty": dict,
 }
-_GAINS: dict[str, Any] = {"kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool}
+_GAINS: dict[str, Any] = {
+    "kd": "vector", "lam": "vector", "gamma": "vector", "bandwidth": float, "adapt": bool, "consistent": bool,
+}  # fmt: skip
 _JOINT_KEYS = ("lower", "upper", "velocity", "velocity_lower", "velocity_upper")
 TRAJECTORIES = ("sine", "seed")
 

@@ -48,8 +48,9 @@ DQ_UPPER = (4.2, 4.93)
 BETA = 14.0
 LAMBDA = 2.01
 GAMMA_PRINTED = 30.0
-GAINS: dict[str, Any] = {"kd": BETA, "lam": LAMBDA, "gamma": GAMMA_PRINTED}
-"""β, Λ and Γ of Section 5, Γ read as the adaptation gain (see :data:`GAMMA_READINGS`)."""
+GAINS: dict[str, Any] = {"kd": BETA, "lam": LAMBDA, "gamma": GAMMA_PRINTED, "consistent": False}
+"""β, Λ and Γ of Section 5, Γ read as the adaptation gain (see :data:`GAMMA_READINGS`); the chapter's update is the
+box projection of eq. 43 alone, without the library's consistency step (:mod:`pinbarrier.consistency`)."""
 
 L1 = 0.24
 """Length of link 1 (m): the joint-2 origin in the bundled URDF."""
@@ -126,7 +127,8 @@ def parameter_box(robot: Robot) -> ParameterBox:
 
 def gains(robot: Robot, gamma_reading: str = "gain", **extra: Any) -> dict[str, Any]:
     """Keyword gains of the seed scenario for :func:`pinbarrier.track`."""
-    return {"kd": BETA, "lam": LAMBDA, "gamma": gamma(gamma_reading), "box": parameter_box(robot), **extra}
+    return {"kd": BETA, "lam": LAMBDA, "gamma": gamma(gamma_reading), "box": parameter_box(robot), "consistent": False,
+            **extra}  # fmt: skip
 
 
 def parameter_map(l1: float = L1) -> FloatArray:

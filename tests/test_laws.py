@@ -20,9 +20,11 @@ from pinbarrier.simulation import record_state
 ROBOTS = ("two_link", "ur5", "panda")
 LAWS = tuple(CONTROLLERS)
 RTOL = 1e-12
-RTOL_QP = 1e-8
-"""cbf_qp: OSQP (tolerance 1e-5) maps nominal torques equal to 1e-16 to filtered ones equal to ~1e-12
-(measured 2.3e-12 on a Panda state); the nominal torque itself is held to RTOL like every law."""
+RTOL_QP = 1e-6
+"""cbf_qp: OSQP (tolerance 1e-5) maps nominal torques equal to 1e-16 to filtered ones equal to ~1e-12 (measured
+2.3e-12 on a Panda state), and up to 2.6e-7 on UR5 along the path of the consistency-kept estimate (its estimate
+equal to 8e-16; the law and the reference share one solver, so each warm-starts from the other's last solution);
+the nominal torque itself is held to RTOL like every law."""
 
 
 def _rtol(law: str) -> float:

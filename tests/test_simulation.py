@@ -28,7 +28,7 @@ def test_sampled_and_continuous_agree_for_slotine_li(seed_setup: tuple) -> None:
         duration=1.0,
         controller="slotine_li",
         bounds=bounds,
-        gains={"kd": 14.0, "lam": 2.01, "gamma": 1.0},
+        gains={"kd": 14.0, "lam": 2.01, "gamma": 1.0, "consistent": False},  # the box alone in both modes
         q0=[0.3, -6.5],
         theta0=0.7 * robot.theta,
     )

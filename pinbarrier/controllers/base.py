@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import kernels
 from ..bounds import JointBounds
+from ..consistency import consistency_of, retract
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W
 from ..robot import Robot
@@ -130,6 +131,11 @@ class Controller(metaclass=_CompiledAtConstruction):
         theta0: initial estimate :math:`\\hat\\theta(0)`; default ``robot.theta``.
         box: projection box; default ``ParameterBox.around(theta0)``.
         adapt: False freezes :math:`\\hat\\theta` (pure computed-torque-like law).
+        consistent: after each sampled step, move every body whose estimate left the physically consistent set
+            (pseudo-inertia positive semidefinite) back toward ``theta0`` (:mod:`pinbarrier.consistency`; default
+            True): then :math:`\\hat M(q)` is a mass matrix at every :math:`q` (docs/theory.md §3). A body of
+            ``theta0`` that is not a rigid body is kept no less consistent than it started. False: the box alone
+            (continuous time, :meth:`compute`, uses the box alone).
     """
 
     name: ClassVar[str] = "controller"
@@ -159,6 +165,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         theta0: ArrayLike | None = None,
         box: ParameterBox | None = None,
         adapt: bool = True,
+        consistent: bool = True,
     ) -> None:
         self.robot = robot
         n, p = robot.nv, robot.n_parameters
@@ -174,6 +181,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         if gamma is None:
             gamma = normalized_adaptation_gain(robot, self.bounds, adaptation_rate)
         self.gamma = _gain_vector(gamma, p, "gamma")
+        given = theta0 is not None
         theta0 = robot.theta if theta0 is None else np.asarray(theta0, dtype=float)
         if theta0.shape != (p,):
             raise ShapeError(f"theta0 must have shape ({p},), got {theta0.shape}")
@@ -188,6 +196,11 @@ class Controller(metaclass=_CompiledAtConstruction):
         self.theta0 = theta0.copy()
         self._theta = theta0.copy()
         self.adapt = adapt
+        names = [str(robot.model.names[j]) for j in range(1, robot.model.njoints)]
+        # warned for a theta0 passed in: the URDF's own inertias were warned about when the robot was loaded
+        self.consistency = consistency_of(theta0, names, warn=given) if consistent else None
+        self.consistency_moves = 0
+        """Bodies moved back into the consistent set so far (each body at each sample counts once)."""
         self._out = np.zeros((6, n))  # rows V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R of the terms kernel
         self._rows = tuple(self._out)  # the same rows as views, made once (a view costs a call per sample)
         self._armature = np.array(robot.model.armature, dtype=float)  # D: known rotor inertia, not in Y (§3)
@@ -286,6 +299,8 @@ class Controller(metaclass=_CompiledAtConstruction):
             self._command(Y, self._theta.copy(), self._aux, qc)
             lo, up, theta = self.box.lower, self.box.upper, self._theta.copy()
             kernels.adapt(theta, Y, self._rows[W], np.zeros_like(theta), lo, up)
+            if self.consistency is not None:
+                retract(theta, lo, up, *self.consistency)
             kernels.adapt_rate(theta, Y, self._rows[W], self.gamma, lo, up, np.empty_like(theta))
         finally:
             self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
@@ -323,6 +338,8 @@ class Controller(metaclass=_CompiledAtConstruction):
             np.multiply(dt, self.gamma, out=self._dt_gamma)
             self._dt = dt
         kernels.adapt(self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper)
+        if self.consistency is not None:
+            self.consistency_moves += retract(self._theta, self.box.lower, self.box.upper, *self.consistency)
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
         """The five state/desired vectors as float64 arrays of shape (nv,). Plain float64 arrays pass

@@ -1,0 +1,222 @@
+r"""Physical consistency of the parameter estimate: every body's pseudo-inertia stays positive semidefinite
+(docs/theory.md §3, "A physically consistent estimate").
+
+A body's 10 parameters :math:`\theta_b = (m, mc, \bar I)` (Pinocchio's order, :math:`\bar I` about the body's
+origin) are those of a rigid body, some mass distribution, iff its pseudo-inertia
+
+.. math::
+   J(\theta_b) = \begin{pmatrix} \Sigma & mc \\ mc^T & m \end{pmatrix},\qquad
+   \Sigma = \tfrac12\mathrm{tr}(\bar I)\,\mathbb 1 - \bar I,
+
+is positive semidefinite (Wensing, Kim, Slotine 2017). :math:`J` is linear and one to one in :math:`\theta_b`, and
+the body's spatial inertia is a linear, order-keeping function of it, so a floor on every :math:`J(\hat\theta_b)`
+makes :math:`\hat M(q)` a mass matrix at every :math:`q` (docs/theory.md §3).
+
+The box projection of the adaptation (:class:`~pinbarrier.controllers.projection.ParameterBox`) does not keep
+:math:`J \succeq 0`: with an unknown payload the estimate leaves the set within tens of milliseconds on every arm
+measured (``benchmarks/consistency.py``). After each clipped Euler step, :func:`keep_consistent` takes every body
+whose :math:`J(\hat\theta_b) - \epsilon_bI` is not positive semidefinite and
+
+1. raises :math:`J`'s eigenvalues to :math:`\epsilon_b` (the nearest such :math:`J` in the Frobenius norm), then
+   clips the body's parameters to the box;
+2. if that left it below the floor, moves it along the segment to its initial estimate :math:`\theta_{0,b}` by
+   the least fraction :math:`t \in (0, 1]` that lifts it: :math:`J` is linear, so
+   :math:`J((1-t)\theta_b + t\theta_{0,b}) - \epsilon_bI = (1-t)(J(\theta_b) - \epsilon_bI) +
+   t(J(\theta_{0,b}) - \epsilon_bI)`, whose least eigenvalue is concave in :math:`t` and nonnegative at
+   :math:`t = 1`; a bisection finds the least such :math:`t` to 2^-53. Both ends are in the box, which is convex.
+
+:math:`\epsilon_b` = :data:`FLOOR` :math:`\lambda_{\min}(J(\theta_{0,b}))`: a body whose initial estimate is a
+proper rigid body keeps a positive definite :math:`J`; a massless body (:math:`J = 0`) or a point mass (rank 1)
+keeps a semidefinite one, to the rounding tolerance. A body whose initial estimate is not a rigid body (pybullet's
+xArm6 URDF has one whose inertia breaks the triangle inequality by 7 %) has :math:`\epsilon_b =
+\lambda_{\min}(J(\theta_{0,b})) < 0`: it is kept no less consistent than it started.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ConfigError, PinbarrierWarning
+from .kernels import jit
+
+FloatArray = NDArray[np.float64]
+
+FLOOR = 1e-3
+r""":math:`\epsilon_b / \lambda_{\min}(J(\theta_{0,b}))`: how far inside the cone a body with a positive definite
+initial pseudo-inertia is kept."""
+TOLERANCE = 1e-12
+"""Rounding allowance on the least eigenvalue, relative to the body's scale :math:`1 + \\mathrm{tr}\\,J(\\theta_0)`."""
+
+
+class Consistency(NamedTuple):
+    """What :func:`keep_consistent` needs: the anchor :math:`\\theta_0` and each body's floor and tolerance."""
+
+    theta0: FloatArray
+    """(10 nb,) the initial estimate, each body's pseudo-inertia positive semidefinite."""
+    eps: FloatArray
+    r"""(nb,) :math:`\epsilon_b`, the least eigenvalue each body's :math:`J` is kept at or above."""
+    tol: FloatArray
+    """(nb,) rounding allowance below :math:`\\epsilon_b`."""
+
+
+def pseudo_inertia(theta_b: ArrayLike) -> FloatArray:
+    """The 4×4 pseudo-inertia :math:`J` of one body's 10 parameters (Pinocchio's order)."""
+    p = np.ascontiguousarray(theta_b, dtype=np.float64)
+    if p.shape != (10,):
+        raise ConfigError(f"a body has 10 parameters, got shape {p.shape}")
+    out = np.empty((4, 4))
+    pseudo_into(p, 0, out)
+    return out
+
+
+def least_eigenvalues(theta: ArrayLike) -> FloatArray:
+    """Each body's least pseudo-inertia eigenvalue, :math:`\\lambda_{\\min}(J(\\theta_b))` (nb,)."""
+    th = np.ascontiguousarray(theta, dtype=np.float64)
+    return np.array([np.linalg.eigvalsh(pseudo_inertia(th[10 * b : 10 * b + 10]))[0] for b in range(th.size // 10)])
+
+
+def consistency_of(theta0: ArrayLike, body_names: list[str] | None = None, warn: bool = True) -> Consistency:
+    """The anchor and floors for an estimate that starts at ``theta0``. A body of ``theta0`` that is not a rigid body
+    itself (a URDF inertia that breaks the triangle inequality, a negative mass) gets its own least eigenvalue as
+    its floor: the estimate is kept no less consistent than it started (with a warning naming the body, if
+    ``warn``)."""
+    th = np.array(theta0, dtype=np.float64)
+    if th.ndim != 1 or th.size % 10:
+        raise ConfigError(f"theta0 must hold 10 parameters per body, got shape {th.shape}")
+    nb = th.size // 10
+    names = body_names if body_names is not None else [f"body {b}" for b in range(nb)]
+    eps, tol = np.empty(nb), np.empty(nb)
+    for b in range(nb):
+        J = pseudo_inertia(th[10 * b : 10 * b + 10])
+        lam = float(np.linalg.eigvalsh(J)[0])
+        tol[b] = TOLERANCE * (1.0 + abs(float(np.trace(J))))
+        eps[b] = FLOOR * lam if lam >= 0 else lam
+        if lam < -tol[b] and warn:
+            warnings.warn(
+                f"theta0 of {names[b]!r} is not a rigid body: its pseudo-inertia has the eigenvalue {lam:.3g} < 0 "
+                f"(mass {th[10 * b]:.4g} kg); the estimate is kept no less consistent than that. Give a physically "
+                "consistent theta0 (e.g. the URDF's, robot.theta) for a positive definite estimate",
+                PinbarrierWarning,
+                stacklevel=3,
+            )
+    return Consistency(th, eps, tol)
+
+
+def keep_consistent(theta: FloatArray, lower: FloatArray, upper: FloatArray, consistency: Consistency) -> int:
+    """In place: every body of ``theta`` (inside the box ``lower``, ``upper``) whose pseudo-inertia is below its
+    floor moved back into the consistent set and the box (:func:`retract`, the module docstring); the number of
+    bodies moved."""
+    return int(retract(theta, lower, upper, *consistency))
+
+
+# ---------------------------------------------------------------------- compiled
+@jit
+def pseudo_into(p, k, out):  # type: ignore[no-untyped-def]
+    """The pseudo-inertia of the parameters ``p[k:k+10]`` into ``out`` (4×4)."""
+    m, hx, hy, hz = p[k], p[k + 1], p[k + 2], p[k + 3]
+    ixx, ixy, iyy, ixz, iyz, izz = p[k + 4], p[k + 5], p[k + 6], p[k + 7], p[k + 8], p[k + 9]
+    half = 0.5 * (ixx + iyy + izz)
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3] = half - ixx, -ixy, -ixz, hx
+    out[1, 0], out[1, 1], out[1, 2], out[1, 3] = -ixy, half - iyy, -iyz, hy
+    out[2, 0], out[2, 1], out[2, 2], out[2, 3] = -ixz, -iyz, half - izz, hz
+    out[3, 0], out[3, 1], out[3, 2], out[3, 3] = hx, hy, hz, m
+
+
+@jit
+def _cholesky_ok(A):  # type: ignore[no-untyped-def]
+    """Whether the symmetric 4×4 ``A`` is positive definite (Cholesky's pivots all > 0; a sufficient test)."""
+    L = np.zeros((4, 4))
+    for j in range(4):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, 4):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return True
+
+
+@jit
+def _least(J, J0, t, eps):  # type: ignore[no-untyped-def]
+    r""":math:`\lambda_{\min}((1-t)J + tJ_0) - \epsilon`."""
+    return np.linalg.eigvalsh((1.0 - t) * J + t * J0)[0] - eps
+
+
+@jit
+def from_pseudo_into(J, p, k):  # type: ignore[no-untyped-def]
+    r"""The 10 parameters of the pseudo-inertia ``J`` into ``p[k:k+10]`` (:func:`pseudo_into`'s inverse:
+    :math:`\bar I = \mathrm{tr}(\Sigma)\mathbb 1 - \Sigma`)."""
+    tr = J[0, 0] + J[1, 1] + J[2, 2]
+    p[k], p[k + 1], p[k + 2], p[k + 3] = J[3, 3], J[0, 3], J[1, 3], J[2, 3]
+    p[k + 4], p[k + 5], p[k + 6] = tr - J[0, 0], -J[0, 1], tr - J[1, 1]
+    p[k + 7], p[k + 8], p[k + 9] = -J[0, 2], -J[1, 2], tr - J[2, 2]
+
+
+@jit
+def _inside(theta, k, eps, tol, J, A):  # type: ignore[no-untyped-def]
+    r"""Whether body ``k``'s pseudo-inertia (into ``J``) is at or above ``eps - tol``: Cholesky's test of
+    :math:`J - \epsilon I` first (a few dozen operations), the least eigenvalue where it fails."""
+    pseudo_into(theta, 10 * k, J)
+    for r in range(4):
+        for c in range(4):
+            A[r, c] = J[r, c]
+        A[r, r] -= eps
+    return _cholesky_ok(A) or _least(J, J, 0.0, eps) >= -tol
+
+
+@jit
+def retract(theta, lower, upper, theta0, eps, tol):  # type: ignore[no-untyped-def]
+    r""":func:`keep_consistent`, compiled. Per body whose pseudo-inertia is below its floor: the nearest pseudo-inertia
+    (Frobenius norm) with every eigenvalue at least :math:`\epsilon_b` (its eigenvalues raised), clipped to the box;
+    if that is still below the floor, the bisection toward :math:`\theta_0` from there. Returns the number of
+    bodies moved."""
+    nb = theta.shape[0] // 10
+    J, J0, A = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    moved = 0
+    for b in range(nb):
+        if _inside(theta, b, eps[b], tol[b], J, A):
+            continue
+        moved += 1
+        w, V = np.linalg.eigh(J)
+        for r in range(4):
+            for c in range(4):
+                x = 0.0
+                for m in range(4):
+                    x += V[r, m] * max(w[m], eps[b] + tol[b]) * V[c, m]
+                A[r, c] = x
+        from_pseudo_into(A, theta, 10 * b)
+        for k in range(10 * b, 10 * b + 10):
+            theta[k] = min(max(theta[k], lower[k]), upper[k])
+        if _inside(theta, b, eps[b], tol[b], J, A):
+            continue
+        pseudo_into(theta0, 10 * b, J0)
+        lo, hi = 0.0, 1.0  # the least eigenvalue is below the floor at lo and not at hi (concave in t)
+        for _ in range(53):  # to the last bit of t, so that equal inputs to 1e-16 give equal outputs
+            mid = 0.5 * (lo + hi)
+            if _least(J, J0, mid, eps[b]) >= -tol[b]:
+                hi = mid
+            else:
+                lo = mid
+        for k in range(10 * b, 10 * b + 10):
+            theta[k] = (1.0 - hi) * theta[k] + hi * theta0[k]
+    return moved
+
+
+__all__ = [
+    "FLOOR",
+    "TOLERANCE",
+    "Consistency",
+    "consistency_of",
+    "keep_consistent",
+    "least_eigenvalues",
+    "pseudo_inertia",
+]
