@@ -48,6 +48,8 @@ FloatArray = NDArray[np.float64]
 FLOOR = 1e-3
 r""":math:`\epsilon_b / \lambda_{\min}(J(\theta_{0,b}))`: how far inside the cone a body with a positive definite
 initial pseudo-inertia is kept."""
+CUTS = 8
+"""Half-space projections per body and sample before the bisection toward :math:`\theta_0` (the last resort)."""
 TOLERANCE = 1e-12
 """Rounding allowance on the least eigenvalue, relative to the body's scale :math:`1 + \\mathrm{tr}\\,J(\\theta_0)`."""
 
@@ -106,11 +108,13 @@ def consistency_of(theta0: ArrayLike, body_names: list[str] | None = None, warn:
     return Consistency(th, eps, tol)
 
 
-def keep_consistent(theta: FloatArray, lower: FloatArray, upper: FloatArray, consistency: Consistency) -> int:
+def keep_consistent(
+    theta: FloatArray, lower: FloatArray, upper: FloatArray, gamma: FloatArray, consistency: Consistency
+) -> int:
     """In place: every body of ``theta`` (inside the box ``lower``, ``upper``) whose pseudo-inertia is below its
-    floor moved back into the consistent set and the box (:func:`retract`, the module docstring); the number of
-    bodies moved."""
-    return int(retract(theta, lower, upper, *consistency))
+    floor moved back into the consistent set and the box, in the metric of the diagonal adaptation gain ``gamma``
+    (:func:`retract`, the module docstring); the number of bodies moved."""
+    return int(retract(theta, lower, upper, gamma, *consistency)[0])
 
 
 # ---------------------------------------------------------------------- compiled
@@ -174,41 +178,131 @@ def _inside(theta, k, eps, tol, J, A):  # type: ignore[no-untyped-def]
 
 
 @jit
-def retract(theta, lower, upper, theta0, eps, tol):  # type: ignore[no-untyped-def]
-    r""":func:`keep_consistent`, compiled. Per body whose pseudo-inertia is below its floor: the nearest pseudo-inertia
-    (Frobenius norm) with every eigenvalue at least :math:`\epsilon_b` (its eigenvalues raised), clipped to the box;
-    if that is still below the floor, the bisection toward :math:`\theta_0` from there. Returns the number of
-    bodies moved."""
+def _least_pair(J):  # type: ignore[no-untyped-def]
+    """The least eigenvalue of the symmetric 4×4 ``J`` and its unit eigenvector."""
+    w, V = np.linalg.eigh(J)
+    return w[0], V[:, 0].copy()
+
+
+@jit
+def cut_direction(v, a):  # type: ignore[no-untyped-def]
+    r"""Into ``a``: the gradient of :math:`v^TJ(\theta_b)v` in the 10 parameters (it is linear in them)."""
+    v0, v1, v2, v3 = v[0], v[1], v[2], v[3]
+    a[0], a[1], a[2], a[3] = v3 * v3, 2.0 * v0 * v3, 2.0 * v1 * v3, 2.0 * v2 * v3
+    a[4] = 0.5 * (-v0 * v0 + v1 * v1 + v2 * v2)  # Ixx: J00 = (-Ixx + Iyy + Izz)/2, J11, J22 = (Ixx - Iyy + Izz)/2, ...
+    a[5] = -2.0 * v0 * v1  # Ixy: J01 = -Ixy
+    a[6] = 0.5 * (v0 * v0 - v1 * v1 + v2 * v2)  # Iyy
+    a[7] = -2.0 * v0 * v2  # Ixz
+    a[8] = -2.0 * v1 * v2  # Iyz
+    a[9] = 0.5 * (v0 * v0 + v1 * v1 - v2 * v2)  # Izz
+
+
+@jit
+def cut(theta, k0, a, c, gamma, lower, upper):  # type: ignore[no-untyped-def]
+    r"""In place on ``theta[k0:k0+10]`` = :math:`x`: its projection, in the metric :math:`\Gamma^{-1}` (``gamma``
+    diagonal), onto :math:`\{a^T\theta \ge c\} \cap` the box: :math:`\theta(\mu) = \mathrm{clip}(x + \mu\Gamma a)`
+    with the least :math:`\mu \ge 0` such that :math:`a^T\theta(\mu) \ge c` (KKT; :math:`a^T\theta(\mu)` is
+    nondecreasing in :math:`\mu`), found by doubling and bisection. False if no :math:`\mu` reaches :math:`c` (the
+    box and the half-space do not meet along it); then ``theta`` is unchanged."""
+    x = theta[k0 : k0 + 10].copy()
+
+    def value(mu):  # type: ignore[no-untyped-def]
+        f = 0.0
+        for k in range(10):
+            i = k0 + k
+            f += a[k] * min(max(x[k] + mu * gamma[i] * a[k], lower[i]), upper[i])
+        return f
+
+    norm = 0.0
+    for k in range(10):
+        norm += gamma[k0 + k] * a[k] * a[k]
+    if not norm > 0.0:
+        return False
+    hi = max((c - value(0.0)) / norm, 0.0)  # the step without the box
+    for _ in range(60):
+        if value(hi) >= c:
+            break
+        hi = 2.0 * hi + 1e-300
+    else:
+        return False
+    lo = 0.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if value(mid) >= c:
+            hi = mid
+        else:
+            lo = mid
+    for k in range(10):
+        i = k0 + k
+        theta[i] = min(max(x[k] + hi * gamma[i] * a[k], lower[i]), upper[i])
+    return True
+
+
+@jit
+def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
+    r"""The least :math:`t \in [0, 1]` with :math:`\lambda_{\min}((1-t)J + tJ_0) \ge e = \epsilon - \mathrm{tol}`.
+    Where :math:`B = J_0 - eI \succ 0` (Cholesky :math:`B = LL^T`) it is :math:`t = -\mu/(1 - \mu)`,
+    :math:`\mu = \lambda_{\min}(L^{-1}(J - eI)L^{-T}) < 0`, since :math:`(1-t)A + tB \succeq 0 \iff
+    (1-t)\mu + t \ge 0`; checked, and else (a singular :math:`B`: a massless body, a point mass; or rounding) a
+    bisection, to the last bit of :math:`t` (53 halvings), on the concave least eigenvalue."""
+    A = J.copy()
+    B = J0.copy()
+    for r in range(4):  # the floor with its tolerance, as the check below and the bisection take it
+        A[r, r] -= eps - tol
+        B[r, r] -= eps - tol
+    if _cholesky_ok(B):
+        L = np.linalg.cholesky(B)
+        Li = np.linalg.inv(L)
+        mu = np.linalg.eigvalsh(Li @ A @ Li.T)[0]
+        if mu < 0.0:
+            t0 = min(1.0, -mu / (1.0 - mu))
+            for k in range(8):  # rounding: nudge up, by 1e-14 of the way to 1 and then 10 times more each try
+                t = t0 if k == 0 else min(1.0, t0 + (1.0 - t0) * 10.0 ** (k - 15))
+                if _least(J, J0, t, eps) >= -tol:
+                    return t
+    lo, hi = 0.0, 1.0  # the least eigenvalue is below the floor at lo and not at hi (concave in t)
+    for _ in range(53):  # to the last bit of t, so that equal inputs to 1e-16 give equal outputs
+        mid = 0.5 * (lo + hi)
+        if _least(J, J0, mid, eps) >= -tol:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@jit
+def retract(theta, lower, upper, gamma, theta0, eps, tol):  # type: ignore[no-untyped-def]
+    r""":func:`keep_consistent`, compiled. Per body whose pseudo-inertia is below its floor, up to :data:`CUTS` times:
+    the projection, in the adaptation's metric :math:`\Gamma^{-1}` (``gamma`` diagonal), onto the box intersected
+    with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b` of the least eigenvector :math:`v`
+    (:func:`cut`); if the body is still below its floor, the bisection toward :math:`\theta_0`. Returns the number
+    of bodies moved and of those the bisection moved."""
     nb = theta.shape[0] // 10
     J, J0, A = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
-    moved = 0
+    a = np.empty(10)
+    moved, bisected = 0, 0
     for b in range(nb):
         if _inside(theta, b, eps[b], tol[b], J, A):
             continue
         moved += 1
-        w, V = np.linalg.eigh(J)
-        for r in range(4):
-            for c in range(4):
-                x = 0.0
-                for m in range(4):
-                    x += V[r, m] * max(w[m], eps[b] + tol[b]) * V[c, m]
-                A[r, c] = x
-        from_pseudo_into(A, theta, 10 * b)
-        for k in range(10 * b, 10 * b + 10):
-            theta[k] = min(max(theta[k], lower[k]), upper[k])
-        if _inside(theta, b, eps[b], tol[b], J, A):
+        done = False
+        for _ in range(CUTS):
+            _, v = _least_pair(J)
+            cut_direction(v, a)
+            if not cut(theta, 10 * b, a, eps[b] + tol[b], gamma, lower, upper):
+                break
+            if _inside(theta, b, eps[b], tol[b], J, A):
+                done = True
+                break
+        if done:
             continue
+        bisected += 1
+        pseudo_into(theta, 10 * b, J)
         pseudo_into(theta0, 10 * b, J0)
-        lo, hi = 0.0, 1.0  # the least eigenvalue is below the floor at lo and not at hi (concave in t)
-        for _ in range(53):  # to the last bit of t, so that equal inputs to 1e-16 give equal outputs
-            mid = 0.5 * (lo + hi)
-            if _least(J, J0, mid, eps[b]) >= -tol[b]:
-                hi = mid
-            else:
-                lo = mid
+        hi = _toward(J, J0, eps[b], tol[b])
         for k in range(10 * b, 10 * b + 10):
             theta[k] = (1.0 - hi) * theta[k] + hi * theta0[k]
-    return moved
+    return moved, bisected
 
 
 __all__ = [

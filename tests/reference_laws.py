@@ -196,7 +196,7 @@ class ReferenceStep:
         if learns:
             self.theta_hat = np.clip(self.theta_hat - dt * c.gamma * (Y.T @ w), c.box.lower, c.box.upper)
             if c.consistency is not None:  # the library's own step (its math: tests/test_consistency.py)
-                keep_consistent(self.theta_hat, c.box.lower, c.box.upper, c.consistency)
+                keep_consistent(self.theta_hat, c.box.lower, c.box.upper, c.gamma, c.consistency)
             if c.name in ("barrier", "certified") and c.observer > 0:
                 self.d_hat = np.clip(self.d_hat - dt * c.gamma_d * w, -c.d_box, c.d_box)
         return tau

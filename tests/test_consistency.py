@@ -18,6 +18,7 @@ from test_chain import generated
 
 import pinbarrier as pb
 from pinbarrier.consistency import (
+    CUTS,
     FLOOR,
     consistency_of,
     from_pseudo_into,
@@ -56,24 +57,56 @@ def unpseudo(J: np.ndarray) -> np.ndarray:
                      inertia[2, 2]])  # fmt: skip
 
 
-def restated(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, cons: Any) -> np.ndarray:
-    """The consistency step of the module docstring, per body with numpy: below its floor, a body's eigenvalues are
-    raised to it, it is clipped to the box, and bisected toward theta0 if that is still below."""
+def projected(
+    x: np.ndarray, a: np.ndarray, c: float, g: np.ndarray, lo: np.ndarray, up: np.ndarray
+) -> np.ndarray | None:
+    """The projection of x (in the box) in the metric 1/g onto {a.theta >= c} and the box, by the KKT conditions
+    solved exactly: theta(mu) = clip(x + mu g a) is piecewise linear in mu; walk its breakpoints to where a.theta
+    reaches c. None if it never does."""
+    d = g * a
+    bound = np.where(d > 0, up, lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stops = np.where(d != 0, (bound - x) / d, np.inf)
+    mu = 0.0
+    for nxt in sorted({*stops[np.isfinite(stops)].tolist(), np.inf}):
+        free = (stops > mu) & (d != 0)
+        slope = float(a[free] @ d[free])
+        f = float(a @ np.clip(x + mu * d, lo, up))
+        if f >= c:
+            return np.clip(x + mu * d, lo, up)
+        if slope > 0 and f + slope * (nxt - mu) >= c:
+            return np.clip(x + (mu + (c - f) / slope) * d, lo, up)
+        mu = nxt
+        if not np.isfinite(mu):
+            return None
+    return None
+
+
+def restated(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, gamma: np.ndarray, cons: Any) -> np.ndarray:
+    """The consistency step of the module docstring, per body with numpy: below its floor, up to CUTS projections
+    (metric 1/gamma) onto the box and the half-space of the least eigenvector, then the bisection toward theta0 if
+    the body is still below."""
     theta = theta.copy()
     for b in range(theta.size // 10):
         sl, eps, tol = slice(10 * b, 10 * b + 10), cons.eps[b], cons.tol[b]
         if np.linalg.eigvalsh(pseudo(theta[sl]))[0] - eps >= -tol:
             continue
-        w, V = np.linalg.eigh(pseudo(theta[sl]))
-        theta[sl] = np.clip(unpseudo(V @ np.diag(np.maximum(w, eps + tol)) @ V.T), lower[sl], upper[sl])
-        J, J0 = pseudo(theta[sl]), pseudo(cons.theta0[sl])
-        if np.linalg.eigvalsh(J)[0] - eps >= -tol:
-            continue
-        lo, hi = 0.0, 1.0
-        for _ in range(53):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if np.linalg.eigvalsh((1 - mid) * J + mid * J0)[0] - eps >= -tol else (mid, hi)
-        theta[sl] = (1 - hi) * theta[sl] + hi * cons.theta0[sl]
+        for _ in range(CUTS):
+            v = np.linalg.eigh(pseudo(theta[sl]))[1][:, 0]
+            a = np.array([pseudo(e) for e in np.eye(10)]) @ v @ v  # d(v^T J v)/d theta: J is linear in theta
+            new = projected(theta[sl], a, eps + tol, gamma[sl], lower[sl], upper[sl])
+            if new is None:
+                break
+            theta[sl] = new
+            if np.linalg.eigvalsh(pseudo(theta[sl]))[0] - eps >= -tol:
+                break
+        if np.linalg.eigvalsh(pseudo(theta[sl]))[0] - eps < -tol:
+            J, J0 = pseudo(theta[sl]), pseudo(cons.theta0[sl])
+            lo, hi = 0.0, 1.0
+            for _ in range(53):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if np.linalg.eigvalsh((1 - mid) * J + mid * J0)[0] - eps >= -tol else (mid, hi)
+            theta[sl] = (1 - hi) * theta[sl] + hi * cons.theta0[sl]
     return theta
 
 
@@ -110,7 +143,8 @@ def test_the_step_keeps_the_box_and_the_floor_and_leaves_consistent_bodies(seed:
     theta = np.clip(theta0 + spread * rng.normal(size=theta0.size) * (0.1 + np.abs(theta0)), box.lower, box.upper)
     before = theta.copy()
     lam_before = least_eigenvalues(before)
-    moved = keep_consistent(theta, box.lower, box.upper, cons)
+    gamma = np.exp(rng.uniform(-8, 2, theta.size))  # a diagonal adaptation gain of widely spread entries
+    moved = keep_consistent(theta, box.lower, box.upper, gamma, cons)
     assert box.contains(theta)
     lam = least_eigenvalues(theta)
     assert (lam >= cons.eps - 2 * cons.tol).all(), (lam, cons.eps)
@@ -118,7 +152,7 @@ def test_the_step_keeps_the_box_and_the_floor_and_leaves_consistent_bodies(seed:
     for b in np.flatnonzero(inside):
         np.testing.assert_array_equal(theta[10 * b : 10 * b + 10], before[10 * b : 10 * b + 10])
     assert moved >= int((lam_before < cons.eps - cons.tol).sum())
-    np.testing.assert_allclose(theta, restated(before, box.lower, box.upper, cons), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(theta, restated(before, box.lower, box.upper, gamma, cons), rtol=1e-9, atol=1e-12)
 
 
 def test_floor_is_a_fraction_of_the_initial_least_eigenvalue() -> None:
@@ -141,7 +175,7 @@ def test_an_inconsistent_initial_estimate_is_named_and_kept_no_worse() -> None:
     assert law.consistency is not None and law.consistency.eps[1] == lam0[1] < 0
     theta = theta0 + np.random.default_rng(2).normal(size=theta0.size)
     theta = np.clip(theta, box.lower, box.upper)
-    keep_consistent(theta, box.lower, box.upper, law.consistency)
+    keep_consistent(theta, box.lower, box.upper, law.gamma, law.consistency)
     assert (least_eigenvalues(theta) >= law.consistency.eps - 2 * law.consistency.tol).all()
     assert make_controller("slotine_li", robot, theta0=theta0, box=box, consistent=False).consistency is None
 

@@ -14,7 +14,7 @@ from scipy.special import expit
 
 import pinbarrier as pb
 from pinbarrier import seed
-from pinbarrier.consistency import consistency_of, keep_consistent
+from pinbarrier.consistency import CUTS, consistency_of, keep_consistent
 from pinbarrier.controllers.projection import ParameterBox
 from pinbarrier.kernels import DDQ_R, DQ_R, FB, W
 
@@ -22,7 +22,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "theory.md"
 NUMPY = {
     "log": np.log, "sqrt": np.sqrt, "tanh": np.tanh, "where": np.where, "minimum": np.minimum,
     "maximum": np.maximum, "clip": np.clip, "S": expit, "max": np.max, "min": min, "eigh": np.linalg.eigh,
-    "eigvalsh": np.linalg.eigvalsh, "diag": np.diag,
+    "eigvalsh": np.linalg.eigvalsh, "array": np.array,
 }  # fmt: skip
 
 
@@ -151,7 +151,7 @@ def check_adaptation() -> None:
         cons, lo, up = ctrl.consistency, ctrl.box.lower, ctrl.box.upper
         ns = run(
             "adaptation", theta=theta, T=2e-3, Gamma=ctrl.gamma, Y=terms.Y, w=terms.adapt_signal, lower=lo, upper=up,
-            consistent=lambda th, lo=lo, up=up, cons=cons: (keep_consistent(th, lo, up, cons), th)[1],  # check_consistency
+            consistent=lambda th, lo=lo, up=up, g=ctrl.gamma, cons=cons: (keep_consistent(th, lo, up, g, cons), th)[1],  # check_consistency
         )  # fmt: skip
         np.testing.assert_allclose(ctrl.theta_hat, ns["theta_next"], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(rate, ns["theta_rate"], rtol=1e-10, atol=1e-15)
@@ -160,7 +160,7 @@ def check_adaptation() -> None:
 def check_consistency() -> None:
     """The page's step against the compiled one, on estimates of the Panda (with a box wide enough that bodies leave
     the consistent set) and of random rigid bodies with a massless one (test_consistency's)."""
-    from test_consistency import pseudo, rigid_body, unpseudo
+    from test_consistency import projected, pseudo, rigid_body
 
     rng = np.random.default_rng(8)
     for k in range(30):
@@ -171,10 +171,11 @@ def check_consistency() -> None:
         )
         cons, box = consistency_of(theta0), ParameterBox.around(theta0)
         theta = np.clip(theta0 + rng.normal(size=theta0.size) * (0.1 + np.abs(theta0)), box.lower, box.upper)
+        gamma = np.exp(rng.uniform(-8, 2, theta.size))
         ns = run("consistency", theta=theta, eps=cons.eps, tol=cons.tol, lower=box.lower, upper=box.upper,
-                 theta0=theta0, pseudo=pseudo, unpseudo=unpseudo)  # fmt: skip
+                 gamma=gamma, theta0=theta0, pseudo=pseudo, cuts=CUTS, eye=np.eye, projected=projected)  # fmt: skip
         mine = theta.copy()
-        keep_consistent(mine, box.lower, box.upper, cons)
+        keep_consistent(mine, box.lower, box.upper, gamma, cons)
         np.testing.assert_allclose(mine, ns["theta"], rtol=1e-9, atol=1e-12)
 
 

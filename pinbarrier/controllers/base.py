@@ -201,6 +201,8 @@ class Controller(metaclass=_CompiledAtConstruction):
         self.consistency = consistency_of(theta0, names, warn=given) if consistent else None
         self.consistency_moves = 0
         """Bodies moved back into the consistent set so far (each body at each sample counts once)."""
+        self.consistency_bisections = 0
+        """Of those, the moves that took the bisection toward ``theta0`` (the cuts did not lift the body)."""
         self._out = np.zeros((6, n))  # rows V_PLUS, V_MINUS, DDQ_R, FB, W, DQ_R of the terms kernel
         self._rows = tuple(self._out)  # the same rows as views, made once (a view costs a call per sample)
         self._armature = np.array(robot.model.armature, dtype=float)  # D: known rotor inertia, not in Y (§3)
@@ -300,7 +302,7 @@ class Controller(metaclass=_CompiledAtConstruction):
             lo, up, theta = self.box.lower, self.box.upper, self._theta.copy()
             kernels.adapt(theta, Y, self._rows[W], np.zeros_like(theta), lo, up)
             if self.consistency is not None:
-                retract(theta, lo, up, *self.consistency)
+                retract(theta, lo, up, self.gamma, *self.consistency)
             kernels.adapt_rate(theta, Y, self._rows[W], self.gamma, lo, up, np.empty_like(theta))
         finally:
             self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
@@ -339,7 +341,9 @@ class Controller(metaclass=_CompiledAtConstruction):
             self._dt = dt
         kernels.adapt(self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper)
         if self.consistency is not None:
-            self.consistency_moves += retract(self._theta, self.box.lower, self.box.upper, *self.consistency)
+            moved, bisected = retract(self._theta, self.box.lower, self.box.upper, self.gamma, *self.consistency)
+            self.consistency_moves += moved
+            self.consistency_bisections += bisected
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
         """The five state/desired vectors as float64 arrays of shape (nv,). Plain float64 arrays pass
