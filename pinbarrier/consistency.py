@@ -17,13 +17,18 @@ The box projection of the adaptation (:class:`~pinbarrier.controllers.projection
 measured (``benchmarks/consistency.py``). After each clipped Euler step, :func:`keep_consistent` takes every body
 whose :math:`J(\hat\theta_b) - \epsilon_bI` is not positive semidefinite and
 
-1. raises :math:`J`'s eigenvalues to :math:`\epsilon_b` (the nearest such :math:`J` in the Frobenius norm), then
-   clips the body's parameters to the box;
-2. if that left it below the floor, moves it along the segment to its initial estimate :math:`\theta_{0,b}` by
+1. up to :data:`CUTS` times, projects it in the adaptation's own metric :math:`\Gamma^{-1}` (:math:`\Gamma`
+   diagonal) onto the box intersected with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b`,
+   :math:`v` the least eigenvector of :math:`J`: :math:`\theta(\mu) = \mathrm{clip}(x + \mu\Gamma a)`, :math:`a`
+   the gradient of :math:`v^TJv` (linear in :math:`\theta_b`), with the least :math:`\mu \ge 0` that reaches the
+   plane (the KKT conditions). Each such set contains every consistent point of the box, so these steps bring the
+   estimate no farther, in that metric, from a true :math:`\theta` that is consistent with margin and in the box
+   (docs/theory.md §5.1, Proposition C);
+2. if the body is still below its floor, moves it along the segment to its initial estimate :math:`\theta_{0,b}` by
    the least fraction :math:`t \in (0, 1]` that lifts it: :math:`J` is linear, so
-   :math:`J((1-t)\theta_b + t\theta_{0,b}) - \epsilon_bI = (1-t)(J(\theta_b) - \epsilon_bI) +
-   t(J(\theta_{0,b}) - \epsilon_bI)`, whose least eigenvalue is concave in :math:`t` and nonnegative at
-   :math:`t = 1`; a bisection finds the least such :math:`t` to 2^-53. Both ends are in the box, which is convex.
+   :math:`(1-t)(J(\theta_b) - \epsilon_bI) + t(J(\theta_{0,b}) - \epsilon_bI)` has a least eigenvalue concave in
+   :math:`t` and nonnegative at :math:`t = 1` (closed form by a Cholesky factor, or a bisection). Both ends are in
+   the box, which is convex.
 
 :math:`\epsilon_b` = :data:`FLOOR` :math:`\lambda_{\min}(J(\theta_{0,b}))`: a body whose initial estimate is a
 proper rigid body keeps a positive definite :math:`J`; a massless body (:math:`J = 0`) or a point mass (rank 1)

@@ -223,3 +223,29 @@ def test_the_config_takes_the_consistency_gain(tmp_path: Any) -> None:
     path.write_text('[gains]\nconsistent = "no"\n')
     with pytest.raises(pb.ConfigError, match="consistent"):
         load_config(path)
+
+
+def test_cuts_never_move_the_estimate_away_from_a_consistent_truth() -> None:
+    """Proposition C (iii): for a true theta* in the box, every body a proper rigid body above its floor, the step
+    brings no estimate farther from theta* in the metric 1/gamma, unless it took the bisection toward theta0. Over
+    300 random draws of small steps out of the set (an adaptation step's size), most decided by the cuts alone."""
+    from pinbarrier.consistency import retract
+
+    checked = 0
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        nb = 1 + seed % 3
+        theta0 = np.concatenate([rigid_body(rng) for _ in range(nb)])
+        cons, box = consistency_of(theta0), ParameterBox.around(theta0)
+        truth = np.concatenate([rigid_body(rng) for _ in range(nb)])
+        if not (box.contains(truth) and (least_eigenvalues(truth) >= cons.eps + cons.tol).all()):
+            continue  # outside the proposition's hypothesis (a thin body below theta0's floor)
+        gamma = np.exp(rng.uniform(-6, 1, theta0.size))
+        step = rng.uniform(0.005, 0.05) * rng.normal(size=theta0.size) * (0.1 + np.abs(theta0))
+        theta = np.clip(theta0 + step, box.lower, box.upper)
+        before = float(((theta - truth) ** 2 / gamma).sum())
+        moved, bisected = retract(theta, box.lower, box.upper, gamma, *cons)
+        if moved and not bisected:
+            checked += 1
+            assert float(((theta - truth) ** 2 / gamma).sum()) <= before * (1 + 1e-9) + 1e-18
+    assert checked >= 100, checked  # the cuts decided often enough for the check to mean something
