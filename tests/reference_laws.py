@@ -194,7 +194,10 @@ class ReferenceStep:
         c = self.c
         tau, Y, w, learns = self.torque(q, dq, q_d, dq_d, ddq_d, self.theta_hat)
         if learns:
-            self.theta_hat = np.clip(self.theta_hat - dt * c.gamma * (Y.T @ w), c.box.lower, c.box.upper)
+            # Y^T w summed row by row as the kernel sums it: the consistency step after it resolves eigenvectors, which
+            # would carry a different rounding of this sum into the estimate (seen: 1.2e-12 of the torque on the Panda)
+            grad = np.array([sum(w[i] * Y[i, j] for i in range(Y.shape[0])) for j in range(Y.shape[1])])
+            self.theta_hat = np.clip(self.theta_hat - dt * c.gamma * grad, c.box.lower, c.box.upper)
             if c.consistency is not None:  # the library's own step (its math: tests/test_consistency.py)
                 keep_consistent(self.theta_hat, c.box.lower, c.box.upper, c.gamma, c.consistency)
             if c.name in ("barrier", "certified") and c.observer > 0:

@@ -224,7 +224,8 @@ class Controller(metaclass=_CompiledAtConstruction):
         self._theta = v
 
     def reset(self, theta0: ArrayLike | None = None) -> None:
-        """Start again from ``theta0`` (default: the constructor's)."""
+        """Start again from ``theta0`` (default: the constructor's; the consistency step keeps moving bodies back
+        toward the constructor's, which it checked)."""
         self.theta_hat = self.theta0 if theta0 is None else theta0
 
     # ------------------------------------------------------------------ what a law defines
