@@ -14,8 +14,9 @@ makes :math:`\hat M(q)` a mass matrix at every :math:`q` (docs/theory.md §3).
 
 The box projection of the adaptation (:class:`~pinbarrier.controllers.projection.ParameterBox`) does not keep
 :math:`J \succeq 0`: with an unknown payload the estimate leaves the set within tens of milliseconds on every arm
-measured (``benchmarks/consistency.py``). After each clipped Euler step, :func:`keep_consistent` takes every body
-whose :math:`J(\hat\theta_b) - \epsilon_bI` is not positive semidefinite and
+measured (``benchmarks/consistency.py``). With ``Controller(consistent=True)`` (opt-in), after each clipped Euler
+step :func:`keep_consistent` takes every body whose :math:`J(\hat\theta_b) - \epsilon_bI` is not positive
+semidefinite and
 
 1. up to :data:`CUTS` times, projects it in the adaptation's own metric :math:`\Gamma^{-1}` (:math:`\Gamma`
    diagonal) onto the box intersected with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b`,

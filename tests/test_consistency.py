@@ -170,14 +170,14 @@ def test_an_inconsistent_initial_estimate_is_named_and_kept_no_worse() -> None:
     theta0[10] = -1.0  # a negative mass on the second body
     box = ParameterBox.around(theta0)
     with pytest.warns(pb.PinbarrierWarning, match=r"'joint2'.*not a rigid body.*mass -1 kg"):
-        law = make_controller("slotine_li", robot, theta0=theta0, box=box)
+        law = make_controller("slotine_li", robot, theta0=theta0, box=box, consistent=True)
     lam0 = least_eigenvalues(theta0)
     assert law.consistency is not None and law.consistency.eps[1] == lam0[1] < 0
     theta = theta0 + np.random.default_rng(2).normal(size=theta0.size)
     theta = np.clip(theta, box.lower, box.upper)
     keep_consistent(theta, box.lower, box.upper, law.gamma, law.consistency)
     assert (least_eigenvalues(theta) >= law.consistency.eps - 2 * law.consistency.tol).all()
-    assert make_controller("slotine_li", robot, theta0=theta0, box=box, consistent=False).consistency is None
+    assert make_controller("slotine_li", robot, theta0=theta0, box=box).consistency is None  # off by default
 
 
 def mass_matrix_of(robot: pb.Robot, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -191,9 +191,9 @@ def mass_matrix_of(robot: pb.Robot, q: np.ndarray, theta: np.ndarray) -> np.ndar
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "xarm7", "generated"])
 @pytest.mark.parametrize("law", ["barrier", "slotine_li"])
 def test_adaptive_runs_keep_every_estimate_consistent(name: str, law: str) -> None:
-    """A 1 s run with an unknown payload of 30 % of the moving mass: with the box alone, some sample's estimate has
-    a body with a negative pseudo-inertia eigenvalue (the defect this fixes); with the consistency step (the
-    default), none, and the estimate's mass matrix is positive definite at the run's states."""
+    """A 1 s run with an unknown payload of 30 % of the moving mass: with the box alone (the default), some sample's
+    estimate has a body with a negative pseudo-inertia eigenvalue; with the consistency step (opt-in), none, and the
+    estimate's mass matrix is positive definite at the run's states."""
     robot = generated(5, 5) if name == "generated" else load_robot(name)
     b = pb.JointBounds.from_robot(robot, margin=0.05)
     des = pb.SumOfSines.within(b, 0.8, 0.6)

@@ -140,7 +140,7 @@ def check_barrier_torque() -> None:
 
 def check_adaptation() -> None:
     robot = load_robot("panda")
-    ctrl = pb.make_controller("slotine_li", robot, gamma=3.0)
+    ctrl = pb.make_controller("slotine_li", robot, gamma=3.0, consistent=True)  # the opt-in step too (§5.1)
     rng = np.random.default_rng(4)
     for _ in range(5):
         x = _inside(ctrl.bounds, rng, robot.nv)

@@ -132,8 +132,10 @@ class Controller(metaclass=_CompiledAtConstruction):
         box: projection box; default ``ParameterBox.around(theta0)``.
         adapt: False freezes :math:`\\hat\\theta` (pure computed-torque-like law).
         consistent: after each sampled step, move every body whose estimate left the physically consistent set
-            (pseudo-inertia positive semidefinite) back toward ``theta0`` (:mod:`pinbarrier.consistency`; default
-            True): then :math:`\\hat M(q)` is a mass matrix at every :math:`q` (docs/theory.md §3). A body of
+            (pseudo-inertia positive semidefinite) back into it, in the adaptation's metric
+            (:mod:`pinbarrier.consistency`; default False, opt-in: where bodies leave the set every sample, as with an
+            unknown payload, the step costs 1.4-4x the barrier law's step, docs/benchmarks.md): then
+            :math:`\\hat M(q)` is a mass matrix at every :math:`q` (docs/theory.md §5.1). A body of
             ``theta0`` that is not a rigid body is kept no less consistent than it started. False: the box alone
             (continuous time, :meth:`compute`, uses the box alone).
     """
@@ -165,7 +167,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         theta0: ArrayLike | None = None,
         box: ParameterBox | None = None,
         adapt: bool = True,
-        consistent: bool = True,
+        consistent: bool = False,
     ) -> None:
         self.robot = robot
         n, p = robot.nv, robot.n_parameters
