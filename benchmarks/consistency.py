@@ -58,7 +58,7 @@ def row(name: str, law: str, frac: float, duration: float) -> str:
         lam = np.array([least_eigenvalues(th) for th in res.theta_hat[::10]])
         e = res.q - res.q_des
         out[consistent] = (res, ctrl, float(np.sqrt((e**2).mean())), float((lam < -1e-9).any(axis=1).mean()))
-    (res_off, law_off, rms_off, bad_off), (res_on, law_on, rms_on, bad_on) = out[False], out[True]
+    (res_off, _, rms_off, bad_off), (res_on, law_on, rms_on, bad_on) = out[False], out[True]
     # the same states for both laws' timing: the box alone's run
     t_on, t_off = [], []
     for _ in range(2):

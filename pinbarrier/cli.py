@@ -39,7 +39,7 @@ from .controllers import CONTROLLERS
 from .errors import ConfigError, NotCertifiedError, PinbarrierError
 from .results import TrackingResult
 from .robot import Robot
-from .safety.cli import EXIT_NOT_CERTIFIED
+from .safety.cli import EXIT_NOT_CERTIFIED, add_quick_path_arguments
 
 EXIT_OK, EXIT_INPUT, EXIT_STOPPED, EXIT_CROSSED = 0, 2, 3, 5  # 4: EXIT_NOT_CERTIFIED (safety.cli)
 
@@ -259,15 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
-    p.add_argument(
-        "--quick-path", action=argparse.BooleanOptionalAction, default=None,
-        help="with an [uncertainty] table: whether the filter tries its quick path first (default on; "
-        "--no-quick-path: the search alone; docs/theory.md §8.5)",
-    )  # fmt: skip
-    p.add_argument(
-        "--quick-floor", type=float, metavar="KAPPA",
-        help="the quick path's box floor in [0, 1] (default 0.25; 0: the command's own box; §8.5)",
-    )  # fmt: skip
+    add_quick_path_arguments(p, "with an [uncertainty] table: ")
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")
     p.add_argument("--html", type=Path, metavar="RUN.html", help="write a standalone HTML replay")

@@ -1,5 +1,5 @@
 r"""Physical consistency of the parameter estimate: every body's pseudo-inertia stays positive semidefinite
-(docs/theory.md §3, "A physically consistent estimate").
+(docs/theory.md §5.1, "A physically consistent estimate").
 
 A body's 10 parameters :math:`\theta_b = (m, mc, \bar I)` (Pinocchio's order, :math:`\bar I` about the body's
 origin) are those of a rigid body, some mass distribution, iff its pseudo-inertia
@@ -10,7 +10,7 @@ origin) are those of a rigid body, some mass distribution, iff its pseudo-inerti
 
 is positive semidefinite (Wensing, Kim, Slotine 2017). :math:`J` is linear and one to one in :math:`\theta_b`, and
 the body's spatial inertia is a linear, order-keeping function of it, so a floor on every :math:`J(\hat\theta_b)`
-makes :math:`\hat M(q)` a mass matrix at every :math:`q` (docs/theory.md §3).
+makes :math:`\hat M(q)` a mass matrix at every :math:`q` (docs/theory.md §5.1, Proposition C).
 
 The box projection of the adaptation (:class:`~pinbarrier.controllers.projection.ParameterBox`) does not keep
 :math:`J \succeq 0`: with an unknown payload the estimate leaves the set within tens of milliseconds on every arm
@@ -137,9 +137,10 @@ def pseudo_into(p, k, out):  # type: ignore[no-untyped-def]
 
 
 @jit
-def _cholesky_ok(A):  # type: ignore[no-untyped-def]
-    """Whether the symmetric 4×4 ``A`` is positive definite (Cholesky's pivots all > 0; a sufficient test)."""
-    L = np.zeros((4, 4))
+def _cholesky_into(A, L):  # type: ignore[no-untyped-def]
+    """Whether the symmetric 4×4 ``A`` is positive definite (Cholesky's pivots all > 0; a sufficient test), its
+    factor into ``L`` where it is."""
+    L[:] = 0.0
     for j in range(4):
         d = A[j, j]
         for k in range(j):
@@ -159,35 +160,6 @@ def _cholesky_ok(A):  # type: ignore[no-untyped-def]
 def _least(J, J0, t, eps):  # type: ignore[no-untyped-def]
     r""":math:`\lambda_{\min}((1-t)J + tJ_0) - \epsilon`."""
     return np.linalg.eigvalsh((1.0 - t) * J + t * J0)[0] - eps
-
-
-@jit
-def from_pseudo_into(J, p, k):  # type: ignore[no-untyped-def]
-    r"""The 10 parameters of the pseudo-inertia ``J`` into ``p[k:k+10]`` (:func:`pseudo_into`'s inverse:
-    :math:`\bar I = \mathrm{tr}(\Sigma)\mathbb 1 - \Sigma`)."""
-    tr = J[0, 0] + J[1, 1] + J[2, 2]
-    p[k], p[k + 1], p[k + 2], p[k + 3] = J[3, 3], J[0, 3], J[1, 3], J[2, 3]
-    p[k + 4], p[k + 5], p[k + 6] = tr - J[0, 0], -J[0, 1], tr - J[1, 1]
-    p[k + 7], p[k + 8], p[k + 9] = -J[0, 2], -J[1, 2], tr - J[2, 2]
-
-
-@jit
-def _inside(theta, k, eps, tol, J, A):  # type: ignore[no-untyped-def]
-    r"""Whether body ``k``'s pseudo-inertia (into ``J``) is at or above ``eps - tol``: Cholesky's test of
-    :math:`J - \epsilon I` first (a few dozen operations), the least eigenvalue where it fails."""
-    pseudo_into(theta, 10 * k, J)
-    for r in range(4):
-        for c in range(4):
-            A[r, c] = J[r, c]
-        A[r, r] -= eps
-    return _cholesky_ok(A) or _least(J, J, 0.0, eps) >= -tol
-
-
-@jit
-def _least_pair(J):  # type: ignore[no-untyped-def]
-    """The least eigenvalue of the symmetric 4×4 ``J`` and its unit eigenvector."""
-    w, V = np.linalg.eigh(J)
-    return w[0], V[:, 0].copy()
 
 
 @jit
@@ -256,9 +228,9 @@ def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
     for r in range(4):  # the floor with its tolerance, as the check below and the bisection take it
         A[r, r] -= eps - tol
         B[r, r] -= eps - tol
-    if _cholesky_ok(B):
-        L = np.linalg.cholesky(B)
-        Li = np.linalg.inv(L)
+    L = np.empty((4, 4))
+    if _cholesky_into(B, L):  # the test; LAPACK's factor below, whose rounding run v22's rows carry
+        Li = np.linalg.inv(np.linalg.cholesky(B))
         mu = np.linalg.eigvalsh(Li @ A @ Li.T)[0]
         if mu < 0.0:
             t0 = min(1.0, -mu / (1.0 - mu))
@@ -284,26 +256,35 @@ def retract(theta, lower, upper, gamma, theta0, eps, tol):  # type: ignore[no-un
     (:func:`cut`); if the body is still below its floor, the bisection toward :math:`\theta_0`. Returns the number
     of bodies moved and of those the bisection moved."""
     nb = theta.shape[0] // 10
-    J, J0, A = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    J, J0, A, L = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
     a = np.empty(10)
     moved, bisected = 0, 0
     for b in range(nb):
-        if _inside(theta, b, eps[b], tol[b], J, A):
+        pseudo_into(theta, 10 * b, J)
+        for r in range(4):
+            for c in range(4):
+                A[r, c] = J[r, c]
+            A[r, r] -= eps[b]
+        if _cholesky_into(A, L):  # J - eps I positive definite: the common case, a few dozen operations
             continue
-        moved += 1
-        done = False
-        for _ in range(CUTS):
-            _, v = _least_pair(J)
-            cut_direction(v, a)
+        inside = False
+        for i in range(CUTS + 1):
+            # one eigendecomposition: the check after the last cut and the next cut's direction
+            w, V = np.linalg.eigh(J)
+            if w[0] - eps[b] >= -tol[b]:
+                inside = True
+                break
+            if i == 0:
+                moved += 1
+            if i == CUTS:
+                break
+            cut_direction(V[:, 0], a)
             if not cut(theta, 10 * b, a, eps[b] + tol[b], gamma, lower, upper):
                 break
-            if _inside(theta, b, eps[b], tol[b], J, A):
-                done = True
-                break
-        if done:
+            pseudo_into(theta, 10 * b, J)
+        if inside:
             continue
         bisected += 1
-        pseudo_into(theta, 10 * b, J)
         pseudo_into(theta0, 10 * b, J0)
         hi = _toward(J, J0, eps[b], tol[b])
         for k in range(10 * b, 10 * b + 10):

@@ -21,7 +21,6 @@ from pinbarrier.consistency import (
     CUTS,
     FLOOR,
     consistency_of,
-    from_pseudo_into,
     keep_consistent,
     least_eigenvalues,
     pseudo_inertia,
@@ -48,13 +47,6 @@ def pseudo(p: np.ndarray) -> np.ndarray:
     J[:3, 3] = J[3, :3] = p[1:4]
     J[3, 3] = p[0]
     return J
-
-
-def unpseudo(J: np.ndarray) -> np.ndarray:
-    sigma = J[:3, :3]
-    inertia = np.trace(sigma) * np.eye(3) - sigma
-    return np.array([J[3, 3], *J[:3, 3], inertia[0, 0], inertia[0, 1], inertia[1, 1], inertia[0, 2], inertia[1, 2],
-                     inertia[2, 2]])  # fmt: skip
 
 
 def projected(
@@ -112,15 +104,12 @@ def restated(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, gamma: np.
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1))
-def test_pseudo_inertia_is_pinocchios_and_inverts(seed: int) -> None:
+def test_pseudo_inertia_is_pinocchios(seed: int) -> None:
     p = rigid_body(np.random.default_rng(seed))
     J = pseudo_inertia(p)
     ref = pin.PseudoInertia.FromDynamicParameters(p).toMatrix()
     np.testing.assert_allclose(J, ref, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(J, pseudo(p), rtol=1e-13, atol=1e-15)
-    back = np.empty(10)
-    from_pseudo_into(J, back, 0)
-    np.testing.assert_allclose(back, p, rtol=1e-12, atol=1e-15)
     assert np.linalg.eigvalsh(J)[0] > 0  # a rigid body of positive size
 
 

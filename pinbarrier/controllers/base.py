@@ -198,9 +198,10 @@ class Controller(metaclass=_CompiledAtConstruction):
         self.theta0 = theta0.copy()
         self._theta = theta0.copy()
         self.adapt = adapt
-        names = [str(robot.model.names[j]) for j in range(1, robot.model.njoints)]
-        # warned for a theta0 passed in: the URDF's own inertias were warned about when the robot was loaded
-        self.consistency = consistency_of(theta0, names, warn=given) if consistent else None
+        self.consistency = None
+        if consistent:  # warned for a theta0 passed in: the URDF's own inertias were warned about at loading
+            names = [str(robot.model.names[j]) for j in range(1, robot.model.njoints)]
+            self.consistency = consistency_of(theta0, names, warn=given)
         self.consistency_moves = 0
         """Bodies moved back into the consistent set so far (each body at each sample counts once)."""
         self.consistency_bisections = 0

@@ -19,6 +19,20 @@ from ..errors import ConfigError
 EXIT_NOT_CERTIFIED = 4
 
 
+def add_quick_path_arguments(p: argparse.ArgumentParser, when: str = "") -> None:
+    """``--quick-path``/``--no-quick-path`` and ``--quick-floor`` (``check`` and ``track``; unset: the filter's
+    defaults, docs/theory.md §8.5); ``when`` prefixes the help (when the flags apply)."""
+    p.add_argument(
+        "--quick-path", action=argparse.BooleanOptionalAction, default=None,
+        help=f"{when}whether the filter tries its quick path first (default on: more nominal commands kept; "
+        "--no-quick-path: the search alone; docs/theory.md §8.5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--quick-floor", type=float, default=None, metavar="KAPPA",
+        help="the quick path's box floor in [0, 1] (default 0.25; 0: the command's own box; docs/theory.md §8.5)",
+    )  # fmt: skip
+
+
 def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], None]) -> argparse.ArgumentParser:
     """Register the ``check`` subcommand on ``sub`` (the lead's cli.build_parser calls this)."""
     p = sub.add_parser("check", help="certify, before running, that the bounds hold for every plant of a declared set")
@@ -44,15 +58,7 @@ def add_check_parser(sub: Any, add_robot: Callable[[argparse.ArgumentParser], No
     p.add_argument("--fraction", type=float, default=None, help="sine amplitude, fraction of each half-range")
     p.add_argument("--velocity-fraction", type=float, default=0.5, help="sine peak speed, fraction of the bound")
     p.add_argument("--allow-wider-bounds", action="store_true", help="accept bounds wider than the URDF limits")
-    p.add_argument(
-        "--quick-path", action=argparse.BooleanOptionalAction, default=None,
-        help="whether the filter tries its quick path first (default on: more nominal commands kept; "
-        "--no-quick-path: the search alone; docs/theory.md §8.5)",
-    )  # fmt: skip
-    p.add_argument(
-        "--quick-floor", type=float, default=None, metavar="KAPPA",
-        help="the quick path's box floor in [0, 1] (default 0.25; 0: the command's own box; docs/theory.md §8.5)",
-    )  # fmt: skip
+    add_quick_path_arguments(p)
     p.add_argument("--json", action="store_true", help="print the certificate as one JSON document (for scripts)")
     p.add_argument(
         "--largest-payload", action="store_true",
