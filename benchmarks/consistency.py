@@ -5,7 +5,7 @@ costs in tracking and in time.
 
 For each arm, law (barrier, slotine_li) and unknown payload (0 and 30 % of the moving mass, on the plant), one run
 of ``duration`` s (sinusoids over 80 % of each range at 60 % of each velocity bound, 1 kHz, effort limits) twice: with
-the box alone (``consistent=False``, the default) and with the consistency step (``consistent=True``). Columns: the share of samples
+the box alone (``consistent=False``) and with the consistency step (``consistent=True``, the default). Columns: the share of samples
 (one in 10) whose estimate has a body with a negative pseudo-inertia eigenvalue, box alone; the bodies the step
 moved per sample; the tracking RMS with the step over the box alone's; and the law's ``step`` time with the step
 over without, at the run's own states (interleaved best of 5, in the same process).

@@ -14,17 +14,19 @@ makes :math:`\hat M(q)` a mass matrix at every :math:`q` (docs/theory.md §5.1, 
 
 The box projection of the adaptation (:class:`~pinbarrier.controllers.projection.ParameterBox`) does not keep
 :math:`J \succeq 0`: with an unknown payload the estimate leaves the set within tens of milliseconds on every arm
-measured (``benchmarks/consistency.py``). With ``Controller(consistent=True)`` (opt-in), after each clipped Euler
+measured (``benchmarks/consistency.py``). So by default (``Controller(consistent=True)``), after each clipped Euler
 step :func:`keep_consistent` takes every body whose :math:`J(\hat\theta_b) - \epsilon_bI` is not positive
 semidefinite and
 
 1. up to :data:`CUTS` times, projects it in the adaptation's own metric :math:`\Gamma^{-1}` (:math:`\Gamma`
-   diagonal) onto the box intersected with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b`,
-   :math:`v` the least eigenvector of :math:`J`: :math:`\theta(\mu) = \mathrm{clip}(x + \mu\Gamma a)`, :math:`a`
-   the gradient of :math:`v^TJv` (linear in :math:`\theta_b`), with the least :math:`\mu \ge 0` that reaches the
-   plane (the KKT conditions). Each such set contains every consistent point of the box, so these steps bring the
-   estimate no farther, in that metric, from a true :math:`\theta` that is consistent with margin and in the box
-   (docs/theory.md §5.1, Proposition C);
+   diagonal) onto the box intersected with the half-space :math:`v^TJ(\theta_b)v \ge c_b`, :math:`v` the least
+   eigenvector of :math:`J` and :math:`c_b = \epsilon_b + \mathrm{tol}_b + \min(d_b, \delta_b)` (as far above the
+   floor as the body is below it, :math:`d_b`, at most :math:`\delta_b`: :data:`AIM`):
+   :math:`\theta(\mu) = \mathrm{clip}(x + \mu\Gamma a)`, :math:`a` the gradient of :math:`v^TJv` (linear in
+   :math:`\theta_b`), with the least :math:`\mu \ge 0` that reaches the plane (the KKT conditions, solved exactly by
+   walking the clip's breakpoints). Each such set contains every point of the box whose bodies are at least
+   :math:`c_b` inside the cone, so these steps bring the estimate no farther, in that metric, from a true
+   :math:`\theta` that is consistent with that margin and in the box (docs/theory.md §5.1, Proposition C);
 2. if the body is still below its floor, moves it along the segment to its initial estimate :math:`\theta_{0,b}` by
    the least fraction :math:`t \in (0, 1]` that lifts it: :math:`J` is linear, so
    :math:`(1-t)(J(\theta_b) - \epsilon_bI) + t(J(\theta_{0,b}) - \epsilon_bI)` has a least eigenvalue concave in
@@ -47,13 +49,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError, PinbarrierWarning
-from .kernels import jit
+from .kernels import adapt, jit
 
 FloatArray = NDArray[np.float64]
 
 FLOOR = 1e-3
 r""":math:`\epsilon_b / \lambda_{\min}(J(\theta_{0,b}))`: how far inside the cone a body with a positive definite
 initial pseudo-inertia is kept."""
+AIM = 0.05
+r""":math:`\delta_b / |\lambda_{\min}(J(\theta_{0,b}))|`: how far above its floor a cut aims at most. A cut aims at
+:math:`\epsilon_b + \mathrm{tol}_b + \min(d, \delta_b)`, :math:`d` the body's deficit below its floor: the least
+eigenvector turns as the body moves, so a cut that aims at the floor itself lands below it again and the cuts converge
+only linearly (about 0.65 of the deficit left per cut on the Panda's adaptive runs); aiming as far above as the body
+was below, a body is lifted by one cut in most samples. Proposition C (iii) then holds for a truth with
+:math:`\lambda_{\min}(J(\theta^*_b)) \ge \epsilon_b + \mathrm{tol}_b + \delta_b`: every body of every plant of a
+declared set whose scales are at least :data:`FLOOR` + :data:`AIM` (plus rounding) with ``theta0`` the URDF's."""
 CUTS = 8
 """Half-space projections per body and sample before the bisection toward :math:`\theta_0` (the last resort)."""
 TOLERANCE = 1e-12
@@ -61,7 +71,7 @@ TOLERANCE = 1e-12
 
 
 class Consistency(NamedTuple):
-    """What :func:`keep_consistent` needs: the anchor :math:`\\theta_0` and each body's floor and tolerance."""
+    """What :func:`keep_consistent` needs: the anchor :math:`\\theta_0` and each body's floor, tolerance and aim."""
 
     theta0: FloatArray
     """(10 nb,) the initial estimate, each body's pseudo-inertia positive semidefinite."""
@@ -69,6 +79,8 @@ class Consistency(NamedTuple):
     r"""(nb,) :math:`\epsilon_b`, the least eigenvalue each body's :math:`J` is kept at or above."""
     tol: FloatArray
     """(nb,) rounding allowance below :math:`\\epsilon_b`."""
+    aim: FloatArray
+    r"""(nb,) :math:`\delta_b`, the most a cut aims above :math:`\epsilon_b + \mathrm{tol}_b` (:data:`AIM`)."""
 
 
 def pseudo_inertia(theta_b: ArrayLike) -> FloatArray:
@@ -97,12 +109,13 @@ def consistency_of(theta0: ArrayLike, body_names: list[str] | None = None, warn:
         raise ConfigError(f"theta0 must hold 10 parameters per body, got shape {th.shape}")
     nb = th.size // 10
     names = body_names if body_names is not None else [f"body {b}" for b in range(nb)]
-    eps, tol = np.empty(nb), np.empty(nb)
+    eps, tol, aim = np.empty(nb), np.empty(nb), np.empty(nb)
     for b in range(nb):
         J = pseudo_inertia(th[10 * b : 10 * b + 10])
         lam = float(np.linalg.eigvalsh(J)[0])
         tol[b] = TOLERANCE * (1.0 + abs(float(np.trace(J))))
         eps[b] = FLOOR * lam if lam >= 0 else lam
+        aim[b] = AIM * abs(lam)
         if lam < -tol[b] and warn:
             warnings.warn(
                 f"theta0 of {names[b]!r} is not a rigid body: its pseudo-inertia has the eigenvalue {lam:.3g} < 0 "
@@ -111,7 +124,7 @@ def consistency_of(theta0: ArrayLike, body_names: list[str] | None = None, warn:
                 PinbarrierWarning,
                 stacklevel=3,
             )
-    return Consistency(th, eps, tol)
+    return Consistency(th, eps, tol, aim)
 
 
 def keep_consistent(
@@ -157,9 +170,91 @@ def _cholesky_into(A, L):  # type: ignore[no-untyped-def]
 
 
 @jit
+def eigh4(A, w, V, warm=False):  # type: ignore[no-untyped-def]
+    r"""Into ``w`` (ascending) and the columns of ``V``: the eigenvalues and eigenvectors of the symmetric 4×4 ``A``,
+    by cyclic Jacobi rotations (no LAPACK call: a few hundred operations, where ``np.linalg.eigh`` costs
+    microseconds of overhead on a 4×4). Each rotation is orthogonal, so the eigenvalues are those of ``A`` to rounding
+    of :math:`\|A\|`, as LAPACK's are. ``warm``: ``V`` holds an orthogonal basis to start from (the eigenvectors of
+    a nearby matrix: then :math:`V^TAV` is nearly diagonal and one or two sweeps finish it)."""
+    S = np.empty((4, 4))
+    if warm:
+        T = np.empty((4, 4))
+        for r in range(4):
+            for c in range(4):
+                v = 0.0
+                for k in range(4):
+                    v += A[r, k] * V[k, c]
+                T[r, c] = v
+        for r in range(4):
+            for c in range(r, 4):
+                v = 0.0
+                for k in range(4):
+                    v += V[k, r] * T[k, c]
+                S[r, c] = S[c, r] = v
+    else:
+        for r in range(4):
+            for c in range(4):
+                S[r, c] = A[r, c]
+                V[r, c] = 1.0 if r == c else 0.0
+    scale = 0.0
+    for r in range(4):
+        for c in range(4):
+            scale += S[r, c] * S[r, c]
+    for _ in range(50):  # quadratic convergence: 3-4 sweeps in practice
+        off = 0.0
+        for p in range(3):
+            for q in range(p + 1, 4):
+                off += S[p, q] * S[p, q]
+        # the off-diagonal E below 1e-15 of the matrix: by Weyl's inequality the diagonal is A's eigenvalues to
+        # |E| <= 1e-15 |A|, LAPACK's rounding
+        if not off > 1e-30 * scale:
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                apq = S[p, q]
+                if apq * apq <= 1e-34 * scale:  # nothing this rotation would change at that accuracy
+                    continue
+                h = (S[q, q] - S[p, p]) / (2.0 * apq)  # the rotation that zeroes S[p, q] (Rutishauser's form)
+                t = 1.0 / (abs(h) + np.sqrt(h * h + 1.0)) if abs(h) < 1e150 else 0.5 / abs(h)
+                if h < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(4):
+                    if k != p and k != q:
+                        skp, skq = S[k, p], S[k, q]
+                        S[k, p] = S[p, k] = c * skp - s * skq
+                        S[k, q] = S[q, k] = s * skp + c * skq
+                S[p, p] -= t * apq
+                S[q, q] += t * apq
+                S[p, q] = S[q, p] = 0.0
+                for k in range(4):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    for r in range(4):
+        w[r] = S[r, r]
+    for i in range(1, 4):  # insertion sort, ascending, the columns with them
+        j = i
+        while j > 0 and w[j - 1] > w[j]:
+            w[j - 1], w[j] = w[j], w[j - 1]
+            for k in range(4):
+                V[k, j - 1], V[k, j] = V[k, j], V[k, j - 1]
+            j -= 1
+
+
+@jit
+def least_eigenvalue(A):  # type: ignore[no-untyped-def]
+    r""":math:`\lambda_{\min}` of the symmetric 4×4 ``A`` (:func:`eigh4`)."""
+    w, V = np.empty(4), np.empty((4, 4))
+    eigh4(A, w, V)
+    return w[0]
+
+
+@jit
 def _least(J, J0, t, eps):  # type: ignore[no-untyped-def]
     r""":math:`\lambda_{\min}((1-t)J + tJ_0) - \epsilon`."""
-    return np.linalg.eigvalsh((1.0 - t) * J + t * J0)[0] - eps
+    return least_eigenvalue((1.0 - t) * J + t * J0) - eps
 
 
 @jit
@@ -177,42 +272,50 @@ def cut_direction(v, a):  # type: ignore[no-untyped-def]
 
 @jit
 def cut(theta, k0, a, c, gamma, lower, upper):  # type: ignore[no-untyped-def]
-    r"""In place on ``theta[k0:k0+10]`` = :math:`x`: its projection, in the metric :math:`\Gamma^{-1}` (``gamma``
-    diagonal), onto :math:`\{a^T\theta \ge c\} \cap` the box: :math:`\theta(\mu) = \mathrm{clip}(x + \mu\Gamma a)`
-    with the least :math:`\mu \ge 0` such that :math:`a^T\theta(\mu) \ge c` (KKT; :math:`a^T\theta(\mu)` is
-    nondecreasing in :math:`\mu`), found by doubling and bisection. False if no :math:`\mu` reaches :math:`c` (the
-    box and the half-space do not meet along it); then ``theta`` is unchanged."""
-    x = theta[k0 : k0 + 10].copy()
-
-    def value(mu):  # type: ignore[no-untyped-def]
-        f = 0.0
-        for k in range(10):
-            i = k0 + k
-            f += a[k] * min(max(x[k] + mu * gamma[i] * a[k], lower[i]), upper[i])
-        return f
-
-    norm = 0.0
-    for k in range(10):
-        norm += gamma[k0 + k] * a[k] * a[k]
-    if not norm > 0.0:
-        return False
-    hi = max((c - value(0.0)) / norm, 0.0)  # the step without the box
-    for _ in range(60):
-        if value(hi) >= c:
-            break
-        hi = 2.0 * hi + 1e-300
-    else:
-        return False
-    lo = 0.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if value(mid) >= c:
-            hi = mid
-        else:
-            lo = mid
+    r"""In place on ``theta[k0:k0+10]`` = :math:`x` (in the box): its projection, in the metric :math:`\Gamma^{-1}`
+    (``gamma`` diagonal), onto :math:`\{a^T\theta \ge c\} \cap` the box: :math:`\theta(\mu) =
+    \mathrm{clip}(x + \mu\Gamma a)` with the least :math:`\mu \ge 0` such that :math:`a^T\theta(\mu) \ge c` (the
+    KKT conditions). Exactly: coordinate :math:`k` moves at the rate :math:`\gamma_ka_k` until it reaches its face at
+    :math:`\mu_k`, so :math:`a^T\theta(\mu) = a^Tx + \sum_k\gamma_ka_k^2\min(\mu, \mu_k)`, concave, piecewise
+    linear and nondecreasing; its breakpoints are walked in order. False if no :math:`\mu` reaches :math:`c` (the box
+    and the half-space do not meet); then ``theta`` is unchanged."""
+    f = 0.0  # a^T theta(mu), at mu = 0: a^T x
+    slope = 0.0  # its rate: the sum of gamma_k a_k^2 over the coordinates still free
+    free = 0  # bit k: coordinate k still moves (no arrays: this runs for every body that leaves the set)
     for k in range(10):
         i = k0 + k
-        theta[i] = min(max(x[k] + hi * gamma[i] * a[k], lower[i]), upper[i])
+        f += a[k] * theta[i]
+        if gamma[i] * a[k] != 0.0:
+            slope += gamma[i] * a[k] * a[k]
+            free |= 1 << k
+    if f >= c:
+        return True
+    mu = 0.0
+    reached = False
+    for _ in range(11):
+        nxt, kn = np.inf, -1  # the next coordinate to reach its face
+        for k in range(10):
+            if free >> k & 1:
+                i = k0 + k
+                d = gamma[i] * a[k]
+                sk = max(((upper[i] if d > 0.0 else lower[i]) - theta[i]) / d, mu)
+                if sk < nxt:
+                    nxt, kn = sk, k
+        if slope > 0.0 and f + slope * (nxt - mu) >= c:
+            mu += (c - f) / slope
+            reached = True
+            break
+        if kn < 0:
+            break
+        f += slope * (nxt - mu)
+        mu = nxt
+        slope -= gamma[k0 + kn] * a[kn] * a[kn]
+        free &= ~(1 << kn)
+    if not reached:
+        return False
+    for k in range(10):
+        i = k0 + k
+        theta[i] = min(max(theta[i] + mu * gamma[i] * a[k], lower[i]), upper[i])
     return True
 
 
@@ -229,9 +332,24 @@ def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
         A[r, r] -= eps - tol
         B[r, r] -= eps - tol
     L = np.empty((4, 4))
-    if _cholesky_into(B, L):  # the test; LAPACK's factor below, whose rounding run v22's rows carry
-        Li = np.linalg.inv(np.linalg.cholesky(B))
-        mu = np.linalg.eigvalsh(Li @ A @ Li.T)[0]
+    if _cholesky_into(B, L):
+        C = np.empty((4, 4))  # L^-1 A L^-T, by forward substitution on A's columns, then on the rows of the result
+        for c in range(4):
+            for r in range(4):
+                v = A[r, c]
+                for k in range(r):
+                    v -= L[r, k] * C[k, c]
+                C[r, c] = v / L[r, r]
+        for r in range(4):
+            for c in range(4):
+                v = C[r, c]
+                for k in range(c):
+                    v -= L[c, k] * C[r, k]
+                C[r, c] = v / L[c, c]
+        for r in range(4):  # symmetric to rounding: make it exactly so for the rotations
+            for c in range(r):
+                C[r, c] = C[c, r] = 0.5 * (C[r, c] + C[c, r])
+        mu = least_eigenvalue(C)
         if mu < 0.0:
             t0 = min(1.0, -mu / (1.0 - mu))
             for k in range(8):  # rounding: nudge up, by 1e-14 of the way to 1 and then 10 times more each try
@@ -249,15 +367,17 @@ def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
 
 
 @jit
-def retract(theta, lower, upper, gamma, theta0, eps, tol):  # type: ignore[no-untyped-def]
+def retract(theta, lower, upper, gamma, theta0, eps, tol, aim):  # type: ignore[no-untyped-def]
     r""":func:`keep_consistent`, compiled. Per body whose pseudo-inertia is below its floor, up to :data:`CUTS` times:
     the projection, in the adaptation's metric :math:`\Gamma^{-1}` (``gamma`` diagonal), onto the box intersected
-    with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b` of the least eigenvector :math:`v`
-    (:func:`cut`); if the body is still below its floor, the bisection toward :math:`\theta_0`. Returns the number
-    of bodies moved and of those the bisection moved."""
+    with the half-space :math:`v^TJ(\theta_b)v \ge \epsilon_b + \mathrm{tol}_b + \min(d_b, \delta_b)` of the least
+    eigenvector :math:`v` (:func:`cut`, :data:`AIM`; eigenvectors by :func:`eigh4`, the floor after a cut by
+    Cholesky's pivots of :math:`J - (\epsilon_b - \mathrm{tol}_b)I`); if the body is still below its floor, the
+    move toward :math:`\theta_0` (:func:`_toward`). Returns the number of bodies moved and of those moved toward
+    :math:`\theta_0`."""
     nb = theta.shape[0] // 10
-    J, J0, A, L = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
-    a = np.empty(10)
+    J, J0, A, L, V = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    a, w = np.empty(10), np.empty(4)
     moved, bisected = 0, 0
     for b in range(nb):
         pseudo_into(theta, 10 * b, J)
@@ -267,21 +387,27 @@ def retract(theta, lower, upper, gamma, theta0, eps, tol):  # type: ignore[no-un
             A[r, r] -= eps[b]
         if _cholesky_into(A, L):  # J - eps I positive definite: the common case, a few dozen operations
             continue
+        eigh4(J, w, V)
+        if w[0] - eps[b] >= -tol[b]:  # at the floor to rounding: left as it is
+            continue
+        moved += 1
         inside = False
-        for i in range(CUTS + 1):
-            # one eigendecomposition: the check after the last cut and the next cut's direction
-            w, V = np.linalg.eigh(J)
-            if w[0] - eps[b] >= -tol[b]:
-                inside = True
-                break
-            if i == 0:
-                moved += 1
-            if i == CUTS:
-                break
+        for i in range(CUTS):
+            # aim as far above the floor as the body is below it (at most aim[b]): the least eigenvector turns as the
+            # body moves, and a cut aimed at the floor itself lands below it again (AIM)
             cut_direction(V[:, 0], a)
-            if not cut(theta, 10 * b, a, eps[b] + tol[b], gamma, lower, upper):
+            if not cut(theta, 10 * b, a, eps[b] + tol[b] + min(eps[b] - w[0], aim[b]), gamma, lower, upper):
                 break
             pseudo_into(theta, 10 * b, J)
+            for r in range(4):
+                for c in range(4):
+                    A[r, c] = J[r, c]
+                A[r, r] -= eps[b] - tol[b]
+            if _cholesky_into(A, L):  # J - (eps - tol) I positive definite: at the floor
+                inside = True
+                break
+            if i < CUTS - 1:
+                eigh4(J, w, V, True)  # the last cut's eigenvectors are nearly this J's
         if inside:
             continue
         bisected += 1
@@ -290,6 +416,21 @@ def retract(theta, lower, upper, gamma, theta0, eps, tol):  # type: ignore[no-un
         for k in range(10 * b, 10 * b + 10):
             theta[k] = (1.0 - hi) * theta[k] + hi * theta0[k]
     return moved, bisected
+
+
+@jit
+def adapt_consistent(theta, Y, w, dt_gamma, lower, upper, gamma, theta0, floors):  # type: ignore[no-untyped-def]
+    r"""The sampled update with the step, one compiled call: the clipped Euler step
+    (:func:`~pinbarrier.kernels.adapt`) and then :func:`retract`, ``floors`` the rows :math:`\epsilon`,
+    :math:`\mathrm{tol}` and :math:`\delta` of :func:`floors_of` (the Python call's arguments cost as much as the
+    step where no body left the set). Returns :func:`retract`'s counts."""
+    adapt(theta, Y, w, dt_gamma, lower, upper)
+    return retract(theta, lower, upper, gamma, theta0, floors[0], floors[1], floors[2])
+
+
+def floors_of(consistency: Consistency) -> FloatArray:
+    r"""The (3, nb) rows :math:`\epsilon`, :math:`\mathrm{tol}`, :math:`\delta` for :func:`adapt_consistent`."""
+    return np.ascontiguousarray(np.stack([consistency.eps, consistency.tol, consistency.aim]))
 
 
 __all__ = [

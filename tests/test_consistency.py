@@ -84,9 +84,11 @@ def restated(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, gamma: np.
         if np.linalg.eigvalsh(pseudo(theta[sl]))[0] - eps >= -tol:
             continue
         for _ in range(CUTS):
-            v = np.linalg.eigh(pseudo(theta[sl]))[1][:, 0]
+            lam, vecs = np.linalg.eigh(pseudo(theta[sl]))
+            v = vecs[:, 0]
             a = np.array([pseudo(e) for e in np.eye(10)]) @ v @ v  # d(v^T J v)/d theta: J is linear in theta
-            new = projected(theta[sl], a, eps + tol, gamma[sl], lower[sl], upper[sl])
+            aim = eps + tol + min(eps - lam[0], cons.aim[b])  # as far above the floor as below it, at most aim
+            new = projected(theta[sl], a, aim, gamma[sl], lower[sl], upper[sl])
             if new is None:
                 break
             theta[sl] = new
@@ -159,14 +161,14 @@ def test_an_inconsistent_initial_estimate_is_named_and_kept_no_worse() -> None:
     theta0[10] = -1.0  # a negative mass on the second body
     box = ParameterBox.around(theta0)
     with pytest.warns(pb.PinbarrierWarning, match=r"'joint2'.*not a rigid body.*mass -1 kg"):
-        law = make_controller("slotine_li", robot, theta0=theta0, box=box, consistent=True)
+        law = make_controller("slotine_li", robot, theta0=theta0, box=box)  # on by default
     lam0 = least_eigenvalues(theta0)
     assert law.consistency is not None and law.consistency.eps[1] == lam0[1] < 0
     theta = theta0 + np.random.default_rng(2).normal(size=theta0.size)
     theta = np.clip(theta, box.lower, box.upper)
     keep_consistent(theta, box.lower, box.upper, law.gamma, law.consistency)
     assert (least_eigenvalues(theta) >= law.consistency.eps - 2 * law.consistency.tol).all()
-    assert make_controller("slotine_li", robot, theta0=theta0, box=box).consistency is None  # off by default
+    assert make_controller("slotine_li", robot, theta0=theta0, box=box, consistent=False).consistency is None
 
 
 def mass_matrix_of(robot: pb.Robot, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -180,8 +182,8 @@ def mass_matrix_of(robot: pb.Robot, q: np.ndarray, theta: np.ndarray) -> np.ndar
 @pytest.mark.parametrize("name", ["two_link", "ur5", "panda", "xarm7", "generated"])
 @pytest.mark.parametrize("law", ["barrier", "slotine_li"])
 def test_adaptive_runs_keep_every_estimate_consistent(name: str, law: str) -> None:
-    """A 1 s run with an unknown payload of 30 % of the moving mass: with the box alone (the default), some sample's
-    estimate has a body with a negative pseudo-inertia eigenvalue; with the consistency step (opt-in), none, and the
+    """A 1 s run with an unknown payload of 30 % of the moving mass: with the box alone, some sample's estimate has a
+    body with a negative pseudo-inertia eigenvalue; with the consistency step (the default), none, and the
     estimate's mass matrix is positive definite at the run's states."""
     robot = generated(5, 5) if name == "generated" else load_robot(name)
     b = pb.JointBounds.from_robot(robot, margin=0.05)
@@ -216,7 +218,7 @@ def test_the_config_takes_the_consistency_gain(tmp_path: Any) -> None:
 
 def test_cuts_never_move_the_estimate_away_from_a_consistent_truth() -> None:
     """Proposition C (iii): for a true theta* in the box, every body a proper rigid body above its floor, the step
-    brings no estimate farther from theta* in the metric 1/gamma, unless it took the bisection toward theta0. Over
+    brings no estimate farther from theta* in the metric 1/gamma (its floor plus the aim, AIM), unless it took the bisection toward theta0. Over
     300 random draws of small steps out of the set (an adaptation step's size), most decided by the cuts alone."""
     from pinbarrier.consistency import retract
 
@@ -227,7 +229,7 @@ def test_cuts_never_move_the_estimate_away_from_a_consistent_truth() -> None:
         theta0 = np.concatenate([rigid_body(rng) for _ in range(nb)])
         cons, box = consistency_of(theta0), ParameterBox.around(theta0)
         truth = np.concatenate([rigid_body(rng) for _ in range(nb)])
-        if not (box.contains(truth) and (least_eigenvalues(truth) >= cons.eps + cons.tol).all()):
+        if not (box.contains(truth) and (least_eigenvalues(truth) >= cons.eps + cons.tol + cons.aim).all()):
             continue  # outside the proposition's hypothesis (a thin body below theta0's floor)
         gamma = np.exp(rng.uniform(-6, 1, theta0.size))
         step = rng.uniform(0.005, 0.05) * rng.normal(size=theta0.size) * (0.1 + np.abs(theta0))

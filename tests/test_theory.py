@@ -140,7 +140,7 @@ def check_barrier_torque() -> None:
 
 def check_adaptation() -> None:
     robot = load_robot("panda")
-    ctrl = pb.make_controller("slotine_li", robot, gamma=3.0, consistent=True)  # the opt-in step too (§5.1)
+    ctrl = pb.make_controller("slotine_li", robot, gamma=3.0)  # with the consistency step, the default (§5.1)
     rng = np.random.default_rng(4)
     for _ in range(5):
         x = _inside(ctrl.bounds, rng, robot.nv)
@@ -172,7 +172,7 @@ def check_consistency() -> None:
         cons, box = consistency_of(theta0), ParameterBox.around(theta0)
         theta = np.clip(theta0 + rng.normal(size=theta0.size) * (0.1 + np.abs(theta0)), box.lower, box.upper)
         gamma = np.exp(rng.uniform(-8, 2, theta.size))
-        ns = run("consistency", theta=theta, eps=cons.eps, tol=cons.tol, lower=box.lower, upper=box.upper,
+        ns = run("consistency", theta=theta, eps=cons.eps, tol=cons.tol, aim=cons.aim, lower=box.lower, upper=box.upper,
                  gamma=gamma, theta0=theta0, pseudo=pseudo, cuts=CUTS, eye=np.eye, projected=projected)  # fmt: skip
         mine = theta.copy()
         keep_consistent(mine, box.lower, box.upper, gamma, cons)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import kernels
 from ..bounds import JointBounds
-from ..consistency import consistency_of, retract
+from ..consistency import adapt_consistent, consistency_of, floors_of
 from ..errors import ConfigError, NonFiniteError, ShapeError
 from ..kernels import DDQ_R, DQ_R, FB, V_MINUS, V_PLUS, W
 from ..robot import Robot
@@ -133,9 +133,8 @@ class Controller(metaclass=_CompiledAtConstruction):
         adapt: False freezes :math:`\\hat\\theta` (pure computed-torque-like law).
         consistent: after each sampled step, move every body whose estimate left the physically consistent set
             (pseudo-inertia positive semidefinite) back into it, in the adaptation's metric
-            (:mod:`pinbarrier.consistency`; default False, opt-in: where bodies leave the set every sample, as with an
-            unknown payload, the step costs 1.4-4x the barrier law's step, docs/benchmarks.md): then
-            :math:`\\hat M(q)` is a mass matrix at every :math:`q` (docs/theory.md §5.1). A body of
+            (:mod:`pinbarrier.consistency`; default True; its cost is in docs/benchmarks.md, "A physically consistent
+            estimate"): then :math:`\\hat M(q)` is a mass matrix at every :math:`q` (docs/theory.md §5.1). A body of
             ``theta0`` that is not a rigid body is kept no less consistent than it started. False: the box alone
             (continuous time, :meth:`compute`, uses the box alone).
     """
@@ -167,7 +166,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         theta0: ArrayLike | None = None,
         box: ParameterBox | None = None,
         adapt: bool = True,
-        consistent: bool = False,
+        consistent: bool = True,
     ) -> None:
         self.robot = robot
         n, p = robot.nv, robot.n_parameters
@@ -202,6 +201,7 @@ class Controller(metaclass=_CompiledAtConstruction):
         if consistent:  # warned for a theta0 passed in: the URDF's own inertias were warned about at loading
             names = [str(robot.model.names[j]) for j in range(1, robot.model.njoints)]
             self.consistency = consistency_of(theta0, names, warn=given)
+            self._floors = floors_of(self.consistency)
         self.consistency_moves = 0
         """Bodies moved back into the consistent set so far (each body at each sample counts once)."""
         self.consistency_bisections = 0
@@ -306,7 +306,8 @@ class Controller(metaclass=_CompiledAtConstruction):
             lo, up, theta = self.box.lower, self.box.upper, self._theta.copy()
             kernels.adapt(theta, Y, self._rows[W], np.zeros_like(theta), lo, up)
             if self.consistency is not None:
-                retract(theta, lo, up, self.gamma, *self.consistency)
+                zero, c = np.zeros_like(theta), self.consistency
+                adapt_consistent(theta, Y, self._rows[W], zero, lo, up, self.gamma, c.theta0, self._floors)
             kernels.adapt_rate(theta, Y, self._rows[W], self.gamma, lo, up, np.empty_like(theta))
         finally:
             self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
@@ -343,11 +344,15 @@ class Controller(metaclass=_CompiledAtConstruction):
         if dt != self._dt:
             np.multiply(dt, self.gamma, out=self._dt_gamma)
             self._dt = dt
-        kernels.adapt(self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper)
-        if self.consistency is not None:
-            moved, bisected = retract(self._theta, self.box.lower, self.box.upper, self.gamma, *self.consistency)
-            self.consistency_moves += moved
-            self.consistency_bisections += bisected
+        if self.consistency is None:
+            kernels.adapt(self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper)
+            return
+        moved, bisected = adapt_consistent(
+            self._theta, Y, self._rows[W], self._dt_gamma, self.box.lower, self.box.upper, self.gamma,
+            self.consistency.theta0, self._floors,
+        )  # fmt: skip
+        self.consistency_moves += moved
+        self.consistency_bisections += bisected
 
     def _inputs(self, *arrays: ArrayLike) -> tuple[FloatArray, ...]:
         """The five state/desired vectors as float64 arrays of shape (nv,). Plain float64 arrays pass
