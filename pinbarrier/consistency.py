@@ -320,6 +320,19 @@ def cut(theta, k0, a, c, gamma, lower, upper):  # type: ignore[no-untyped-def]
 
 
 @jit
+def _forward(L, X):  # type: ignore[no-untyped-def]
+    """:math:`L^{-1}X` for the lower-triangular 4×4 ``L``, by forward substitution on each column of ``X``."""
+    out = np.empty((4, 4))
+    for c in range(4):
+        for r in range(4):
+            v = X[r, c]
+            for k in range(r):
+                v -= L[r, k] * out[k, c]
+            out[r, c] = v / L[r, r]
+    return out
+
+
+@jit
 def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
     r"""The least :math:`t \in [0, 1]` with :math:`\lambda_{\min}((1-t)J + tJ_0) \ge e = \epsilon - \mathrm{tol}`.
     Where :math:`B = J_0 - eI \succ 0` (Cholesky :math:`B = LL^T`) it is :math:`t = -\mu/(1 - \mu)`,
@@ -333,19 +346,7 @@ def _toward(J, J0, eps, tol):  # type: ignore[no-untyped-def]
         B[r, r] -= eps - tol
     L = np.empty((4, 4))
     if _cholesky_into(B, L):
-        C = np.empty((4, 4))  # L^-1 A L^-T, by forward substitution on A's columns, then on the rows of the result
-        for c in range(4):
-            for r in range(4):
-                v = A[r, c]
-                for k in range(r):
-                    v -= L[r, k] * C[k, c]
-                C[r, c] = v / L[r, r]
-        for r in range(4):
-            for c in range(4):
-                v = C[r, c]
-                for k in range(c):
-                    v -= L[c, k] * C[r, k]
-                C[r, c] = v / L[c, c]
+        C = _forward(L, _forward(L, A).T)  # L^-1 (L^-1 A)^T = L^-1 A L^-T, A symmetric
         for r in range(4):  # symmetric to rounding: make it exactly so for the rotations
             for c in range(r):
                 C[r, c] = C[c, r] = 0.5 * (C[r, c] + C[c, r])

@@ -50,7 +50,8 @@ LAMBDA = 2.01
 GAMMA_PRINTED = 30.0
 GAINS: dict[str, Any] = {"kd": BETA, "lam": LAMBDA, "gamma": GAMMA_PRINTED, "consistent": False}
 """β, Λ and Γ of Section 5, Γ read as the adaptation gain (see :data:`GAMMA_READINGS`); the chapter's update is the
-box projection of eq. 43 alone, without the library's opt-in consistency step (:mod:`pinbarrier.consistency`)."""
+box projection of eq. 43 alone, without the library's consistency step, on by default elsewhere
+(:mod:`pinbarrier.consistency`)."""
 
 L1 = 0.24
 """Length of link 1 (m): the joint-2 origin in the bundled URDF."""

@@ -21,6 +21,7 @@ from pinbarrier.consistency import (
     CUTS,
     FLOOR,
     consistency_of,
+    eigh4,
     keep_consistent,
     least_eigenvalues,
     pseudo_inertia,
@@ -113,6 +114,36 @@ def test_pseudo_inertia_is_pinocchios(seed: int) -> None:
     np.testing.assert_allclose(J, ref, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(J, pseudo(p), rtol=1e-13, atol=1e-15)
     assert np.linalg.eigvalsh(J)[0] > 0  # a rigid body of positive size
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["random", "pseudo", "clustered", "rank-one"]), st.booleans())
+def test_eigh4_is_an_eigendecomposition(seed: int, kind: str, warm: bool) -> None:
+    """The hand-written Jacobi: A V = V diag(w), V orthogonal, w ascending and equal to LAPACK's to 1e-14 |A|, on
+    random symmetric matrices, pseudo-inertias of rigid bodies, clustered spectra and rank one; started cold or from
+    a nearby matrix's eigenvectors, as the cuts start it."""
+    rng = np.random.default_rng(seed)
+    if kind == "pseudo":
+        A = pseudo(rigid_body(rng))
+    elif kind == "clustered":
+        Q = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+        A = Q @ np.diag([1.0, 1.0 + 1e-9, 1.0 + 2e-9, 3.0]) @ Q.T
+    elif kind == "rank-one":
+        u = rng.normal(size=4)
+        A = np.outer(u, u)
+    else:
+        A = rng.normal(size=(4, 4)) * 10.0 ** rng.uniform(-6, 3)
+    A = 0.5 * (A + A.T)
+    w, V = np.empty(4), np.empty((4, 4))
+    if warm:
+        B = A + 1e-3 * np.abs(A).max() * np.diag(rng.normal(size=4))
+        V[:] = np.linalg.eigh(B)[1]
+    eigh4(A, w, V, warm)
+    scale = np.linalg.norm(A)
+    np.testing.assert_allclose(w, np.linalg.eigvalsh(A), rtol=0, atol=1e-14 * scale + 1e-300)
+    assert (np.diff(w) >= 0).all()
+    np.testing.assert_allclose(V.T @ V, np.eye(4), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(A @ V, V * w, rtol=0, atol=1e-13 * scale + 1e-300)
 
 
 @settings(max_examples=80, deadline=None)
