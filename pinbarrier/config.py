@@ -14,14 +14,17 @@ Configuration file (TOML), every key optional::
     armature = 0.0                # rotor inertia (kg m²) of every joint, or one per joint; URDF has no field for it
     lock = ["panda_finger_joint1"]
 
+    allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
+    allow_uncertified = false     # true: run even where the certificate says no ([uncertainty] below)
+    quick_path = true             # the default: the safety filter tries its quick path first (docs/theory.md
+                                  # §8.5); false: the search alone
+    quick_floor = 0.25            # the quick path's box floor kappa in [0, 1] (the default)
+
     [gains]                       # numbers, or one number per joint (kd, lam) / parameter (gamma)
     kd = 14.0
     lam = 2.0
-
-    allow_wider_bounds = false    # true: per-joint overrides may be wider than the URDF limits
-    allow_uncertified = false     # true: run even where the certificate says no ([uncertainty] below)
-    quick_path = false            # true: the safety filter tries its quick path first (docs/theory.md §8.5)
-    quick_floor = 0.0             # with quick_path: its box floor kappa in [0, 1] (docs/theory.md §8.5)
+    consistent = true             # the default: keep the estimate physically consistent (docs/theory.md §5.1);
+                                  # false: the box alone
 
     [uncertainty]                 # given: the run is certified first (pb.Uncertainty.from_dict keys)
     scale = [0.8, 1.2]

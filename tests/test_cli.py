@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 import pinbarrier as pb
 from pinbarrier import cli
 from pinbarrier import config as runconfig
+from pinbarrier.safety.filter import QUICK_FLOOR
 
 EXE = Path(sys.executable).with_name("pinbarrier")
 
@@ -74,6 +76,20 @@ def test_unknown_config_key_is_an_error_naming_it(tmp_path: Path):
 
 
 # ---------------------------------------------------------------------------------------------- configuration
+def test_the_documented_config_example_parses_and_means_what_it_says(tmp_path: Path) -> None:
+    """The example in pinbarrier.config's docstring is a file a user copies: it parses, each key lands where its
+    comment says (the top-level switches above [gains], not inside it), and the defaults it spells out are the
+    defaults."""
+    doc = runconfig.__doc__ or ""
+    path = tmp_path / "example.toml"
+    path.write_text(textwrap.dedent(doc[doc.index("::\n") + 3 :]))
+    cfg = runconfig.load_config(path)  # the user's path: the file, read as pinbarrier track --config reads it
+    assert cfg.allow_wider_bounds is False and cfg.allow_uncertified is False
+    assert cfg.quick_path is True and cfg.quick_floor == pytest.approx(0.25)
+    assert cfg.gains["consistent"] is True and cfg.uncertainty is not None
+    assert QUICK_FLOOR == pytest.approx(0.25)  # the example's floor is the default
+
+
 def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot):
     cfg = runconfig.parse_config(
         {"margin": 0.1, "joints": {"joint2": {"lower": -2.0, "upper": 1.5, "velocity_upper": 3.0}}, "gains": {"kd": 5}}
