@@ -88,6 +88,9 @@ def test_the_documented_config_example_parses_and_means_what_it_says(tmp_path: P
     assert cfg.quick_path is True and cfg.quick_floor == pytest.approx(0.25)
     assert cfg.gains["consistent"] is True and cfg.uncertainty is not None
     assert QUICK_FLOOR == pytest.approx(0.25)  # the example's floor is the default
+    page = (Path(__file__).parents[1] / "docs" / "visualisation.md").read_text()  # the page's example too
+    path.write_text(page.split("```toml\n", 1)[1].split("```", 1)[0])
+    assert runconfig.load_config(path).gains["consistent"] is True
 
 
 def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot):
