@@ -36,7 +36,7 @@ semidefinite and
 :math:`\epsilon_b` = :data:`FLOOR` :math:`\lambda_{\min}(J(\theta_{0,b}))`: a body whose initial estimate is a
 proper rigid body keeps a positive definite :math:`J`; a massless body (:math:`J = 0`) or a point mass (rank 1)
 keeps a semidefinite one, to the rounding tolerance. A body whose initial estimate is not a rigid body (pybullet's
-xArm6 URDF has one whose inertia breaks the triangle inequality by 7 %) has :math:`\epsilon_b =
+xArm6 URDF has two, whose inertias break the triangle inequality by 0.37 % and 7.2 %) has :math:`\epsilon_b =
 \lambda_{\min}(J(\theta_{0,b})) < 0`: it is kept no less consistent than it started.
 """
 
