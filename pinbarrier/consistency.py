@@ -309,8 +309,10 @@ def cut(theta, k0, a, c, gamma, lower, upper):  # type: ignore[no-untyped-def]
             break
         f += slope * (nxt - mu)
         mu = nxt
-        slope -= gamma[k0 + kn] * a[kn] * a[kn]
         free &= ~(1 << kn)
+        # no coordinate left to move: exactly no slope (the running difference could leave a rounding residue, and
+        # a residue times an infinite step would "reach" a plane the box does not meet)
+        slope = slope - gamma[k0 + kn] * a[kn] * a[kn] if free else 0.0
     if not reached:
         return False
     for k in range(10):

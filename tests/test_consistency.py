@@ -21,6 +21,7 @@ from pinbarrier.consistency import (
     CUTS,
     FLOOR,
     consistency_of,
+    cut,
     eigh4,
     keep_consistent,
     least_eigenvalues,
@@ -114,6 +115,32 @@ def test_pseudo_inertia_is_pinocchios(seed: int) -> None:
     np.testing.assert_allclose(J, ref, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(J, pseudo(p), rtol=1e-13, atol=1e-15)
     assert np.linalg.eigvalsh(J)[0] > 0  # a rigid body of positive size
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_cut_is_the_exact_kkt_projection(seed: int) -> None:
+    """The compiled cut against the numpy restatement's breakpoint walk, on random points of random boxes (some
+    coordinates on a face), random directions and levels, and gains with zero entries (a parameter the adaptation
+    does not move): the same point, or both None where the half-space and the box do not meet along the ray."""
+    rng = np.random.default_rng(seed)
+    lo, up = -rng.uniform(0.1, 2.0, 10), rng.uniform(0.1, 2.0, 10)
+    x = rng.uniform(lo, up)
+    faces = rng.random(10) < 0.3
+    x[faces] = np.where(rng.random(int(faces.sum())) < 0.5, lo[faces], up[faces])
+    a = rng.normal(size=10) * (rng.random(10) < 0.8)
+    g = np.exp(rng.uniform(-6, 6, 10)) * (rng.random(10) < 0.8)
+    c = float(a @ x) + rng.uniform(-0.5, 3.0)
+    ref = projected(x, a, c, g, lo, up)
+    theta = np.concatenate([rng.normal(size=10), x])  # the body at offset 10, as in a two-body estimate
+    g2, lo2, up2 = (np.concatenate([np.ones(10), v]) for v in (g, lo, up))
+    ok = cut(theta, 10, a, c, g2, lo2, up2)
+    if ref is None:
+        assert not ok and np.array_equal(theta[10:], x)
+    else:
+        assert ok
+        np.testing.assert_allclose(theta[10:], ref, rtol=1e-9, atol=1e-10)  # two sums of the same terms
+        assert float(a @ theta[10:]) >= c - 1e-9 * (1 + abs(c))
 
 
 @settings(max_examples=200, deadline=None)
