@@ -117,6 +117,8 @@ def cmd_track(args: argparse.Namespace) -> int:
     _check_outputs(args)
     keys = ("controller", "trajectory", "duration", "quick_path", "quick_floor")
     cfg = load_config(args.config, {k: getattr(args, k) for k in keys})
+    if args.consistent is not None:  # the command line wins over the config's [gains] consistent
+        cfg.gains["consistent"] = args.consistent
     robot = robot_for(args.urdf, cfg, args.lock, args.armature)
     progress = Progress(f"{robot.name} / {cfg.controller}", enabled=not args.quiet)
     result = run(robot, cfg, progress)
@@ -260,6 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 5)")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), help="the law (default barrier)")
     add_quick_path_arguments(p, "with an [uncertainty] table: ")
+    p.add_argument(
+        "--consistent", action=argparse.BooleanOptionalAction, default=None,
+        help="keep the estimate physically consistent (the default; docs/theory.md §5.1); --no-consistent: the "
+        "parameter box alone (overrides the config's [gains] consistent)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, metavar="RUN.npz", help="save the run")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write the plots into DIR")
     p.add_argument("--html", type=Path, metavar="RUN.html", help="write a standalone HTML replay")

@@ -513,6 +513,9 @@ def track(
         progress=progress,
     )
     result.meta["certified"] = bool(certificate is not None and certificate.ok)
+    if hasattr(ctrl, "consistency"):  # the estimate kept physically consistent (docs/theory.md §5.1), and how often
+        result.meta["consistent"] = ctrl.consistency is not None
+        result.meta["consistency_moves"] = int(ctrl.consistency_moves)
     if certificate is not None:
         result.meta["uncertified_samples"] = int(getattr(ctrl, "uncertified_samples", 0))
         result.meta["quick_path"] = bool(certificate.safety_filter is not None and certificate.safety_filter.quick)

@@ -93,6 +93,21 @@ def test_the_documented_config_example_parses_and_means_what_it_says(tmp_path: P
     assert runconfig.load_config(path).gains["consistent"] is True
 
 
+def test_track_takes_the_consistency_switch_from_the_command_line_and_the_config(tmp_path: Path) -> None:
+    """The consistency step is on by default; ``--no-consistent`` or ``consistent = false`` under [gains] turn it
+    off, the command line winning; the run's meta records which, and how many bodies the step moved."""
+    off = tmp_path / "off.toml"
+    off.write_text("[gains]\nconsistent = false\n")
+    metas = []
+    for argv in ([], ["--no-consistent"], ["--config", str(off)], ["--config", str(off), "--consistent"]):
+        out = tmp_path / f"run{len(metas)}.npz"
+        assert cli.main(["track", "two_link", "--duration", "0.05", *argv, "--quiet", "--out", str(out)]) == 0
+        meta = pb.TrackingResult.load(out).meta
+        metas.append(meta["consistent"])
+        assert meta["consistency_moves"] >= 0 and (meta["consistent"] or meta["consistency_moves"] == 0)
+    assert metas == [True, False, False, True]
+
+
 def test_config_overrides_bounds_per_joint_and_keeps_a_margin(two_link: pb.Robot):
     cfg = runconfig.parse_config(
         {"margin": 0.1, "joints": {"joint2": {"lower": -2.0, "upper": 1.5, "velocity_upper": 3.0}}, "gains": {"kd": 5}}
