@@ -170,6 +170,16 @@ def _cholesky_into(A, L):  # type: ignore[no-untyped-def]
 
 
 @jit
+def _above(J, e, A, L):  # type: ignore[no-untyped-def]
+    """Whether :math:`J - eI` is positive definite (:func:`_cholesky_into` on it; ``A``, ``L`` work arrays)."""
+    for r in range(4):
+        for c in range(4):
+            A[r, c] = J[r, c]
+        A[r, r] -= e
+    return _cholesky_into(A, L)
+
+
+@jit
 def eigh4(A, w, V, warm=False):  # type: ignore[no-untyped-def]
     r"""Into ``w`` (ascending) and the columns of ``V``: the eigenvalues and eigenvectors of the symmetric 4×4 ``A``,
     by cyclic Jacobi rotations (no LAPACK call: a few hundred operations, where ``np.linalg.eigh`` costs
@@ -384,11 +394,7 @@ def retract(theta, lower, upper, gamma, theta0, eps, tol, aim):  # type: ignore[
     moved, bisected = 0, 0
     for b in range(nb):
         pseudo_into(theta, 10 * b, J)
-        for r in range(4):
-            for c in range(4):
-                A[r, c] = J[r, c]
-            A[r, r] -= eps[b]
-        if _cholesky_into(A, L):  # J - eps I positive definite: the common case, a few dozen operations
+        if _above(J, eps[b], A, L):  # the common case, a few dozen operations
             continue
         eigh4(J, w, V)
         if w[0] - eps[b] >= -tol[b]:  # at the floor to rounding: left as it is
@@ -402,11 +408,7 @@ def retract(theta, lower, upper, gamma, theta0, eps, tol, aim):  # type: ignore[
             if not cut(theta, 10 * b, a, eps[b] + tol[b] + min(eps[b] - w[0], aim[b]), gamma, lower, upper):
                 break
             pseudo_into(theta, 10 * b, J)
-            for r in range(4):
-                for c in range(4):
-                    A[r, c] = J[r, c]
-                A[r, r] -= eps[b] - tol[b]
-            if _cholesky_into(A, L):  # J - (eps - tol) I positive definite: at the floor
+            if _above(J, eps[b] - tol[b], A, L):  # at the floor
                 inside = True
                 break
             if i < CUTS - 1:

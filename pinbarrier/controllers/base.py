@@ -304,10 +304,13 @@ class Controller(metaclass=_CompiledAtConstruction):
             Y, qc = self._evaluate((q, dq, q, dq, np.zeros_like(q)))
             self._command(Y, self._theta.copy(), self._aux, qc)
             lo, up, theta = self.box.lower, self.box.upper, self._theta.copy()
-            kernels.adapt(theta, Y, self._rows[W], np.zeros_like(theta), lo, up)
-            if self.consistency is not None:
-                zero, c = np.zeros_like(theta), self.consistency
-                adapt_consistent(theta, Y, self._rows[W], zero, lo, up, self.gamma, c.theta0, self._floors)
+            zero = np.zeros_like(theta)
+            if self.consistency is None:  # the call _advance makes
+                kernels.adapt(theta, Y, self._rows[W], zero, lo, up)
+            else:
+                adapt_consistent(
+                    theta, Y, self._rows[W], zero, lo, up, self.gamma, self.consistency.theta0, self._floors
+                )
             kernels.adapt_rate(theta, Y, self._rows[W], self.gamma, lo, up, np.empty_like(theta))
         finally:
             self.__dict__.update({k: v for k, v in state.items() if k != "_P"})
